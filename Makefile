@@ -1,0 +1,35 @@
+# The two commands a newcomer needs: `make demo` and `make test`.
+# Both run `make setup` first (idempotent: a no-op in well under a second when
+# nothing changed). Everything that touches ROS runs through `hplan isolate`,
+# which keeps DDS discovery on localhost and gives the run its own domain id.
+
+PYTHON ?= python3
+VENV := .venv
+HPLAN := $(VENV)/bin/hplan
+PYTEST := $(VENV)/bin/python -m pytest
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: setup demo test test-long lock clean
+
+setup:
+	@$(PYTHON) tools/setup_env.py
+
+demo: setup
+	@$(HPLAN) isolate -- $(HPLAN) demo
+
+# pytest's exit status 5 ("no tests collected") fails here like any other non-zero status.
+test: setup
+	@$(HPLAN) isolate -- $(PYTEST) tests
+
+# The slow tier: long closed-loop runs, JIT builds, solver parity.
+test-long: setup
+	@$(HPLAN) isolate -- $(PYTEST) tests -m long; status=$$?; \
+	if [ $$status -eq 5 ]; then echo "make test-long: the slow tier holds no tests yet (nothing to run)"; exit 0; fi; \
+	exit $$status
+
+lock:
+	@$(PYTHON) tools/setup_env.py --lock
+
+clean:
+	rm -rf $(VENV) build

@@ -1,0 +1,1 @@
+"""The ``hplan`` command line."""

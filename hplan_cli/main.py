@@ -1,0 +1,141 @@
+"""``hplan``: the stack's one command line.
+
+Every subcommand has ``--help``. Bad arguments exit with status 2 and one line
+on stderr saying why; a failed job exits with status 1 and its reason.
+Subcommands import their heavy dependencies (rclpy, torch, lanelet2) lazily so
+that ``hplan --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import click
+
+
+class JobFailed(click.ClickException):
+    """A job that ran and failed; printed as one line, exit status 1."""
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def cli() -> None:
+    """Hybrid behavior-planning stack for automated driving (ROS 2 Jazzy)."""
+
+
+@cli.command()
+def info() -> None:
+    """Show the environment: interpreter, ROS client library, middleware and message packages."""
+    from planning_common.isolation import isolate_environment
+
+    isolate_environment()
+    import rclpy
+
+    from planning_common.interfaces import TOPICS
+    from planning_common.ros.qos import message_class
+
+    click.echo(f"python            {sys.version.split()[0]} ({sys.executable})")
+    click.echo(f"rmw               {rclpy.get_rmw_implementation_identifier()}")
+    click.echo(f"ROS_DOMAIN_ID     {os.environ['ROS_DOMAIN_ID']}")
+    click.echo(f"discovery range   {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    types = sorted({t.msg_type for t in TOPICS.values()})
+    for msg_type in types:
+        message_class(msg_type)  # raises when a package is missing from the environment
+    click.echo(f"message types     {len(types)} topic types import: {', '.join(types)}")
+
+
+@cli.command()
+def interfaces() -> None:
+    """Print the topic table (type, QoS, rate) and every node's port wiring."""
+    from planning_common.interfaces import NODE_PORTS, TOPICS
+
+    click.echo(f"{'topic':32} {'type':40} {'reliability':12} {'durability':16} {'depth':>5} {'rate':>6}")
+    for topic in TOPICS.values():
+        rate = f"{topic.rate_hz:g} Hz" if topic.rate_hz else "-"
+        click.echo(f"{topic.name:32} {topic.msg_type:40} {topic.qos.reliability.value:12} "
+                   f"{topic.qos.durability.value:16} {topic.qos.depth:>5} {rate:>6}")
+    for node, ports in NODE_PORTS.items():
+        click.echo(f"\n{node}")
+        for p in ports:
+            click.echo(f"  {p.name:28} -> {p.topic.value}")
+
+
+@cli.group()
+def vehicle() -> None:
+    """The shared vehicle description (vehicle.yaml)."""
+
+
+@vehicle.command("check")
+@click.argument("path", required=False, type=click.Path(dir_okay=False))
+def vehicle_check(path: str | None) -> None:
+    """Validate a vehicle file (default: the shipped one) and show its nested limits."""
+    import dataclasses
+
+    from planning_common.params import ParameterError
+    from planning_common.vehicle import LIMIT_LAYERS, Limits, default_vehicle_file, load_vehicle
+
+    try:
+        params = load_vehicle(path)
+    except (ParameterError, ValueError) as error:
+        raise JobFailed(str(error)) from None
+    click.echo(f"{path or default_vehicle_file()}: valid; limits nest {' ⊆ '.join(LIMIT_LAYERS)}")
+    click.echo(f"{'quantity':22}" + "".join(f"{layer:>20}" for layer in LIMIT_LAYERS))
+    for f in dataclasses.fields(Limits):
+        cells = "".join(f"{str(list(getattr(getattr(params.limits, layer), f.name))):>20}" for layer in LIMIT_LAYERS)
+        click.echo(f"{f.name:22}{cells}")
+
+
+@cli.command(context_settings={"ignore_unknown_options": True, "allow_interspersed_args": False})
+@click.argument("command", nargs=-1, required=True, type=click.UNPROCESSED)
+def isolate(command: tuple[str, ...]) -> None:
+    """Run COMMAND with localhost-only DDS discovery and a ROS domain id of its own.
+
+    The id stays claimed until COMMAND exits, so concurrent runs never share one.
+    Example: hplan isolate -- pytest tests
+    """
+    from planning_common.isolation import isolate_environment
+
+    env = isolate_environment(dict(os.environ, ROS_DOMAIN_ID=""))
+    click.echo(f"[isolate] ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST", err=True)
+    try:
+        result = subprocess.run(list(command), env=env)
+    except FileNotFoundError:
+        raise click.UsageError(f"command not found: {command[0]}") from None
+    sys.exit(result.returncode)
+
+
+@cli.command()
+@click.option("--timeout", default=20.0, show_default=True, type=click.FloatRange(min=1.0), help="seconds to wait for the peer")
+def demo(timeout: float) -> None:
+    """Send one of every planning_msgs type to a second process over Fast DDS and check it comes back intact."""
+    from hplan_cli.demo_interfaces import run_interfaces_demo
+
+    if not run_interfaces_demo(timeout=timeout, echo=click.echo):
+        raise JobFailed("interfaces demo: some messages did not come back intact (see the table above)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: click in non-standalone mode so usage errors print as one line."""
+    try:
+        cli.main(args=argv, prog_name="hplan", standalone_mode=False)
+    except click.exceptions.NoArgsIsHelpError as shown:  # pragma: no cover - depends on click version
+        click.echo(shown.ctx.get_help())
+        return 0
+    except click.UsageError as error:
+        command = error.ctx.command_path if error.ctx else "hplan"
+        click.echo(f"{command}: error: {error.format_message()} (see --help)", err=True)
+        return 2
+    except click.ClickException as error:
+        click.echo(f"hplan: error: {error.format_message()}", err=True)
+        return 1
+    except click.exceptions.Abort:
+        click.echo("hplan: aborted", err=True)
+        return 130
+    except click.exceptions.Exit as done:
+        return done.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,334 @@
+"""The drivable corridor along a route: reference line, Frenet frame, lateral bounds, stops.
+
+Reference line
+    The route's lanelet centerlines in driving order, resampled every
+    ``spacing`` m. A route step that changes lanes (consecutive lanelets that
+    are Left/Right neighbours, as Lanelet2's shortest path lists them) is
+    blended: within that step the reference line moves from the first lane's
+    centerline to the last one's with a smoothstep over the first
+    ``lane_change_length`` m (or the whole step when it is shorter). The
+    lanelet id along the line switches where the blend crosses into the next
+    lane. Lanelet2 puts a lane change on the earliest lanelet where it is
+    allowed, so the blend starts as soon as the route permits.
+
+Bounds
+    ``left_bound`` / ``right_bound`` are the signed lateral offsets (m,
+    positive left, so normally ``left > 0 > right``) of the corridor's left and
+    right edges from the reference line. At each step the corridor spans the
+    step's lanelets and, beside them, every same-direction lane a vehicle may
+    change into (dashed line, etc.) that is in ``lateral_lanelet_ids`` -- for a
+    planned route, the lanes of Lanelet2's route, i.e. the ones that also lead
+    to the goal. A 3.5 m lane alone gives +1.75 / -1.75; with a usable 3.5 m
+    lane to its left, +5.25 / -1.75.
+
+Stops
+    Where a vehicle on the route may have to stop: traffic lights, yield
+    (right-of-way) lines and all-way stops, at the arc length where the stop
+    line -- or the lanelet's end when the element has none -- crosses the
+    reference line.
+
+Arc length ``s`` (m) starts at the beginning of the first route lanelet.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Collection, NamedTuple, Sequence
+
+import numpy as np
+from lanelet2.routing import RelationType
+
+from planning_common.geometry import cumulative_arc_length, interpolate_polyline, polyline_curvature, \
+    polyline_heading, wrap_angle
+from planning_common.maps._polyline import project_points, resample
+from planning_common.maps.regulatory import AllWayStopRule, RightOfWayRule, TrafficLightRule
+from planning_common.maps.routing import route_steps
+from planning_common.scene import Pose2D
+
+if TYPE_CHECKING:
+    from planning_common.maps.hdmap import HDMap
+
+#: Default length (m) over which a lane change moves the reference line across: 4.3 s at 50 km/h.
+LANE_CHANGE_LENGTH = 60.0
+
+#: Default spacing (m) of the reference-line samples: 2.5 mm chord error on a 50 m radius.
+REFERENCE_SPACING = 1.0
+
+#: Reference-line points closer than this (m) at a step join are one point.
+_JOIN_TOLERANCE = 1e-6
+
+
+class StopKind(str, enum.Enum):
+    TRAFFIC_LIGHT = "traffic_light"  # stop unless the light lets the route through
+    YIELD = "yield"  # give way to the right-of-way lanelets of the element
+    ALL_WAY_STOP = "all_way_stop"  # always stop, then go in order of arrival
+
+
+_STOP_KINDS = ((TrafficLightRule, StopKind.TRAFFIC_LIGHT), (RightOfWayRule, StopKind.YIELD),
+               (AllWayStopRule, StopKind.ALL_WAY_STOP))
+
+
+@dataclass(frozen=True)
+class StopPoint:
+    """A place on the route where a regulatory element may make the vehicle stop."""
+
+    s: float  # m, arc length of the stop line on the reference line
+    kind: StopKind
+    regulatory_element_id: int  # look up details with HDMap.regulatory_element
+    lanelet_id: int  # the route lanelet the element governs here
+
+
+@dataclass(frozen=True)
+class LaneChange:
+    """A route step that changes lanes and where its blend runs."""
+
+    s_start: float  # m
+    s_end: float  # m, where the reference line reaches the target lane's centerline
+    from_lanelet_id: int
+    to_lanelet_id: int
+
+
+class FrenetPoints(NamedTuple):
+    """Query points in the corridor's frame, arrays of shape ``(M,)``."""
+
+    s: np.ndarray  # m, arc length of the foot point on the reference line
+    lateral: np.ndarray  # m, signed offset from the reference line, positive left
+    left_bound: np.ndarray  # m, offset of the corridor's left edge at s (normally > 0)
+    right_bound: np.ndarray  # m, offset of the corridor's right edge at s (normally < 0)
+
+
+class CorridorProfile(NamedTuple):
+    """The corridor at given arc lengths, arrays of shape ``(M,)``."""
+
+    x: np.ndarray  # m, reference point
+    y: np.ndarray  # m
+    heading: np.ndarray  # rad, of the reference line, in (-pi, pi]
+    curvature: np.ndarray  # 1/m, of the reference line, positive left
+    left_bound: np.ndarray  # m
+    right_bound: np.ndarray  # m
+    speed_limit: np.ndarray  # m/s, of the lanelet at s
+    lanelet_id: np.ndarray  # int64, the route lanelet at s
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    """0 -> 1 with zero slope at both ends, so the blended line stays tangent to both lanes."""
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+class Corridor:
+    """The corridor along an ordered lanelet sequence; build it with ``HDMap.corridor``.
+
+    Per-vertex arrays (shape ``(K,)``, ``reference`` is ``(K, 2)``) are
+    read-only. Between vertices the bounds, heading and curvature are
+    interpolated linearly; speed limit and lanelet id hold per segment.
+    """
+
+    def __init__(self, *, map_id: str, lanelet_ids: tuple[int, ...], reference: np.ndarray,
+                 left_bound: np.ndarray, right_bound: np.ndarray, segment_lanelet_ids: np.ndarray,
+                 segment_speed_limits: np.ndarray, stops: tuple[StopPoint, ...],
+                 lane_changes: tuple[LaneChange, ...], start_s: float | None, goal_s: float | None) -> None:
+        self.map_id = map_id
+        self.lanelet_ids = lanelet_ids  # the route, in driving order
+        self.reference = _readonly(reference)
+        self.s = _readonly(cumulative_arc_length(reference))
+        self.heading = _readonly(polyline_heading(reference))
+        self.curvature = _readonly(polyline_curvature(reference))
+        self.left_bound = _readonly(left_bound)
+        self.right_bound = _readonly(right_bound)
+        self._segment_lanelet_ids = _readonly(segment_lanelet_ids)
+        self._segment_speed_limits = _readonly(segment_speed_limits)
+        self.stops = stops  # by ascending s
+        self.lane_changes = lane_changes
+        self.start_s = start_s  # m, the start pose's arc length; None for a bare lanelet sequence
+        self.goal_s = goal_s  # m, the goal pose's arc length; None for a bare lanelet sequence
+
+    @property
+    def length(self) -> float:
+        """Length (m) of the reference line."""
+        return float(self.s[-1])
+
+    def __repr__(self) -> str:
+        return (f"Corridor({self.map_id!r}, {len(self.lanelet_ids)} lanelets, {self.length:.1f} m, "
+                f"{len(self.stops)} stops)")
+
+    # ----------------------------------------------------------------------- queries
+
+    def frenet(self, points, *, s_range: tuple[float, float] | None = None) -> FrenetPoints:
+        """Arc length, lateral offset and the corridor bounds for map-frame points
+        (m, ``(M, 2)`` or ``(2,)``).
+
+        Each point goes to the nearest reference segment; beyond the ends the first
+        or last segment is extended (``s`` < 0 or > ``length``). ``s_range`` (m)
+        restricts the search to part of the line, e.g. around the last known s
+        where a route passes the same place twice.
+        """
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("query points hold NaN or infinity")
+        segments = None
+        if s_range is not None:
+            last = len(self.s) - 2
+            first = int(np.clip(np.searchsorted(self.s, s_range[0], side="right") - 1, 0, last))
+            segments = (first, int(np.clip(np.searchsorted(self.s, s_range[1], side="left"), first, last)))
+        projection = project_points(pts, self.reference, segments)
+        return FrenetPoints(projection.s, projection.lateral,
+                            np.interp(projection.s, self.s, self.left_bound),
+                            np.interp(projection.s, self.s, self.right_bound))
+
+    def at(self, s) -> CorridorProfile:
+        """The corridor at arc lengths ``s`` (m, scalar or ``(M,)``), clamped to ``[0, length]``."""
+        q = np.clip(np.atleast_1d(np.asarray(s, dtype=np.float64)), 0.0, self.length)
+        xy = interpolate_polyline(self.reference, q)
+        segment = np.clip(np.searchsorted(self.s, q, side="right") - 1, 0, len(self.s) - 2)
+        return CorridorProfile(
+            x=xy[:, 0], y=xy[:, 1],
+            # Unwrapped, a step from +3.1 to -3.1 rad interpolates through pi, not through 0.
+            heading=wrap_angle(np.interp(q, self.s, np.unwrap(self.heading))),
+            curvature=np.interp(q, self.s, self.curvature),
+            left_bound=np.interp(q, self.s, self.left_bound),
+            right_bound=np.interp(q, self.s, self.right_bound),
+            speed_limit=self._segment_speed_limits[segment],
+            lanelet_id=self._segment_lanelet_ids[segment],
+        )
+
+    def stops_between(self, s_from: float, s_to: float) -> tuple[StopPoint, ...]:
+        """The stops with ``s_from <= s <= s_to`` (m), in driving order."""
+        return tuple(stop for stop in self.stops if s_from <= stop.s <= s_to)
+
+    # ----------------------------------------------------------------------- construction
+
+    @classmethod
+    def along(cls, hdmap: HDMap, lanelet_ids: Sequence[int], *, lateral_lanelet_ids: Collection[int] = (),
+              start: Pose2D | None = None, goal: Pose2D | None = None,
+              lane_change_length: float = LANE_CHANGE_LENGTH, spacing: float = REFERENCE_SPACING) -> Corridor:
+        """The corridor along ``lanelet_ids`` (driving order; see the module docstring).
+
+        ``lateral_lanelet_ids`` are lanes beside the path that the corridor may
+        widen into; ``start``/``goal`` poses give ``start_s``/``goal_s`` (projected
+        onto the first / last route step). Raises ValueError for a sequence that
+        is not drivable.
+        """
+        if lane_change_length <= 0.0 or spacing <= 0.0:
+            raise ValueError("lane_change_length and spacing must be positive")
+        lanelet_ids = tuple(int(i) for i in lanelet_ids)
+        steps = route_steps(hdmap, lanelet_ids)
+        widen_into = set(lateral_lanelet_ids) | set(lanelet_ids)
+        pieces: list[np.ndarray] = []
+        owners: list[np.ndarray] = []
+        # Per step: its first and last vertex index and, for a lane change, the index where
+        # the blend ends. A step also owns the segment that joins it to the previous step.
+        spans: list[tuple[int, int, int | None]] = []
+        count = 0
+        for step in steps:
+            piece, piece_owners, blend_end = _step_reference(hdmap, step, lane_change_length, spacing)
+            origin = count  # global index of the piece's first vertex
+            if pieces and np.linalg.norm(piece[0] - pieces[-1][-1]) <= _JOIN_TOLERANCE:
+                piece, piece_owners = piece[1:], piece_owners[1:]  # the join point is the previous step's
+                origin -= 1
+            first = max(0, count - 1)
+            pieces.append(piece)
+            owners.append(piece_owners)
+            count += len(piece)
+            spans.append((first, count - 1, None if blend_end is None else origin + blend_end))
+        reference = np.concatenate(pieces)
+        s = cumulative_arc_length(reference)
+        segment_lanelets = np.concatenate(owners)[1:].astype(np.int64)
+        speed = {i: hdmap.speed_limit(i) for i in set(lanelet_ids)}
+        segment_speed = np.array([speed[i] for i in segment_lanelets])
+
+        left = np.empty(len(reference))
+        right = np.empty(len(reference))
+        stops: list[StopPoint] = []
+        lane_changes: list[LaneChange] = []
+        windows = []
+        for step, (k0, k1, blend_end) in zip(steps, spans):
+            vertices = reference[k0:k1 + 1]
+            leftmost, rightmost = _lateral_extent(hdmap, step, widen_into)
+            # A boundary's lateral offset from the reference is minus the reference's offset from it.
+            left[k0:k1 + 1] = -project_points(vertices, hdmap.lane(leftmost).left.points).lateral
+            right[k0:k1 + 1] = -project_points(vertices, hdmap.lane(rightmost).right.points).lateral
+            window = (k0, max(k0, k1 - 1))
+            windows.append(window)
+            stops.extend(_step_stops(hdmap, step, reference, window))
+            if blend_end is not None:
+                lane_changes.append(LaneChange(float(s[k0]), float(s[blend_end]), step[0], step[-1]))
+        start_s = None if start is None else float(project_points([(start.x, start.y)], reference, windows[0]).s[0])
+        goal_s = None if goal is None else float(project_points([(goal.x, goal.y)], reference, windows[-1]).s[0])
+        return cls(map_id=hdmap.map_id, lanelet_ids=lanelet_ids, reference=reference, left_bound=left,
+                   right_bound=right, segment_lanelet_ids=segment_lanelets, segment_speed_limits=segment_speed,
+                   stops=tuple(sorted(stops, key=lambda p: p.s)), lane_changes=tuple(lane_changes),
+                   start_s=start_s, goal_s=goal_s)
+
+
+def _step_reference(hdmap: HDMap, step: tuple[int, ...], lane_change_length: float,
+                    spacing: float) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """Reference vertices of one route step, the lanelet at each vertex, and, when the
+    step changes lanes, the index of the vertex where the blend is complete."""
+    first, last = hdmap.lane(step[0]).centerline, hdmap.lane(step[-1]).centerline
+    length = max(cumulative_arc_length(first)[-1], cumulative_arc_length(last)[-1])
+    count = max(2, math.ceil(length / spacing - 1e-9) + 1)
+    a = resample(first, count)
+    if len(step) == 1:
+        return a, np.full(count, step[0]), None
+    # Neighbouring lanelets share a boundary, so they span the same stretch of road and
+    # equal fractions of their lengths lie side by side.
+    b = resample(last, count)
+    local_s = np.linspace(0.0, length, count)
+    blend_length = min(lane_change_length, length)
+    w = _smoothstep(np.clip(local_s / blend_length, 0.0, 1.0))
+    piece = (1.0 - w)[:, None] * a + w[:, None] * b
+    # The run passes len(step) - 1 lane boundaries; the vertex is in the lane it is nearest to.
+    owners = np.asarray(step)[np.rint(w * (len(step) - 1)).astype(int)]
+    return piece, owners, int(np.argmax(w >= 1.0))
+
+
+def _lateral_extent(hdmap: HDMap, step: tuple[int, ...], widen_into: set[int]) -> tuple[int, int]:
+    """The leftmost and rightmost lanelet of the corridor at one step."""
+    leftwards = len(step) > 1 and hdmap.relation(step[0], step[1]) == RelationType.Left
+    leftmost, rightmost = (step[-1], step[0]) if leftwards else (step[0], step[-1])
+    while (n := hdmap.left_neighbour(leftmost)) is not None and n in widen_into:
+        leftmost = n
+    while (n := hdmap.right_neighbour(rightmost)) is not None and n in widen_into:
+        rightmost = n
+    return leftmost, rightmost
+
+
+def _crossing_s(line: np.ndarray, reference: np.ndarray, window: tuple[int, int]) -> float:
+    """Arc length where a line (e.g. a stop line) crosses the reference within a segment
+    window; where it does not reach the reference, the s of its nearest vertex."""
+    projection = project_points(line, reference, window)
+    lat, s = projection.lateral, projection.s
+    for i in range(len(line) - 1):
+        if lat[i] == 0.0:
+            return float(s[i])
+        if lat[i] * lat[i + 1] < 0.0:
+            t = lat[i] / (lat[i] - lat[i + 1])
+            return float(s[i] + t * (s[i + 1] - s[i]))
+    return float(s[int(np.argmin(np.abs(lat)))])
+
+
+def _step_stops(hdmap: HDMap, step: tuple[int, ...], reference: np.ndarray,
+                window: tuple[int, int]) -> list[StopPoint]:
+    stops, seen = [], set()
+    for lanelet_id in step:
+        for rule in hdmap.regulatory_elements_of(lanelet_id):
+            if rule.id in seen or not rule.stops(lanelet_id):
+                continue
+            kind = next(k for cls, k in _STOP_KINDS if isinstance(rule, cls))
+            seen.add(rule.id)
+            line = hdmap.stop_line(rule.id, lanelet_id)
+            stops.append(StopPoint(_crossing_s(line, reference, window), kind, rule.id, lanelet_id))
+    return stops
+
+
+__all__ = [
+    "Corridor", "CorridorProfile", "FrenetPoints", "LANE_CHANGE_LENGTH", "LaneChange", "REFERENCE_SPACING",
+    "StopKind", "StopPoint",
+]

@@ -1,0 +1,57 @@
+"""A second process that echoes serialized messages back, byte for byte.
+
+Run as ``python -m planning_common.ros.echo_peer TOPIC=TYPE ...``. For each
+pair it subscribes to TOPIC (raw, without deserializing) and republishes the
+bytes unchanged on ``/hplan/echo`` + TOPIC. The sender compares what comes
+back with what it sent, which proves the message crossed two processes and
+two DDS participants intact. It exits on SIGTERM/SIGINT.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from planning_common.ros.qos import message_class
+
+ECHO_PREFIX = "/hplan/echo"
+ECHO_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def parse_pairs(arguments: list[str]) -> list[tuple[str, str]]:
+    pairs = []
+    for argument in arguments:
+        topic, sep, msg_type = argument.partition("=")
+        if not sep or not topic.startswith("/") or msg_type.count("/") != 2:
+            raise SystemExit(f"echo_peer: expected TOPIC=package/msg/Type, got {argument!r}")
+        pairs.append((topic, msg_type))
+    return pairs
+
+
+def main(argv: list[str] | None = None) -> int:
+    pairs = parse_pairs(sys.argv[1:] if argv is None else argv)
+    rclpy.init()
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = rclpy.create_node("hplan_echo_peer")
+    keep = []
+    for topic, msg_type in pairs:
+        cls = message_class(msg_type)
+        publisher = node.create_publisher(cls, ECHO_PREFIX + topic, ECHO_QOS)
+        keep.append(node.create_subscription(cls, topic, publisher.publish, ECHO_QOS, raw=True))
+    node.get_logger().info(f"echoing {len(pairs)} topics")
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,14 @@
+# The controller's command to the by-wire interface, mirrored on ROS. The same
+# values go out as CAN frames.
+
+uint8 MODE_OFF=0
+uint8 MODE_ACTIVE=1
+uint8 MODE_CONTROLLED_STOP=2   # input rejected: decelerating to standstill, steering held
+
+std_msgs/Header header
+uint8 mode
+float64 steering_angle    # rad, single-track front-wheel angle, positive to the left
+float64 steering_rate     # rad/s
+float64 acceleration      # m/s^2
+float64 jerk              # m/s^3
+float64 target_velocity   # m/s

@@ -1,0 +1,98 @@
+"""Core types <-> planning_msgs: every conversion round-trips, NaN and absurd values included."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planning_common.ros import conversions as cv
+from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList, Pose2D, PredictedPath, Route,
+                                   TrackedObject, TrafficLight, TrafficLightStates)
+from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySource
+
+
+def _trajectory(values: np.ndarray) -> Trajectory:
+    return Trajectory.from_points(values, stamp=12.5, source=TrajectorySource.SUPERVISED, sequence_number=7,
+                                  initialized_from_vehicle_state=True)
+
+
+def test_trajectory_round_trip_keeps_every_field():
+    values = np.arange(5 * len(POINT_FIELDS), dtype=float).reshape(5, -1) * 0.37 - 3.0
+    original = _trajectory(values)
+    msg = cv.trajectory_to_msg(original)
+    assert msg.points[2].time_from_start == values[2, 0] and msg.points[2].steering_rate == values[2, -1]
+    assert msg.source == 2 and msg.header.stamp.sec == 12 and msg.header.stamp.nanosec == 500_000_000
+    assert cv.trajectory_from_msg(msg) == original
+
+
+def test_trajectory_carries_nan_and_absurd_values():
+    values = np.full((3, len(POINT_FIELDS)), math.nan)
+    values[1] = 1e300
+    values[2] = -math.inf
+    back = cv.trajectory_from_msg(cv.trajectory_to_msg(_trajectory(values)))
+    assert back == _trajectory(values) and not back.is_finite()
+
+
+def test_empty_trajectory_round_trips():
+    empty = _trajectory(np.zeros((0, len(POINT_FIELDS))))
+    assert len(cv.trajectory_from_msg(cv.trajectory_to_msg(empty))) == 0
+
+
+def test_unknown_source_is_refused():
+    msg = cv.trajectory_to_msg(_trajectory(np.zeros((1, len(POINT_FIELDS)))))
+    msg.source = 99
+    with pytest.raises(ValueError):
+        cv.trajectory_from_msg(msg)
+
+
+def test_ego_state_round_trip():
+    state = EgoState(stamp=3.25, pose=Pose2D(10.0, -4.0, 3.0), velocity=13.9, acceleration=-1.5, yaw_rate=0.2,
+                     steering_angle=-0.05)
+    back = cv.ego_state_from_msg(cv.ego_state_to_msg(state))
+    assert back.stamp == state.stamp and back.velocity == state.velocity and back.pose.x == 10.0
+    assert back.pose.heading == pytest.approx(3.0, abs=1e-12)
+
+
+def test_object_list_round_trip_with_predictions():
+    path = PredictedPath(probability=0.7, time_step=0.5, poses=np.array([[0.0, 1.0, 0.1], [2.0, 3.0, -0.2]]))
+    obj = TrackedObject(id=2**40, object_class=ObjectClass.PEDESTRIAN, pose=Pose2D(1.0, 2.0, -1.0), velocity=(0.5, -0.25),
+                        acceleration=(0.0, 0.125), length=0.6, width=0.6, height=1.8, existence_probability=0.9,
+                        predicted_paths=(path,))
+    objects = ObjectList(stamp=100.0, objects=(obj,))
+    back = cv.object_list_from_msg(cv.object_list_to_msg(objects))
+    assert back.stamp == 100.0 and len(back.objects) == 1
+    got = back.objects[0]
+    assert (got.id, got.object_class, got.velocity, got.acceleration) == (obj.id, obj.object_class, obj.velocity, obj.acceleration)
+    assert (got.length, got.width, got.height, got.existence_probability) == (0.6, 0.6, 1.8, 0.9)
+    np.testing.assert_allclose(got.predicted_paths[0].poses, path.poses, atol=1e-12)
+    assert got.predicted_paths[0].time_step == 0.5
+
+
+def test_nan_object_is_carried_not_filtered():
+    obj = TrackedObject(id=1, object_class=ObjectClass.CAR, pose=Pose2D(math.nan, 0.0, 0.0), velocity=(math.inf, 0.0),
+                        acceleration=(0.0, 0.0), length=4.5, width=1.8, height=1.5, existence_probability=1.0)
+    back = cv.object_list_from_msg(cv.object_list_to_msg(ObjectList(stamp=1.0, objects=(obj,)))).objects[0]
+    assert math.isnan(back.pose.x) and back.velocity[0] == math.inf and not back.is_finite()
+
+
+def test_lights_and_route_round_trip():
+    lights = TrafficLightStates(stamp=5.0, lights=(TrafficLight(1001, LightState.RED_YELLOW), TrafficLight(-3, LightState.OFF)))
+    assert cv.traffic_lights_from_msg(cv.traffic_lights_to_msg(lights)) == lights
+    route = Route(stamp=0.0, map_id="test_track", lanelet_ids=(5, 3, 9), goal=Pose2D(1.0, 2.0, 0.0))
+    assert cv.route_from_msg(cv.route_to_msg(route)) == route
+
+
+@pytest.mark.parametrize("seconds, sec, nanosec", [(0.0, 0, 0), (1.5, 1, 500_000_000), (1.999999999, 1, 999_999_999),
+                                                   (1_765_000_000.123456, 1_765_000_000, 123_456_001)])
+def test_time_conversion(seconds, sec, nanosec):
+    stamp = cv.seconds_to_time(seconds)
+    assert stamp.sec == sec and abs(stamp.nanosec - nanosec) <= 1000  # float64 carries ~0.2 us at epoch scale
+    assert cv.time_to_seconds(stamp) == pytest.approx(seconds, abs=1e-6)
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf])
+def test_time_conversion_refuses_unrepresentable_times(bad):
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        cv.seconds_to_time(bad)
