@@ -115,6 +115,22 @@ def demo(timeout: float) -> None:
         raise JobFailed("interfaces demo: some messages did not come back intact (see the table above)")
 
 
+#: Modules that each define ``COMMANDS``: click commands or groups added to ``hplan``.
+#: They import their heavy dependencies inside the command functions.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def _register_command_modules() -> None:
+    import importlib
+
+    for module_name in COMMAND_MODULES:
+        for command in importlib.import_module(module_name).COMMANDS:
+            cli.add_command(command)
+
+
+_register_command_modules()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: click in non-standalone mode so usage errors print as one line."""
     try:

@@ -80,6 +80,7 @@ class T(enum.Enum):
     ACTUATOR_COMMAND = "/control/actuator_command"
     DIAGNOSTICS = "/diagnostics"
     CLOCK = "/clock"
+    STEP_ACK = "/sim/step_ack"
 
 
 def _topic(key: T, msg_type: str, qos: QosSpec, rate_hz: float | None, description: str) -> tuple[T, Topic]:
@@ -103,6 +104,8 @@ TOPICS: dict[T, Topic] = dict([
     _topic(T.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", EVENTS, None, "node status"),
     _topic(T.CLOCK, "rosgraph_msgs/msg/Clock", QosSpec(Reliability.RELIABLE, Durability.VOLATILE, depth=1), None,
            "simulation time for use_sim_time"),
+    _topic(T.STEP_ACK, "planning_msgs/msg/StepAck", LATCHED, None,
+           "lock-step simulation: a node completed a cycle; latched per node so a late simulator sees it"),
 ])
 
 

@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlannerExplanation.msg"
   "msg/PredictedPath.msg"
   "msg/Route.msg"
+  "msg/StepAck.msg"
   "msg/SupervisionStatus.msg"
   "msg/SwitchDecision.msg"
   "msg/TrafficLightState.msg"

@@ -27,13 +27,21 @@ from planning_common.maps.hdmap import (
     LaneBoundary,
     MapLoadError,
     shipped_map_path,
+    shipped_maps_dir,
 )
 from planning_common.maps.regulatory import AllWayStopRule, RegulatoryRule, RightOfWayRule, TrafficLightRule
-from planning_common.maps.routing import LaneletMatch, OffMapError, RouteError, RoutePlan, UnreachableGoalError
+from planning_common.maps.routing import (
+    LaneletMatch,
+    OffMapError,
+    RouteError,
+    RoutePlan,
+    UnreachableGoalError,
+    orient_path,
+)
 
 __all__ = [
     "DEFAULT_ORIGIN", "SHIPPED_MAPS", "AllWayStopRule", "Corridor", "CorridorProfile", "FrenetPoints", "HDMap",
     "Lane", "LaneBoundary", "LaneChange", "LaneletMatch", "MapLoadError", "OffMapError", "RegulatoryRule",
     "RightOfWayRule", "RouteError", "RoutePlan", "StopKind", "StopPoint", "TrafficLightRule",
-    "UnreachableGoalError", "shipped_map_path",
+    "UnreachableGoalError", "orient_path", "shipped_map_path", "shipped_maps_dir",
 ]

@@ -5,7 +5,9 @@
 wins (the first one on a tie), beyond either end the first or last segment is
 extended, and the lateral offset is positive to the left. Corridor queries for
 a whole planning horizon then cost one numpy pass instead of a Python loop.
-Units are metres; point arrays are ``(N, 2)``.
+The rest samples lane geometry: centre lines between boundaries and
+side-by-side samples of neighbouring lanes. Units are metres; point arrays
+are ``(N, 2)``.
 """
 
 from __future__ import annotations
@@ -14,10 +16,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from planning_common.geometry import DUPLICATE_TOLERANCE, cumulative_arc_length, interpolate_polyline
+from planning_common.geometry import DUPLICATE_TOLERANCE, cumulative_arc_length, interpolate_polyline, polyline_heading
 
 #: Points x segments handled per numpy pass; bounds each temporary array to a few MiB.
 _CHUNK_ELEMENTS = 1 << 18
+
+#: Paired samples of two polylines closer than this (m) merge into one.
+_PAIR_GAP = 0.01
+
+#: Largest along-track offset, per metre across, of vertices that count as abreast (~1 deg).
+_ABREAST_SLOPE = 0.02
 
 
 class PointProjections(NamedTuple):
@@ -79,7 +87,73 @@ def project_points(points, polyline: np.ndarray, segments: tuple[int, int] | Non
     return PointProjections(s, lateral, segment)
 
 
-def resample(polyline: np.ndarray, count: int) -> np.ndarray:
-    """``count`` (>= 2) points at equal arc-length steps along a polyline, both ends kept."""
-    length = float(cumulative_arc_length(polyline)[-1])
-    return interpolate_polyline(polyline, np.linspace(0.0, length, count))
+def densify(polyline: np.ndarray, spacing: float) -> np.ndarray:
+    """The polyline with every segment longer than ``spacing`` (m) split evenly.
+
+    The original vertices stay, so a sampled curve keeps its exact points (and
+    its curvature estimate); the new points lie on straight segments only.
+    """
+    steps = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    parts = np.maximum(1, np.ceil(steps / spacing - 1e-9).astype(int))
+    pieces = [polyline[i] + np.arange(n)[:, None] / n * (polyline[i + 1] - polyline[i])
+              for i, n in enumerate(parts)]
+    return np.vstack(pieces + [polyline[-1:]])
+
+
+def fractions(polyline: np.ndarray) -> np.ndarray:
+    """Each vertex's arc length as a fraction of the polyline's length, ``(N,)`` from 0 to 1."""
+    cum = cumulative_arc_length(polyline)
+    return cum / cum[-1]
+
+
+def at_fractions(polyline: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Points (m, ``(M, 2)``) at fractions ``t`` in [0, 1] of the polyline's length."""
+    cum = cumulative_arc_length(polyline)
+    return interpolate_polyline(polyline, np.clip(t, 0.0, 1.0) * cum[-1])
+
+
+def _paired_fractions(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The vertex fractions of two polylines merged; fractions closer than
+    ``_PAIR_GAP`` m of the longer line merge, so no vanishingly short segments arise."""
+    t = np.union1d(fractions(a), fractions(b))
+    length = max(cumulative_arc_length(a)[-1], cumulative_arc_length(b)[-1])
+    keep = np.concatenate(([True], np.diff(t) * length > _PAIR_GAP))
+    t = t[keep]
+    t[-1] = 1.0  # the merge may have dropped the exact end
+    return t
+
+
+def _vertices_abreast(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether vertex i of ``b`` lies straight across from vertex i of ``a`` for all i.
+
+    Only interior vertices are tested: the end points of a lane's boundaries
+    (or of neighbouring lanes) are across from each other by definition, and
+    an end vertex has no tangent estimate better than its chord.
+    """
+    if len(a) != len(b):
+        return False
+    heading = polyline_heading(a)[1:-1]
+    across = (b - a)[1:-1]
+    along = np.abs(across[:, 0] * np.cos(heading) + across[:, 1] * np.sin(heading))
+    return bool(np.all(along <= _ABREAST_SLOPE * np.linalg.norm(across, axis=1) + _PAIR_GAP))
+
+
+def abreast(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Samples of two polylines that run alongside each other (a lane's two
+    boundaries, two neighbouring lanes), pairwise side by side.
+
+    Lines sampled together (as offsets of one curve, vertex for vertex) are
+    used as they are, which is exact however the curvature varies. Otherwise
+    both are sampled at equal fractions of their lengths, at every vertex of
+    either; that is exact for lines and circular arcs and close elsewhere.
+    """
+    if _vertices_abreast(a, b):
+        return a, b
+    t = _paired_fractions(a, b)
+    return at_fractions(a, t), at_fractions(b, t)
+
+
+def midline(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """The centre line between two boundaries: the midpoints of their abreast samples."""
+    a, b = abreast(left, right)
+    return 0.5 * (a + b)

@@ -1,15 +1,16 @@
 """The drivable corridor along a route: reference line, Frenet frame, lateral bounds, stops.
 
 Reference line
-    The route's lanelet centerlines in driving order, resampled every
-    ``spacing`` m. A route step that changes lanes (consecutive lanelets that
-    are Left/Right neighbours, as Lanelet2's shortest path lists them) is
-    blended: within that step the reference line moves from the first lane's
-    centerline to the last one's with a smoothstep over the first
-    ``lane_change_length`` m (or the whole step when it is shorter). The
-    lanelet id along the line switches where the blend crosses into the next
-    lane. Lanelet2 puts a lane change on the earliest lanelet where it is
-    allowed, so the blend starts as soon as the route permits.
+    The route's lane centerlines (``HDMap.lane``) in driving order, with
+    straight stretches split so that no vertex gap exceeds ``spacing`` m
+    (curves keep their own vertices, and so their curvature). A route step
+    that changes lanes (consecutive lanelets that are Left/Right neighbours,
+    as Lanelet2's shortest path lists them) is blended: within that step the
+    reference line moves from the first lane's centerline to the last one's
+    with a smoothstep over the first ``lane_change_length`` m (or the whole
+    step when it is shorter). The lanelet id along the line switches where
+    the blend crosses into the next lane. Which lanelet of a multi-lanelet
+    stretch carries the lane change is Lanelet2's choice (all cost the same).
 
 Bounds
     ``left_bound`` / ``right_bound`` are the signed lateral offsets (m,
@@ -33,7 +34,6 @@ Arc length ``s`` (m) starts at the beginning of the first route lanelet.
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Collection, NamedTuple, Sequence
 
@@ -42,9 +42,9 @@ from lanelet2.routing import RelationType
 
 from planning_common.geometry import cumulative_arc_length, interpolate_polyline, polyline_curvature, \
     polyline_heading, wrap_angle
-from planning_common.maps._polyline import project_points, resample
+from planning_common.maps._polyline import abreast, densify, project_points
 from planning_common.maps.regulatory import AllWayStopRule, RightOfWayRule, TrafficLightRule
-from planning_common.maps.routing import route_steps
+from planning_common.maps.routing import OrientedLanelet, orient_path, route_steps
 from planning_common.scene import Pose2D
 
 if TYPE_CHECKING:
@@ -53,7 +53,7 @@ if TYPE_CHECKING:
 #: Default length (m) over which a lane change moves the reference line across: 4.3 s at 50 km/h.
 LANE_CHANGE_LENGTH = 60.0
 
-#: Default spacing (m) of the reference-line samples: 2.5 mm chord error on a 50 m radius.
+#: Default largest gap (m) between reference-line vertices.
 REFERENCE_SPACING = 1.0
 
 #: Reference-line points closer than this (m) at a step join are one point.
@@ -186,7 +186,7 @@ class Corridor:
         """The corridor at arc lengths ``s`` (m, scalar or ``(M,)``), clamped to ``[0, length]``."""
         q = np.clip(np.atleast_1d(np.asarray(s, dtype=np.float64)), 0.0, self.length)
         xy = interpolate_polyline(self.reference, q)
-        segment = np.clip(np.searchsorted(self.s, q, side="right") - 1, 0, len(self.s) - 2)
+        segment = _segment_at(self.s, q)
         return CorridorProfile(
             x=xy[:, 0], y=xy[:, 1],
             # Unwrapped, a step from +3.1 to -3.1 rad interpolates through pi, not through 0.
@@ -205,11 +205,13 @@ class Corridor:
     # ----------------------------------------------------------------------- construction
 
     @classmethod
-    def along(cls, hdmap: HDMap, lanelet_ids: Sequence[int], *, lateral_lanelet_ids: Collection[int] = (),
-              start: Pose2D | None = None, goal: Pose2D | None = None,
+    def along(cls, hdmap: HDMap, lanelet_ids: Sequence[int], *, inverted: Sequence[bool] | None = None,
+              lateral_lanelet_ids: Collection[int] = (), start: Pose2D | None = None, goal: Pose2D | None = None,
               lane_change_length: float = LANE_CHANGE_LENGTH, spacing: float = REFERENCE_SPACING) -> Corridor:
         """The corridor along ``lanelet_ids`` (driving order; see the module docstring).
 
+        ``inverted`` gives the driving direction of each lanelet (see
+        ``routing.orient_path``, which infers it when omitted);
         ``lateral_lanelet_ids`` are lanes beside the path that the corridor may
         widen into; ``start``/``goal`` poses give ``start_s``/``goal_s`` (projected
         onto the first / last route step). Raises ValueError for a sequence that
@@ -218,86 +220,110 @@ class Corridor:
         if lane_change_length <= 0.0 or spacing <= 0.0:
             raise ValueError("lane_change_length and spacing must be positive")
         lanelet_ids = tuple(int(i) for i in lanelet_ids)
-        steps = route_steps(hdmap, lanelet_ids)
-        widen_into = set(lateral_lanelet_ids) | set(lanelet_ids)
-        pieces: list[np.ndarray] = []
-        owners: list[np.ndarray] = []
-        # Per step: its first and last vertex index and, for a lane change, the index where
-        # the blend ends. A step also owns the segment that joins it to the previous step.
-        spans: list[tuple[int, int, int | None]] = []
-        count = 0
-        for step in steps:
-            piece, piece_owners, blend_end = _step_reference(hdmap, step, lane_change_length, spacing)
-            origin = count  # global index of the piece's first vertex
-            if pieces and np.linalg.norm(piece[0] - pieces[-1][-1]) <= _JOIN_TOLERANCE:
-                piece, piece_owners = piece[1:], piece_owners[1:]  # the join point is the previous step's
-                origin -= 1
-            first = max(0, count - 1)
-            pieces.append(piece)
-            owners.append(piece_owners)
-            count += len(piece)
-            spans.append((first, count - 1, None if blend_end is None else origin + blend_end))
-        reference = np.concatenate(pieces)
+        steps = route_steps(hdmap, orient_path(hdmap, lanelet_ids, inverted))
+        reference, owners, spans = _assemble(hdmap, steps, lane_change_length, spacing)
         s = cumulative_arc_length(reference)
-        segment_lanelets = np.concatenate(owners)[1:].astype(np.int64)
+        segment_lanelets = owners[1:]  # a segment belongs to the step of its end vertex
         speed = {i: hdmap.speed_limit(i) for i in set(lanelet_ids)}
-        segment_speed = np.array([speed[i] for i in segment_lanelets])
 
+        widen_into = set(lateral_lanelet_ids) | set(lanelet_ids)
         left = np.empty(len(reference))
         right = np.empty(len(reference))
         stops: list[StopPoint] = []
         lane_changes: list[LaneChange] = []
-        windows = []
         for step, (k0, k1, blend_end) in zip(steps, spans):
             vertices = reference[k0:k1 + 1]
             leftmost, rightmost = _lateral_extent(hdmap, step, widen_into)
             # A boundary's lateral offset from the reference is minus the reference's offset from it.
-            left[k0:k1 + 1] = -project_points(vertices, hdmap.lane(leftmost).left.points).lateral
-            right[k0:k1 + 1] = -project_points(vertices, hdmap.lane(rightmost).right.points).lateral
-            window = (k0, max(k0, k1 - 1))
-            windows.append(window)
-            stops.extend(_step_stops(hdmap, step, reference, window))
+            left[k0:k1 + 1] = -project_points(vertices, hdmap.lane(*leftmost).left.points).lateral
+            right[k0:k1 + 1] = -project_points(vertices, hdmap.lane(*rightmost).right.points).lateral
+            # In a lane change an element counts only where the vehicle is in its lanelet.
+            candidates = [stop for stop in _step_stops(hdmap, step, reference, _window(k0, k1))
+                          if len(step) == 1 or segment_lanelets[_segment_at(s, stop.s)] == stop.lanelet_id]
+            per_element: dict[int, StopPoint] = {}
+            for stop in candidates:  # several lanelets of a lane change may share an element
+                per_element.setdefault(stop.regulatory_element_id, stop)
+            stops.extend(per_element.values())
             if blend_end is not None:
-                lane_changes.append(LaneChange(float(s[k0]), float(s[blend_end]), step[0], step[-1]))
-        start_s = None if start is None else float(project_points([(start.x, start.y)], reference, windows[0]).s[0])
-        goal_s = None if goal is None else float(project_points([(goal.x, goal.y)], reference, windows[-1]).s[0])
+                lane_changes.append(LaneChange(float(s[k0]), float(s[blend_end]), step[0].id, step[-1].id))
+
+        def arc_length_of(pose: Pose2D | None, span: tuple[int, int, int | None]) -> float | None:
+            if pose is None:
+                return None
+            return float(project_points([(pose.x, pose.y)], reference, _window(*span[:2])).s[0])
+
         return cls(map_id=hdmap.map_id, lanelet_ids=lanelet_ids, reference=reference, left_bound=left,
-                   right_bound=right, segment_lanelet_ids=segment_lanelets, segment_speed_limits=segment_speed,
+                   right_bound=right, segment_lanelet_ids=segment_lanelets,
+                   segment_speed_limits=np.array([speed[i] for i in segment_lanelets]),
                    stops=tuple(sorted(stops, key=lambda p: p.s)), lane_changes=tuple(lane_changes),
-                   start_s=start_s, goal_s=goal_s)
+                   start_s=arc_length_of(start, spans[0]), goal_s=arc_length_of(goal, spans[-1]))
 
 
-def _step_reference(hdmap: HDMap, step: tuple[int, ...], lane_change_length: float,
+def _assemble(hdmap: HDMap, steps: list[tuple[OrientedLanelet, ...]], lane_change_length: float,
+              spacing: float) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int | None]]]:
+    """The reference vertices of all steps joined, the lanelet at each vertex, and per
+    step its first and last vertex index and, for a lane change, the index where the
+    blend ends. A step's first vertex is the previous step's last (the join), so each
+    step also owns the segment that leads into it."""
+    pieces: list[np.ndarray] = []
+    owners: list[np.ndarray] = []
+    spans: list[tuple[int, int, int | None]] = []
+    count = 0
+    for step in steps:
+        piece, piece_owners, blend_end = _step_reference(hdmap, step, lane_change_length, spacing)
+        origin = count  # index the piece's own first vertex will have
+        if pieces and np.linalg.norm(piece[0] - pieces[-1][-1]) <= _JOIN_TOLERANCE:
+            piece, piece_owners = piece[1:], piece_owners[1:]  # the join point is the previous step's
+            origin -= 1
+        first = max(0, count - 1)
+        pieces.append(piece)
+        owners.append(piece_owners)
+        count += len(piece)
+        spans.append((first, count - 1, None if blend_end is None else origin + blend_end))
+    return np.concatenate(pieces), np.concatenate(owners), spans
+
+
+def _window(k0: int, k1: int) -> tuple[int, int]:
+    """The segments between vertices ``k0`` and ``k1``."""
+    return k0, max(k0, k1 - 1)
+
+
+def _step_reference(hdmap: HDMap, step: tuple[OrientedLanelet, ...], lane_change_length: float,
                     spacing: float) -> tuple[np.ndarray, np.ndarray, int | None]:
     """Reference vertices of one route step, the lanelet at each vertex, and, when the
     step changes lanes, the index of the vertex where the blend is complete."""
-    first, last = hdmap.lane(step[0]).centerline, hdmap.lane(step[-1]).centerline
-    length = max(cumulative_arc_length(first)[-1], cumulative_arc_length(last)[-1])
-    count = max(2, math.ceil(length / spacing - 1e-9) + 1)
-    a = resample(first, count)
+    ids = np.array([lanelet.id for lanelet in step], dtype=np.int64)
+    first = densify(hdmap.lane(*step[0]).centerline, spacing)
     if len(step) == 1:
-        return a, np.full(count, step[0]), None
-    # Neighbouring lanelets share a boundary, so they span the same stretch of road and
-    # equal fractions of their lengths lie side by side.
-    b = resample(last, count)
-    local_s = np.linspace(0.0, length, count)
-    blend_length = min(lane_change_length, length)
-    w = _smoothstep(np.clip(local_s / blend_length, 0.0, 1.0))
+        return first, np.full(len(first), ids[0]), None
+    last = densify(hdmap.lane(*step[-1]).centerline, spacing)
+    # Neighbouring lanelets share a boundary, so they span the same stretch of road.
+    a, b = abreast(first, last)
+    local_s = cumulative_arc_length(a)
+    w = _smoothstep(np.clip(local_s / min(lane_change_length, local_s[-1]), 0.0, 1.0))
     piece = (1.0 - w)[:, None] * a + w[:, None] * b
     # The run passes len(step) - 1 lane boundaries; the vertex is in the lane it is nearest to.
-    owners = np.asarray(step)[np.rint(w * (len(step) - 1)).astype(int)]
+    owners = ids[np.rint(w * (len(step) - 1)).astype(int)]
     return piece, owners, int(np.argmax(w >= 1.0))
 
 
-def _lateral_extent(hdmap: HDMap, step: tuple[int, ...], widen_into: set[int]) -> tuple[int, int]:
+def _lateral_extent(hdmap: HDMap, step: tuple[OrientedLanelet, ...],
+                    widen_into: set[int]) -> tuple[OrientedLanelet, OrientedLanelet]:
     """The leftmost and rightmost lanelet of the corridor at one step."""
-    leftwards = len(step) > 1 and hdmap.relation(step[0], step[1]) == RelationType.Left
+    leftwards = len(step) > 1 and hdmap.relation(step[0].id, step[1].id, from_inverted=step[0].inverted,
+                                                 to_inverted=step[1].inverted) == RelationType.Left
     leftmost, rightmost = (step[-1], step[0]) if leftwards else (step[0], step[-1])
-    while (n := hdmap.left_neighbour(leftmost)) is not None and n in widen_into:
-        leftmost = n
-    while (n := hdmap.right_neighbour(rightmost)) is not None and n in widen_into:
-        rightmost = n
+    # Lane-change neighbours run in the same direction, so they share the step's orientation.
+    while (n := hdmap.left_neighbour(*leftmost)) is not None and n in widen_into:
+        leftmost = OrientedLanelet(n, leftmost.inverted)
+    while (n := hdmap.right_neighbour(*rightmost)) is not None and n in widen_into:
+        rightmost = OrientedLanelet(n, rightmost.inverted)
     return leftmost, rightmost
+
+
+def _segment_at(s: np.ndarray, at) -> np.ndarray:
+    """Index of the reference segment holding arc length ``at`` (m), clamped to the line."""
+    return np.clip(np.searchsorted(s, at, side="right") - 1, 0, len(s) - 2)
 
 
 def _crossing_s(line: np.ndarray, reference: np.ndarray, window: tuple[int, int]) -> float:
@@ -314,17 +340,16 @@ def _crossing_s(line: np.ndarray, reference: np.ndarray, window: tuple[int, int]
     return float(s[int(np.argmin(np.abs(lat)))])
 
 
-def _step_stops(hdmap: HDMap, step: tuple[int, ...], reference: np.ndarray,
+def _step_stops(hdmap: HDMap, step: tuple[OrientedLanelet, ...], reference: np.ndarray,
                 window: tuple[int, int]) -> list[StopPoint]:
-    stops, seen = [], set()
-    for lanelet_id in step:
-        for rule in hdmap.regulatory_elements_of(lanelet_id):
-            if rule.id in seen or not rule.stops(lanelet_id):
-                continue
-            kind = next(k for cls, k in _STOP_KINDS if isinstance(rule, cls))
-            seen.add(rule.id)
-            line = hdmap.stop_line(rule.id, lanelet_id)
-            stops.append(StopPoint(_crossing_s(line, reference, window), kind, rule.id, lanelet_id))
+    """A stop for every element that stops a lanelet of the step, per lanelet."""
+    stops = []
+    for lanelet in step:
+        for rule in hdmap.regulatory_elements_of(lanelet.id):
+            if rule.stops(lanelet.id):
+                kind = next(k for cls, k in _STOP_KINDS if isinstance(rule, cls))
+                line = hdmap.stop_line(rule.id, *lanelet)
+                stops.append(StopPoint(_crossing_s(line, reference, window), kind, rule.id, lanelet.id))
     return stops
 
 

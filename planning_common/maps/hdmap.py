@@ -11,6 +11,7 @@ Lanelet2 objects stay reachable (``lanelet_map``, ``traffic_rules``,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -25,7 +26,7 @@ from lanelet2.projection import UtmProjector
 from lanelet2.routing import RelationType
 
 from planning_common.geometry import cumulative_arc_length
-from planning_common.maps._polyline import linestring_xy, project_points
+from planning_common.maps._polyline import linestring_xy, midline, project_points
 from planning_common.maps.corridor import Corridor
 from planning_common.maps.regulatory import RegulatoryRule, rule_from_lanelet2
 from planning_common.maps.routing import LaneletMatch, RoutePlan, match_pose, plan_route
@@ -41,7 +42,7 @@ SHIPPED_MAPS: tuple[str, ...] = ("test_track", "urban")
 #: Default pose-matching tolerances: how far off a lanelet (m) and how far from its
 #: direction (rad) a pose may be and still count as on it.
 MATCH_DISTANCE = 0.5
-MATCH_HEADING = np.pi / 4
+MATCH_HEADING = math.pi / 4
 
 #: Attributes of the stand-in neighbour used to ask the traffic rules about one boundary.
 _PROBE_ATTRIBUTES = {"type": "lanelet", "subtype": "road"}
@@ -67,8 +68,9 @@ class Lane:
     """One lanelet, as the planners see it."""
 
     id: int
+    inverted: bool  # seen against the lanelet's stored direction (only bidirectional lanelets are driven so)
     subtype: str  # lanelet subtype: road, highway, crosswalk, bicycle_lane, ...
-    centerline: np.ndarray  # m, (N, 2), in the direction of travel
+    centerline: np.ndarray  # m, (N, 2), in the direction of travel (see HDMap.lane)
     left: LaneBoundary
     right: LaneBoundary
     width: float  # m, mean distance between the boundaries along the centerline
@@ -79,11 +81,16 @@ class Lane:
     attributes: Mapping[str, str]  # all Lanelet2 tags, read-only
 
 
+def shipped_maps_dir() -> Path:
+    """The package folder that holds the shipped maps and their ``maps.yaml``."""
+    return Path(str(resources.files("planning_common.maps") / "data"))
+
+
 def shipped_map_path(name: str) -> Path:
     """The ``.osm`` file of a shipped map (see ``SHIPPED_MAPS``)."""
     if name not in SHIPPED_MAPS:
         raise KeyError(f"no shipped map {name!r}; the shipped maps are {', '.join(SHIPPED_MAPS)}")
-    return Path(str(resources.files("planning_common.maps") / "data" / f"{name}.osm"))
+    return shipped_maps_dir() / f"{name}.osm"
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -102,7 +109,7 @@ class HDMap:
         self.traffic_rules = lanelet2.traffic_rules.create(lanelet2.traffic_rules.Locations.Germany,
                                                            lanelet2.traffic_rules.Participants.Vehicle)
         self.routing_graph = lanelet2.routing.RoutingGraph(lanelet_map, self.traffic_rules)
-        self._lanes: dict[int, Lane] = {}
+        self._lanes: dict[tuple[int, bool], Lane] = {}
         layer = lanelet_map.laneletLayer
         self._rules: dict[int, RegulatoryRule] = {
             int(re.id): rule_from_lanelet2(re, tuple(sorted(int(ll.id) for ll in layer.findUsages(re))))
@@ -143,36 +150,52 @@ class HDMap:
 
     # ----------------------------------------------------------------------- lanes
 
-    def _lanelet(self, lanelet_id: int) -> Lanelet:
-        lanelet = self.lanelet_map.laneletLayer.get(lanelet_id)
-        if lanelet is None:
+    def _lanelet(self, lanelet_id: int, inverted: bool = False) -> Lanelet:
+        layer = self.lanelet_map.laneletLayer
+        if not layer.exists(lanelet_id):
             raise KeyError(f"no lanelet {lanelet_id} in map {self.map_id!r}")
-        return lanelet
+        lanelet = layer[lanelet_id]
+        return lanelet.invert() if inverted else lanelet
 
     def lanelet_ids(self) -> tuple[int, ...]:
         """Every lanelet id, ascending (crosswalks and other non-drivable lanelets included)."""
         return tuple(sorted(int(ll.id) for ll in self.lanelet_map.laneletLayer))
 
-    def lane(self, lanelet_id: int) -> Lane:
-        """The lane of one lanelet (cached). Raises KeyError for an unknown id."""
-        lane = self._lanes.get(lanelet_id)
+    def lane(self, lanelet_id: int, inverted: bool = False) -> Lane:
+        """The lane of one lanelet (cached), or of a bidirectional lanelet driven against
+        its stored direction when ``inverted``. Raises KeyError for an unknown id.
+
+        The centerline is the mean of the two boundaries at equal fractions of
+        their lengths, with a vertex wherever either boundary has one. Lanelet2's
+        own centerline zig-zags between the boundaries' vertices by a few
+        centimetres, which ruins curvature estimates on curves.
+        """
+        key = (lanelet_id, inverted)
+        lane = self._lanes.get(key)
         if lane is None:
-            lane = self._lanes[lanelet_id] = self._make_lane(self._lanelet(lanelet_id))
+            lane = self._lanes[key] = self._make_lane(self._lanelet(lanelet_id, inverted))
         return lane
 
-    def lanes(self, lanelet_ids: Sequence[int]) -> tuple[Lane, ...]:
-        """The lanes of several lanelets, in the given order (e.g. a route's)."""
-        return tuple(self.lane(i) for i in lanelet_ids)
+    def lanes(self, lanelet_ids: Sequence[int], inverted: Sequence[bool] | None = None) -> tuple[Lane, ...]:
+        """The lanes of several lanelets in the given order, e.g. a route's
+        (``plan.lanelet_ids, plan.inverted``); stored directions unless ``inverted``."""
+        directions = [False] * len(lanelet_ids) if inverted is None else inverted
+        return tuple(self.lane(i, v) for i, v in zip(lanelet_ids, directions, strict=True))
+
+    def is_one_way(self, lanelet_id: int) -> bool:
+        """Whether vehicles may use the lanelet in its stored direction only."""
+        return bool(self.traffic_rules.isOneWay(self._lanelet(lanelet_id)))
 
     def _make_lane(self, lanelet: Lanelet) -> Lane:
-        centerline = _readonly(linestring_xy(lanelet.centerline))
         left = self._boundary(lanelet, lanelet.leftBound)
         right = self._boundary(lanelet, lanelet.rightBound)
+        centerline = _readonly(midline(left.points, right.points))
         widths = (np.abs(project_points(centerline, left.points).lateral)
                   + np.abs(project_points(centerline, right.points).lateral))
         attributes = {key: value for key, value in lanelet.attributes.items()}
         return Lane(
             id=int(lanelet.id),
+            inverted=bool(lanelet.inverted()),
             subtype=attributes.get("subtype", ""),
             centerline=centerline,
             left=left,
@@ -204,42 +227,47 @@ class HDMap:
 
     # ----------------------------------------------------------------------- lane graph
 
-    def _in_graph(self, lanelet_id: int) -> Lanelet | None:
-        lanelet = self._lanelet(lanelet_id)
+    # Every query takes ``inverted`` for bidirectional lanelets driven against their stored
+    # direction; the answers then hold for that direction. Lanelets vehicles may not use
+    # (crosswalks, a one-way lanelet inverted) are in no relation.
+
+    def _in_graph(self, lanelet_id: int, inverted: bool) -> Lanelet | None:
+        lanelet = self._lanelet(lanelet_id, inverted)
         return lanelet if self.traffic_rules.canPass(lanelet) else None
 
-    def successors(self, lanelet_id: int) -> tuple[int, ...]:
+    def successors(self, lanelet_id: int, inverted: bool = False) -> tuple[int, ...]:
         """Lanelets a vehicle may drive into from the end of this one (no lane changes)."""
-        lanelet = self._in_graph(lanelet_id)
+        lanelet = self._in_graph(lanelet_id, inverted)
         return () if lanelet is None else tuple(int(ll.id) for ll in self.routing_graph.following(lanelet, False))
 
-    def predecessors(self, lanelet_id: int) -> tuple[int, ...]:
+    def predecessors(self, lanelet_id: int, inverted: bool = False) -> tuple[int, ...]:
         """Lanelets from whose end a vehicle may drive into this one."""
-        lanelet = self._in_graph(lanelet_id)
+        lanelet = self._in_graph(lanelet_id, inverted)
         return () if lanelet is None else tuple(int(ll.id) for ll in self.routing_graph.previous(lanelet, False))
 
-    def left_neighbour(self, lanelet_id: int) -> int | None:
+    def left_neighbour(self, lanelet_id: int, inverted: bool = False) -> int | None:
         """The same-direction lanelet to the left that a vehicle may change into, if any."""
-        lanelet = self._in_graph(lanelet_id)
+        lanelet = self._in_graph(lanelet_id, inverted)
         neighbour = None if lanelet is None else self.routing_graph.left(lanelet)
         return None if neighbour is None else int(neighbour.id)
 
-    def right_neighbour(self, lanelet_id: int) -> int | None:
+    def right_neighbour(self, lanelet_id: int, inverted: bool = False) -> int | None:
         """The same-direction lanelet to the right that a vehicle may change into, if any."""
-        lanelet = self._in_graph(lanelet_id)
+        lanelet = self._in_graph(lanelet_id, inverted)
         neighbour = None if lanelet is None else self.routing_graph.right(lanelet)
         return None if neighbour is None else int(neighbour.id)
 
     def conflicting(self, lanelet_id: int) -> tuple[int, ...]:
         """Drivable lanelets that overlap this one without being its neighbours or
         successors: crossing and merging movements at junctions."""
-        lanelet = self._in_graph(lanelet_id)
+        lanelet = self._in_graph(lanelet_id, False)
         return () if lanelet is None else tuple(sorted(int(ll.id) for ll in self.routing_graph.conflicting(lanelet)))
 
-    def relation(self, from_id: int, to_id: int) -> RelationType | None:
+    def relation(self, from_id: int, to_id: int, *, from_inverted: bool = False,
+                 to_inverted: bool = False) -> RelationType | None:
         """How ``to_id`` is reached from ``from_id``: Successor, Left or Right (lane
         change), AdjacentLeft/AdjacentRight (beside, not changeable); None when unrelated."""
-        a, b = self._in_graph(from_id), self._in_graph(to_id)
+        a, b = self._in_graph(from_id, from_inverted), self._in_graph(to_id, to_inverted)
         if a is None or b is None:
             return None
         return self.routing_graph.routingRelation(a, b, False)
@@ -261,7 +289,7 @@ class HDMap:
         """The regulatory elements that apply to a lanelet, in the lanelet's order."""
         return tuple(self._rules[i] for i in self.lane(lanelet_id).regulatory_element_ids)
 
-    def stop_line(self, regulatory_element_id: int, lanelet_id: int) -> np.ndarray | None:
+    def stop_line(self, regulatory_element_id: int, lanelet_id: int, inverted: bool = False) -> np.ndarray | None:
         """Where a vehicle on ``lanelet_id`` stops for an element (m, ``(N, 2)``): the
         element's stop line, else the end of the lanelet (Lanelet2's convention), left
         to right; None when the element never stops that lanelet (e.g. it has right of way)."""
@@ -271,7 +299,7 @@ class HDMap:
         line = rule.stop_line_for(lanelet_id)
         if line is not None:
             return line
-        lane = self.lane(lanelet_id)
+        lane = self.lane(lanelet_id, inverted)
         return _readonly(np.array([lane.left.points[-1], lane.right.points[-1]]))
 
     # ----------------------------------------------------------------------- routing
@@ -296,17 +324,19 @@ class HDMap:
 
         For a ``RoutePlan`` the corridor also spans the lanes beside the path
         that Lanelet2's route holds (those that lead on to the goal) and carries
-        the start and goal arc lengths; for a bare sequence it spans the listed
-        lanelets only. ``options`` go to ``Corridor.along`` (lane-change length,
-        sampling).
+        the start and goal arc lengths; for a bare sequence (e.g. a
+        ``scene.Route``'s ids, or a simulated driver's lanelets) it spans the
+        listed lanelets only, driven in the directions ``orient_path`` infers.
+        ``options`` go to ``Corridor.along`` (lane-change length, sampling).
         """
         if isinstance(route, RoutePlan):
-            return Corridor.along(self, route.lanelet_ids, lateral_lanelet_ids=route.route_lanelet_ids,
-                                  start=route.start, goal=route.goal, **options)
+            return Corridor.along(self, route.lanelet_ids, inverted=route.inverted,
+                                  lateral_lanelet_ids=route.route_lanelet_ids, start=route.start, goal=route.goal,
+                                  **options)
         return Corridor.along(self, tuple(route), **options)
 
 
 __all__ = [
     "DEFAULT_ORIGIN", "HDMap", "Lane", "LaneBoundary", "MATCH_DISTANCE", "MATCH_HEADING", "MapLoadError",
-    "SHIPPED_MAPS", "shipped_map_path",
+    "SHIPPED_MAPS", "shipped_map_path", "shipped_maps_dir",
 ]

@@ -2,21 +2,24 @@
 
 A pose is on a lanelet when it lies within ``max_distance`` (m) of the
 lanelet's area and its heading is within ``max_heading_error`` (rad) of the
-centerline's direction there; vehicles only, so crosswalks never match. The
-route is Lanelet2's shortest path (routing cost: distance, a lane change costs
-as Lanelet2's default) between the best-connected start and goal candidates:
-every start/goal lanelet pair that matches is tried and the shortest driving
-distance wins, which settles overlapping junction lanelets.
+centerline's direction there (either direction for a bidirectional lanelet);
+vehicles only, so crosswalks never match. The route is Lanelet2's shortest
+path (its default distance cost, lane changes included) between start and
+goal candidates: every matching start/goal lanelet pair is tried and the
+shortest driving distance wins, which settles overlapping junction lanelets.
+
+A path is a sequence of lanelet ids. Bidirectional lanelets may be driven
+against their stored direction; ``orient_path`` recovers which way each one is
+driven from the sequence itself, so a bare ``scene.Route`` is enough.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 import lanelet2
-import numpy as np
 from lanelet2.core import BasicPoint2d
 from lanelet2.routing import RelationType
 
@@ -29,6 +32,8 @@ if TYPE_CHECKING:
 
 #: How many nearest lanelets to look through for the nearest drivable one in an error message.
 _NEAREST_FOR_MESSAGE = 16
+
+_LANE_CHANGES = (RelationType.Left, RelationType.Right)
 
 
 class RouteError(ValueError):
@@ -43,15 +48,23 @@ class UnreachableGoalError(RouteError):
     """Both poses are on the map, but no lanelet path leads from the start to the goal."""
 
 
+class OrientedLanelet(NamedTuple):
+    """A lanelet id and whether it is driven against its stored direction."""
+
+    id: int
+    inverted: bool
+
+
 @dataclass(frozen=True)
 class LaneletMatch:
     """A pose's position on one lanelet."""
 
     lanelet_id: int
     distance: float  # m, from the pose to the lanelet's area; 0 inside
-    arc_length: float  # m, of the pose's foot point along the centerline
+    arc_length: float  # m, of the pose's foot point along the centerline (in the driven direction)
     lateral_offset: float  # m, from the centerline, positive to the left
     heading_error: float  # rad, pose heading minus centerline heading, in (-pi, pi]
+    inverted: bool = False  # the pose drives a bidirectional lanelet against its stored direction
 
 
 @dataclass(frozen=True)
@@ -60,6 +73,7 @@ class RoutePlan:
 
     map_id: str
     lanelet_ids: tuple[int, ...]  # the path in driving order; a lane change is a Left/Right step
+    inverted: tuple[bool, ...]  # per path lanelet, as OrientedLanelet.inverted
     start: Pose2D
     goal: Pose2D
     start_match: LaneletMatch  # on lanelet_ids[0]
@@ -83,14 +97,15 @@ def match_pose(hdmap: HDMap, pose: Pose2D, max_distance: float, max_heading_erro
     for distance, lanelet in lanelet2.geometry.findWithin2d(hdmap.lanelet_map.laneletLayer, point, max_distance):
         if not hdmap.traffic_rules.canPass(lanelet):
             continue
-        lane = hdmap.lane(int(lanelet.id))
-        projection = project_points([(pose.x, pose.y)], lane.centerline)
-        k = int(projection.segment[0])
-        direction = lane.centerline[k + 1] - lane.centerline[k]
-        error = angle_difference(pose.heading, math.atan2(direction[1], direction[0]))
-        if abs(error) <= max_heading_error:
-            matches.append(LaneletMatch(lane.id, float(distance), float(projection.s[0]),
-                                        float(projection.lateral[0]), float(error)))
+        for inverted in (False, True) if not hdmap.traffic_rules.isOneWay(lanelet) else (False,):
+            lane = hdmap.lane(int(lanelet.id), inverted)
+            projection = project_points([(pose.x, pose.y)], lane.centerline)
+            k = int(projection.segment[0])
+            direction = lane.centerline[k + 1] - lane.centerline[k]
+            error = angle_difference(pose.heading, math.atan2(direction[1], direction[0]))
+            if abs(error) <= max_heading_error:
+                matches.append(LaneletMatch(lane.id, float(distance), float(projection.s[0]),
+                                            float(projection.lateral[0]), float(error), inverted))
     return tuple(sorted(matches, key=lambda m: (m.distance, abs(m.heading_error), m.lanelet_id)))
 
 
@@ -114,48 +129,92 @@ def _matches_or_raise(hdmap: HDMap, pose: Pose2D, role: str, max_distance: float
                       f"must agree within {math.degrees(max_heading_error):.0f} deg")
 
 
-def route_steps(hdmap: HDMap, lanelet_ids: Sequence[int]) -> list[tuple[int, ...]]:
-    """Split a lanelet path into longitudinal steps: runs of lanelets joined by lane
-    changes (Left/Right relations); consecutive steps are successors.
+def orient_path(hdmap: HDMap, lanelet_ids: Sequence[int],
+                inverted: Sequence[bool] | None = None) -> tuple[OrientedLanelet, ...]:
+    """The path with the direction each lanelet is driven in.
 
-    Raises ValueError when two consecutive lanelets are neither successors nor
-    lane-change neighbours, i.e. the sequence is not drivable.
+    ``inverted`` gives the directions outright; otherwise they are chosen so that
+    each lanelet follows the previous one as a successor or lane change,
+    preferring stored directions. Raises ValueError when the sequence is empty
+    or not drivable in any directions.
     """
     if not lanelet_ids:
         raise ValueError("a route needs at least one lanelet")
-    steps = [[lanelet_ids[0]]]
+    if inverted is not None:
+        if len(inverted) != len(lanelet_ids):
+            raise ValueError(f"{len(inverted)} directions for {len(lanelet_ids)} lanelets")
+        return tuple(OrientedLanelet(int(i), bool(v)) for i, v in zip(lanelet_ids, inverted))
+
+    def options(lanelet_id: int) -> tuple[bool, ...]:
+        return (False,) if hdmap.is_one_way(lanelet_id) else (False, True)
+
+    # Each lanelet has at most two directions, so the drivable choices form a two-state
+    # chain: keep, per direction of the current lanelet, one drivable history before it,
+    # preferring stored directions (dicts keep False, the stored direction, first).
+    chains = {v: [v] for v in options(lanelet_ids[0])}
     for a, b in zip(lanelet_ids, lanelet_ids[1:]):
-        relation = hdmap.relation(a, b)
+        extended = {}
+        for vb in options(b):
+            for va, chain in chains.items():
+                if hdmap.relation(a, b, from_inverted=va, to_inverted=vb) in (RelationType.Successor, *_LANE_CHANGES):
+                    extended[vb] = chain + [vb]
+                    break
+        chains = extended
+        if not chains:
+            raise ValueError(f"lanelets {a} -> {b} in map {hdmap.map_id!r} are neither successors nor "
+                             "lane-change neighbours in any driving direction")
+    best = chains[False] if False in chains else chains[True]
+    return tuple(OrientedLanelet(int(i), v) for i, v in zip(lanelet_ids, best))
+
+
+def route_steps(hdmap: HDMap, path: Sequence[OrientedLanelet]) -> list[tuple[OrientedLanelet, ...]]:
+    """Split an oriented path into longitudinal steps: runs of lanelets joined by lane
+    changes (Left/Right relations); consecutive steps are successors.
+
+    Raises ValueError when two consecutive lanelets are neither.
+    """
+    steps = [[path[0]]]
+    for a, b in zip(path, path[1:]):
+        relation = hdmap.relation(a.id, b.id, from_inverted=a.inverted, to_inverted=b.inverted)
         if relation == RelationType.Successor:
             steps.append([b])
-        elif relation in (RelationType.Left, RelationType.Right):
+        elif relation in _LANE_CHANGES:
             steps[-1].append(b)
         else:
-            raise ValueError(f"lanelets {a} -> {b} in map {hdmap.map_id!r} are neither successors nor "
+            raise ValueError(f"lanelets {a.id} -> {b.id} in map {hdmap.map_id!r} are neither successors nor "
                              f"lane-change neighbours (relation: {relation})")
     return [tuple(step) for step in steps]
 
 
-def _driven_length(hdmap: HDMap, path: Sequence[int], start: LaneletMatch, goal: LaneletMatch) -> float:
+def _driven_length(hdmap: HDMap, path: Sequence[OrientedLanelet], start: LaneletMatch, goal: LaneletMatch) -> float:
     """Distance (m) along the path from the start's foot point to the goal's; a lane
     change moves sideways within its step, so each step counts once."""
-    step_lengths = [hdmap.lane(step[-1]).length for step in route_steps(hdmap, path)]
+    step_lengths = [hdmap.lane(*step[-1]).length for step in route_steps(hdmap, path)]
     return float(sum(step_lengths) - start.arc_length - (step_lengths[-1] - goal.arc_length))
 
 
+def _oriented_path(route) -> tuple[OrientedLanelet, ...]:
+    return tuple(OrientedLanelet(int(ll.id), bool(ll.inverted())) for ll in route.shortestPath())
+
+
 def _lanelet2_route(hdmap: HDMap, start: LaneletMatch, goal: LaneletMatch):
+    """Lanelet2's route between two matches, or None."""
     graph = hdmap.routing_graph
     layer = hdmap.lanelet_map.laneletLayer
-    a, b = layer[start.lanelet_id], layer[goal.lanelet_id]
-    if a.id != b.id or goal.arc_length >= start.arc_length:
-        return graph.getRoute(a, b, 0, True)
-    # The goal lies behind the start on the same lanelet: the route has to come round
-    # again (a loop), so it must leave the lanelet first.
-    candidates = [graph.getRouteVia(a, [n], b, 0, True) for n in graph.following(a, True)]
+    a = layer[start.lanelet_id].invert() if start.inverted else layer[start.lanelet_id]
+    b = layer[goal.lanelet_id].invert() if goal.inverted else layer[goal.lanelet_id]
+    direct = graph.getRoute(a, b, 0, True)
+    if direct is not None and _driven_length(hdmap, _oriented_path(direct), start, goal) >= 0.0:
+        return direct
+    # The goal lies behind the start on the same stretch of road (its lanelet or a lane
+    # beside it): the route has to come round again (a loop), so it must first drive on
+    # past the lanelet's end, from its own lane or after a lane change.
+    exits = [n for lane in (a, *graph.besides(a)) for n in graph.following(lane, False)]
+    candidates = [graph.getRouteVia(a, [n], b, 0, True) for n in exits]
     candidates = [r for r in candidates if r is not None]
     if not candidates:
         return None
-    return min(candidates, key=lambda r: _driven_length(hdmap, [int(ll.id) for ll in r.shortestPath()], start, goal))
+    return min(candidates, key=lambda r: _driven_length(hdmap, _oriented_path(r), start, goal))
 
 
 def plan_route(hdmap: HDMap, start: Pose2D, goal: Pose2D, max_distance: float, max_heading_error: float) -> RoutePlan:
@@ -172,11 +231,12 @@ def plan_route(hdmap: HDMap, start: Pose2D, goal: Pose2D, max_distance: float, m
             route = _lanelet2_route(hdmap, sm, gm)
             if route is None:
                 continue
-            path = tuple(int(ll.id) for ll in route.shortestPath())
+            path = _oriented_path(route)
             length = _driven_length(hdmap, path, sm, gm)
             if best is None or length < best.length:
                 lanes = frozenset(int(ll.id) for ll in route.laneletSubmap().laneletLayer)
-                best = RoutePlan(hdmap.map_id, path, start, goal, sm, gm, lanes, length)
+                best = RoutePlan(hdmap.map_id, tuple(p.id for p in path), tuple(p.inverted for p in path),
+                                 start, goal, sm, gm, lanes, length)
     if best is None:
         raise UnreachableGoalError(
             f"goal pose {_pose_text(goal)} (lanelet {', '.join(str(m.lanelet_id) for m in goals)}) is unreachable "
@@ -186,6 +246,6 @@ def plan_route(hdmap: HDMap, start: Pose2D, goal: Pose2D, max_distance: float, m
 
 
 __all__ = [
-    "LaneletMatch", "OffMapError", "RouteError", "RoutePlan", "UnreachableGoalError", "match_pose", "plan_route",
-    "route_steps",
+    "LaneletMatch", "OffMapError", "OrientedLanelet", "RouteError", "RoutePlan", "UnreachableGoalError",
+    "match_pose", "orient_path", "plan_route", "route_steps",
 ]

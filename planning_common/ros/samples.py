@@ -18,7 +18,7 @@ from rosidl_parser.definition import NamespacedType
 
 PLANNING_MSG_TYPES: tuple[str, ...] = (
     "ActuatorCommand", "EgoState", "Object", "ObjectList", "ObjectPrediction", "PlannerExplanation",
-    "PredictedPath", "Route", "SupervisionStatus", "SwitchDecision", "TrafficLightState",
+    "PredictedPath", "Route", "StepAck", "SupervisionStatus", "SwitchDecision", "TrafficLightState",
     "TrafficLightStates", "Trajectory", "TrajectoryPoint",
 )
 

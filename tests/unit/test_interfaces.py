@@ -33,9 +33,9 @@ def test_required_topics_and_rates():
         assert any(t.name == name for t in TOPICS.values()), name
 
 
-def test_route_is_the_only_latched_topic():
+def test_only_route_and_lockstep_acks_are_latched():
     latched = [t.name for t in TOPICS.values() if t.qos.durability is Durability.TRANSIENT_LOCAL]
-    assert latched == ["/env/route"]
+    assert latched == ["/env/route", "/sim/step_ack"]
     assert TOPICS[T.ROUTE].qos == LATCHED
 
 

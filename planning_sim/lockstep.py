@@ -1,0 +1,79 @@
+"""Simulator side of the lock-step protocol: whom to wait for, and who missed.
+
+Pure bookkeeping over integer nanoseconds (no float rounding can make two
+runs differ). The simulator feeds every ``StepAck`` into :meth:`LockstepBook.on_ack`;
+before advancing past time ``t`` it asks :meth:`waiting_for` which expected
+participants owe an answer for a deadline at or before ``t``; when its
+wall-clock patience runs out it calls :meth:`mark_missed`, which records one
+missed deadline per participant and deadline, and the run goes on.
+See ``planning_common.ros.lockstep`` for the node side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+
+@dataclass(frozen=True)
+class MissedDeadline:
+    participant: str
+    due_ns: int  # the deadline the participant did not answer for
+    step_ns: int  # the simulation time at which the simulator gave up waiting
+
+
+@dataclass
+class _Participant:
+    completed_ns: int | None = None  # stamp of the last completed cycle
+    next_due_ns: int | None = None  # its announced next deadline
+    given_up_on_ns: int | None = None  # a deadline already recorded as missed
+
+
+class LockstepBook:
+    def __init__(self, participants: Iterable[str]) -> None:
+        self._participants = {name: _Participant() for name in participants}
+        if not self._participants:
+            raise ValueError("lock-step needs at least one participant")
+        self.missed: list[MissedDeadline] = []
+        self.unexpected: set[str] = set()  # ack senders nobody asked to wait for
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self._participants)
+
+    def on_ack(self, name: str, completed_ns: int, next_due_ns: int) -> None:
+        participant = self._participants.get(name)
+        if participant is None:
+            self.unexpected.add(name)
+            return
+        if participant.completed_ns is not None and completed_ns < participant.completed_ns:
+            return  # an older, reordered announcement must not move the deadline back
+        participant.completed_ns = completed_ns
+        participant.next_due_ns = next_due_ns
+
+    def unannounced(self) -> tuple[str, ...]:
+        """Participants that never announced a deadline (not yet started, or not lock-step enabled)."""
+        return tuple(n for n, p in self._participants.items() if p.next_due_ns is None)
+
+    def waiting_for(self, now_ns: int) -> tuple[str, ...]:
+        """Participants owing an answer for a deadline at or before ``now_ns``."""
+        owing = []
+        for name, p in self._participants.items():
+            if p.next_due_ns is None:
+                if p.given_up_on_ns is None:
+                    owing.append(name)
+            elif p.next_due_ns <= now_ns and p.given_up_on_ns != p.next_due_ns and (
+                    p.completed_ns is None or p.completed_ns < p.next_due_ns):
+                owing.append(name)
+        return tuple(owing)
+
+    def mark_missed(self, names: Iterable[str], now_ns: int) -> list[MissedDeadline]:
+        """Record that ``names`` did not answer in time; each deadline is recorded once."""
+        recorded = []
+        for name in names:
+            p = self._participants[name]
+            due = p.next_due_ns if p.next_due_ns is not None else now_ns
+            p.given_up_on_ns = due
+            recorded.append(MissedDeadline(name, due, now_ns))
+        self.missed.extend(recorded)
+        return recorded

@@ -1,0 +1,355 @@
+"""Run metrics of a closed-loop simulation and their evaluation against success criteria.
+
+``RunMetrics.update`` is called once per simulator step with the ego state,
+the other agents' boxes, the ego's arc length along its route and the
+step's events; ``summary()`` gives the end-of-run numbers and
+``evaluate(criteria)`` the verdict.
+
+Definitions (SI units: s, m, m/s, m/s^2, m/s^3):
+
+collision
+    An event starts for an agent at the first update where the ego box and
+    the agent's box overlap (``geometry.boxes_overlap``, touching counts)
+    after an update where they did not -- or where the agent was absent. Three
+    overlapping updates in a row are one collision; overlap, separation and
+    overlap again are two.
+minimum distance
+    The smallest box-to-box distance (``geometry.box_distance``) to any agent
+    over the run; 0 after a collision.
+time to collision (TTC)
+    Per agent and update: the box gap divided by the closing speed of the box
+    centres along their line of sight, ``closing = -(v_agent - v_ego) . u``
+    with ``u`` the unit vector from the ego's box centre to the agent's. Both
+    bodies are assumed to keep their velocity vectors; the ego's is ``v`` along
+    its heading (the rotation of the box about the rear axle is neglected).
+    TTC is only defined while closing (``closing > 0``); while the boxes
+    overlap it is 0. The run's minimum TTC is None when no agent was ever
+    closing.
+accelerations and jerks
+    Longitudinal acceleration is the ego state's; lateral acceleration is
+    ``v * yaw_rate``. Jerks are backward finite differences of those over
+    consecutive updates. A difference that involves a sample at standstill
+    (``speed <= MetricsParams.standstill_speed``) is skipped: the rigid-body
+    plant stops instantaneously (a braking car's body acceleration jumps to 0
+    in one step), which is no jerk a passenger feels from the planner.
+    RMS values are over samples (the simulator steps at a fixed rate).
+progress
+    The caller's arc length along the route at the last update minus that at
+    the first (m); negative if the ego ended behind where it started.
+red-light violations
+    Counted from the caller's per-step flag; ``crossed_stop_line`` is the
+    geometric test for it.
+
+``summary()`` is JSON-serialisable: plain floats, ints, bools, strings and
+lists; every undefined value (no agents seen, no sample for a jerk, goal not
+reached, never closing) is None, never NaN or infinity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from planning_common.geometry import OrientedBox, box_distance, boxes_overlap, to_global, vehicle_box
+from planning_common.params import parameter
+from planning_common.scene import EgoState, ObjectClass, TrackedObject
+from planning_common.vehicle import Dimensions, load_vehicle
+
+#: Closing speeds (m/s) at or below this count as not closing: keeps TTC finite and
+#: meaningful, a body closing at 1 mm/s is not approaching in any sense that matters.
+_MIN_CLOSING_SPEED = 1e-3
+
+
+@dataclass(frozen=True)
+class AgentBox:
+    """Another road user at one update, as the metrics see it."""
+
+    id: int
+    object_class: ObjectClass
+    box: OrientedBox  # map frame
+    velocity: tuple[float, float]  # m/s, map frame (vx, vy)
+
+    @classmethod
+    def of(cls, obj: TrackedObject) -> AgentBox:
+        """The box of a tracked object (its pose is the box centre)."""
+        return cls(obj.id, obj.object_class, OrientedBox(obj.pose.x, obj.pose.y, obj.pose.heading, obj.length,
+                                                         obj.width), obj.velocity)
+
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    time: float  # s, first overlapping update
+    agent_id: int
+    object_class: ObjectClass
+    ego_speed: float  # m/s at that update
+
+
+@dataclass(frozen=True)
+class MetricsParams:
+    standstill_speed: float = parameter(0.01, unit="m/s", low=0.0, high=1.0,
+                                        description="at or below this speed a sample takes no part in a jerk")
+
+
+@dataclass(frozen=True)
+class SuccessCriteria:
+    """What a run must achieve; a ``None`` limit is not checked."""
+
+    require_goal: bool = parameter(True, unit="-", description="the goal must be reached")
+    require_no_collision: bool = parameter(True, unit="-", description="no collision with any agent")
+    require_no_red_light_violation: bool = parameter(True, unit="-", description="no stop line crossed at red")
+    max_longitudinal_acceleration: float | None = parameter(None, unit="m/s^2", low=0.0,
+                                                            description="bound on |longitudinal acceleration|")
+    max_lateral_acceleration: float | None = parameter(None, unit="m/s^2", low=0.0,
+                                                       description="bound on |lateral acceleration|")
+    max_longitudinal_jerk: float | None = parameter(None, unit="m/s^3", low=0.0,
+                                                    description="bound on |longitudinal jerk|")
+    max_lateral_jerk: float | None = parameter(None, unit="m/s^3", low=0.0, description="bound on |lateral jerk|")
+
+
+@dataclass(frozen=True)
+class FailedCriterion:
+    criterion: str  # the SuccessCriteria field
+    value: float | int | bool | None  # what the run achieved
+    limit: float | int | bool  # what was required
+
+    def __str__(self) -> str:
+        return f"{self.criterion}: got {self.value}, required {self.limit}"
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    success: bool
+    failures: tuple[FailedCriterion, ...]
+
+
+def crossed_stop_line(stop_line, previous_point, current_point) -> bool:
+    """Whether moving from ``previous_point`` to ``current_point`` (m) crossed ``stop_line``.
+
+    ``stop_line`` is a polyline (m, ``(N, 2)``, N >= 2). A crossing is a move
+    from strictly one side of a stop-line segment to the other side or onto
+    it, at a point within that segment, in either direction (the plant has no
+    reverse, so each pass is counted once whichever way the map orders the
+    line). Arriving exactly on the line counts in the step that arrives;
+    leaving it afterwards does not count again.
+    """
+    line = np.asarray(stop_line, dtype=np.float64)
+    if line.ndim != 2 or line.shape[1] != 2 or len(line) < 2:
+        raise ValueError(f"stop line must have shape (N >= 2, 2), got {line.shape}")
+    p0 = np.asarray(previous_point, dtype=np.float64).reshape(2)
+    p1 = np.asarray(current_point, dtype=np.float64).reshape(2)
+    if not (np.all(np.isfinite(line)) and np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))):
+        raise ValueError("stop line or points hold NaN or infinity")
+    starts, ends = line[:-1], line[1:]
+    d = ends - starts
+
+    def side(p):  # cross(d, p - start): > 0 left of the segment's direction
+        rel = p - starts
+        return d[:, 0] * rel[:, 1] - d[:, 1] * rel[:, 0]
+
+    s0, s1 = side(p0), side(p1)
+    changes = ((s0 < 0.0) & (s1 >= 0.0)) | ((s0 > 0.0) & (s1 <= 0.0))
+    # Where along each segment the motion meets its line: the side function is
+    # linear along the motion, so it vanishes at fraction s0 / (s0 - s1).
+    # A zero-length stop-line segment has side 0 everywhere, so it never 'changes'; the NaN
+    # its division gives is masked out by ``changes`` as well.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fraction = np.where(changes, s0 / (s0 - s1), 0.0)
+        meet = p0 + fraction[:, None] * (p1 - p0)
+        along = np.sum((meet - starts) * d, axis=1) / np.sum(d * d, axis=1)
+    return bool(np.any(changes & (along >= 0.0) & (along <= 1.0)))
+
+
+def _time_to_collision(ego: OrientedBox, ego_velocity: np.ndarray, agent: AgentBox, gap: float) -> float | None:
+    """Constant-velocity TTC (s) on the box gap; None when not closing, 0 when overlapping."""
+    if gap <= 0.0:
+        return 0.0
+    line = np.array([agent.box.x - ego.x, agent.box.y - ego.y])
+    norm = float(np.hypot(*line))
+    if norm == 0.0:
+        return None  # unreachable (concentric boxes overlap), but there is no line of sight to divide by
+    closing = -float(np.dot(np.asarray(agent.velocity, dtype=np.float64) - ego_velocity, line / norm))
+    return gap / closing if closing > _MIN_CLOSING_SPEED else None
+
+
+class _Signal:
+    """Running max |x| and RMS of one scalar signal."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.sum_squares = 0.0
+        self.max_abs = 0.0
+        self.low = math.inf
+        self.high = -math.inf
+
+    def add(self, value: float) -> None:
+        self.count += 1
+        self.sum_squares += value * value
+        self.max_abs = max(self.max_abs, abs(value))
+        self.low = min(self.low, value)
+        self.high = max(self.high, value)
+
+    def rms(self) -> float | None:
+        return math.sqrt(self.sum_squares / self.count) if self.count else None
+
+    def peak(self) -> float | None:
+        return self.max_abs if self.count else None
+
+
+class RunMetrics:
+    """Accumulates the metrics of one run; feed it with ``update`` once per step."""
+
+    def __init__(self, dimensions: Dimensions | None = None, params: MetricsParams | None = None) -> None:
+        self.dimensions = dimensions or load_vehicle().dimensions
+        self.params = params or MetricsParams()
+        self.steps = 0
+        self.start_time: float | None = None
+        self.time: float | None = None
+        self.collisions: list[CollisionEvent] = []
+        self._overlapping: set[int] = set()
+        self.min_distance: float | None = None
+        self.min_distance_agent: int | None = None
+        self.min_ttc: float | None = None
+        self.min_ttc_agent: int | None = None
+        self.start_progress: float | None = None
+        self.progress_s: float | None = None  # m, the latest arc length
+        self.red_light_violation_times: list[float] = []
+        self.goal_time: float | None = None
+        self._long_acc, self._lat_acc = _Signal(), _Signal()
+        self._long_jerk, self._lat_jerk = _Signal(), _Signal()
+        self._previous: tuple[float, float, float, float] | None = None  # time, speed, a_long, a_lat
+
+    def ego_box(self, ego: EgoState) -> OrientedBox:
+        """The ego's body box at its rear-axle pose."""
+        d = self.dimensions
+        return vehicle_box(ego.pose, d.rear_axle_to_front_bumper, d.rear_axle_to_rear_bumper, d.width)
+
+    def front_bumper(self, ego: EgoState) -> np.ndarray:
+        """The centre of the ego's front bumper (m, ``(2,)``), the point ``crossed_stop_line`` follows."""
+        return to_global(np.array([self.dimensions.rear_axle_to_front_bumper, 0.0]), ego.pose)
+
+    def update(self, ego: EgoState, agents: Iterable[AgentBox], *, progress: float,
+               crossed_red_light: bool = False, goal_reached: bool = False, time: float | None = None) -> None:
+        """Take one simulator step into account.
+
+        ``time`` (s) defaults to ``ego.stamp`` and must increase from update to
+        update; ``progress`` is the ego's arc length along its route (m);
+        ``crossed_red_light`` says whether its front bumper crossed the stop
+        line of a red light in this step; ``goal_reached`` whether it is at the
+        goal now (the first such update sets the time to goal). Raises
+        ValueError for non-finite input or time not moving forward.
+        """
+        t = ego.stamp if time is None else time
+        if not (ego.is_finite() and math.isfinite(t) and math.isfinite(progress)):
+            raise ValueError("metrics update holds NaN or infinity")
+        if self.time is not None and t <= self.time:
+            raise ValueError(f"metrics time must increase: {t} s after {self.time} s")
+        if self.start_time is None:
+            self.start_time, self.start_progress = t, progress
+        self.time, self.progress_s = t, progress
+        self.steps += 1
+        self._update_agents(t, ego, agents)
+        self._update_dynamics(t, ego)
+        if crossed_red_light:
+            self.red_light_violation_times.append(t)
+        if goal_reached and self.goal_time is None:
+            self.goal_time = t
+
+    def _update_agents(self, t: float, ego: EgoState, agents: Iterable[AgentBox]) -> None:
+        box = self.ego_box(ego)
+        ego_velocity = ego.velocity * np.array([math.cos(ego.pose.heading), math.sin(ego.pose.heading)])
+        overlapping = set()
+        for agent in agents:
+            if boxes_overlap(box, agent.box):
+                overlapping.add(agent.id)
+                if agent.id not in self._overlapping:
+                    self.collisions.append(CollisionEvent(t, agent.id, ObjectClass(agent.object_class), ego.velocity))
+                gap = 0.0
+            else:
+                gap = box_distance(box, agent.box)
+            if self.min_distance is None or gap < self.min_distance:
+                self.min_distance, self.min_distance_agent = gap, agent.id
+            ttc = _time_to_collision(box, ego_velocity, agent, gap)
+            if ttc is not None and (self.min_ttc is None or ttc < self.min_ttc):
+                self.min_ttc, self.min_ttc_agent = ttc, agent.id
+        self._overlapping = overlapping
+
+    def _update_dynamics(self, t: float, ego: EgoState) -> None:
+        a_long = ego.acceleration
+        a_lat = ego.velocity * ego.yaw_rate
+        self._long_acc.add(a_long)
+        self._lat_acc.add(a_lat)
+        if self._previous is not None:
+            t0, v0, a_long0, a_lat0 = self._previous
+            still = self.params.standstill_speed
+            if v0 > still and ego.velocity > still:
+                self._long_jerk.add((a_long - a_long0) / (t - t0))
+                self._lat_jerk.add((a_lat - a_lat0) / (t - t0))
+        self._previous = (t, ego.velocity, a_long, a_lat)
+
+    @property
+    def goal_reached(self) -> bool:
+        return self.goal_time is not None
+
+    def summary(self) -> dict:
+        """The end-of-run numbers, JSON-serialisable (None where undefined)."""
+
+        def num(value: float | None) -> float | None:
+            return None if value is None else float(value)
+
+        return {
+            "steps": self.steps,
+            "duration": num(None if self.start_time is None else self.time - self.start_time),
+            "collisions": len(self.collisions),
+            "collision_events": [{"time": e.time, "agent_id": e.agent_id, "object_class": e.object_class.name,
+                                  "ego_speed": e.ego_speed} for e in self.collisions],
+            "min_distance": num(self.min_distance),
+            "min_distance_agent": self.min_distance_agent,
+            "min_ttc": num(self.min_ttc),
+            "min_ttc_agent": self.min_ttc_agent,
+            "progress": num(None if self.start_progress is None else self.progress_s - self.start_progress),
+            "max_abs_longitudinal_acceleration": num(self._long_acc.peak()),
+            "min_longitudinal_acceleration": num(self._long_acc.low if self._long_acc.count else None),
+            "max_longitudinal_acceleration": num(self._long_acc.high if self._long_acc.count else None),
+            "rms_longitudinal_acceleration": num(self._long_acc.rms()),
+            "max_abs_lateral_acceleration": num(self._lat_acc.peak()),
+            "rms_lateral_acceleration": num(self._lat_acc.rms()),
+            "max_abs_longitudinal_jerk": num(self._long_jerk.peak()),
+            "rms_longitudinal_jerk": num(self._long_jerk.rms()),
+            "max_abs_lateral_jerk": num(self._lat_jerk.peak()),
+            "rms_lateral_jerk": num(self._lat_jerk.rms()),
+            "red_light_violations": len(self.red_light_violation_times),
+            "red_light_violation_times": list(self.red_light_violation_times),
+            "goal_reached": self.goal_reached,
+            "time_to_goal": num(None if self.goal_time is None else self.goal_time - self.start_time),
+        }
+
+    def evaluate(self, criteria: SuccessCriteria) -> Evaluation:
+        """The run against ``criteria``: success, and every failed criterion with its value.
+
+        A comfort bound fails only on a measured value above it; a signal with
+        no samples (e.g. no jerk while standing still all run) passes.
+        """
+        failures = []
+        if criteria.require_goal and not self.goal_reached:
+            failures.append(FailedCriterion("require_goal", False, True))
+        if criteria.require_no_collision and self.collisions:
+            failures.append(FailedCriterion("require_no_collision", len(self.collisions), 0))
+        if criteria.require_no_red_light_violation and self.red_light_violation_times:
+            failures.append(FailedCriterion("require_no_red_light_violation", len(self.red_light_violation_times), 0))
+        bounds: Sequence[tuple[str, _Signal]] = (
+            ("max_longitudinal_acceleration", self._long_acc), ("max_lateral_acceleration", self._lat_acc),
+            ("max_longitudinal_jerk", self._long_jerk), ("max_lateral_jerk", self._lat_jerk))
+        for name, signal in bounds:
+            limit, peak = getattr(criteria, name), signal.peak()
+            if limit is not None and peak is not None and peak > limit:
+                failures.append(FailedCriterion(name, peak, limit))
+        return Evaluation(not failures, tuple(failures))
+
+
+__all__ = [
+    "AgentBox", "CollisionEvent", "Evaluation", "FailedCriterion", "MetricsParams", "RunMetrics",
+    "SuccessCriteria", "crossed_stop_line",
+]

@@ -1,0 +1,235 @@
+"""planning_sim.metrics on hand-made runs with hand-computed answers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from planning_common.geometry import OrientedBox
+from planning_common.scene import EgoState, ObjectClass, Pose2D, TrackedObject
+from planning_common.vehicle import load_vehicle
+from planning_sim.metrics import AgentBox, MetricsParams, RunMetrics, SuccessCriteria, crossed_stop_line
+
+DIMENSIONS = load_vehicle().dimensions
+FRONT = DIMENSIONS.rear_axle_to_front_bumper  # 3.8 m ahead of the rear axle
+DT = 0.1
+
+
+def ego(t: float, x: float = 0.0, v: float = 0.0, a: float = 0.0, yaw_rate: float = 0.0,
+        y: float = 0.0, heading: float = 0.0) -> EgoState:
+    return EgoState(stamp=t, pose=Pose2D(x, y, heading), velocity=v, acceleration=a, yaw_rate=yaw_rate,
+                    steering_angle=0.0)
+
+
+def car(agent_id: int, x: float, y: float = 0.0, heading: float = 0.0, velocity=(0.0, 0.0)) -> AgentBox:
+    return AgentBox(agent_id, ObjectClass.CAR, OrientedBox(x, y, heading, 4.5, 1.8), velocity)
+
+
+def metrics() -> RunMetrics:
+    return RunMetrics(DIMENSIONS)
+
+
+# --------------------------------------------------------------------------- collisions and distance
+
+
+def test_three_overlapping_steps_are_one_collision_and_a_second_contact_another():
+    m = metrics()
+    # The ego box spans x in [-1, 3.8]; a 4.5 m car centred at 5 reaches back to 2.75 (overlap),
+    # centred at 9 to 6.75 (a 2.95 m gap).
+    xs = [9.0, 5.0, 5.0, 5.0, 9.0, 5.0]
+    for k, x in enumerate(xs):
+        m.update(ego(k * DT), [car(7, x), car(8, 30.0)], progress=0.0)
+        if k == 3:
+            assert len(m.collisions) == 1
+    summary = m.summary()
+    assert summary["collisions"] == 2
+    assert [e["time"] for e in summary["collision_events"]] == pytest.approx([0.1, 0.5])
+    assert {e["agent_id"] for e in summary["collision_events"]} == {7}
+    assert summary["collision_events"][0]["object_class"] == "CAR"
+    assert summary["min_distance"] == 0.0 and summary["min_distance_agent"] == 7
+
+
+def test_collision_events_are_per_agent():
+    m = metrics()
+    m.update(ego(0.0), [car(1, 5.0), car(2, 2.0, y=1.0)], progress=0.0)
+    m.update(ego(0.1), [car(1, 5.0), car(2, 2.0, y=1.0)], progress=0.0)
+    assert [e.agent_id for e in m.collisions] == [1, 2]
+
+
+def test_agent_leaving_the_list_and_returning_in_contact_is_a_new_event():
+    m = metrics()
+    m.update(ego(0.0), [car(1, 5.0)], progress=0.0)
+    m.update(ego(0.1), [], progress=0.0)
+    m.update(ego(0.2), [car(1, 5.0)], progress=0.0)
+    assert len(m.collisions) == 2
+
+
+def test_minimum_distance_is_box_to_box():
+    m = metrics()
+    for k, gap in enumerate([10.0, 4.0, 6.0]):
+        m.update(ego(k * DT), [car(3, FRONT + gap + 2.25)], progress=0.0)
+    assert m.summary()["min_distance"] == pytest.approx(4.0)
+
+
+# --------------------------------------------------------------------------- time to collision
+
+
+def test_head_on_ttc_is_gap_over_closing_speed():
+    m = metrics()
+    gap, v_ego, v_agent = 30.0, 10.0, 5.0
+    tracked = TrackedObject(4, ObjectClass.CAR, Pose2D(FRONT + gap + 2.25, 0.0, math.pi), (-v_agent, 0.0),
+                            (0.0, 0.0), 4.5, 1.8, 1.5, 1.0)
+    oncoming = AgentBox.of(tracked)
+    assert oncoming == car(4, FRONT + gap + 2.25, heading=math.pi, velocity=(-v_agent, 0.0))
+    m.update(ego(0.0, v=v_ego), [oncoming], progress=0.0)
+    assert m.summary()["min_ttc"] == pytest.approx(gap / (v_ego + v_agent))
+    assert m.summary()["min_ttc_agent"] == 4
+
+
+def test_ttc_of_a_faster_lead_vehicle_is_undefined():
+    m = metrics()
+    m.update(ego(0.0, v=10.0), [car(5, FRONT + 20.0 + 2.25, velocity=(12.0, 0.0))], progress=0.0)
+    summary = m.summary()
+    assert summary["min_ttc"] is None
+    assert summary["min_distance"] == pytest.approx(20.0)
+
+
+def test_ttc_is_zero_in_contact():
+    m = metrics()
+    m.update(ego(0.0, v=10.0), [car(6, 5.0)], progress=0.0)
+    assert m.summary()["min_ttc"] == 0.0
+
+
+# --------------------------------------------------------------------------- dynamics
+
+
+def test_max_and_rms_of_a_known_sequence():
+    m = metrics()
+    accels = [1.0, -2.0, 3.0, 0.0]
+    lateral = [0.5, 0.5, -1.5, 0.5]  # v * yaw_rate at v = 10
+    for k, (a, lat) in enumerate(zip(accels, lateral)):
+        m.update(ego(k * DT, x=k, v=10.0, a=a, yaw_rate=lat / 10.0), [], progress=float(k))
+    s = m.summary()
+    assert s["max_abs_longitudinal_acceleration"] == pytest.approx(3.0)
+    assert s["min_longitudinal_acceleration"] == pytest.approx(-2.0)
+    assert s["max_longitudinal_acceleration"] == pytest.approx(3.0)
+    assert s["rms_longitudinal_acceleration"] == pytest.approx(math.sqrt((1 + 4 + 9 + 0) / 4))
+    assert s["max_abs_lateral_acceleration"] == pytest.approx(1.5)
+    assert s["rms_lateral_acceleration"] == pytest.approx(math.sqrt((0.25 * 3 + 2.25) / 4))
+    # Jerks: (-3, 5, -3) / 0.1 and (0, -2, 2) / 0.1.
+    assert s["max_abs_longitudinal_jerk"] == pytest.approx(50.0)
+    assert s["rms_longitudinal_jerk"] == pytest.approx(math.sqrt((900 + 2500 + 900) / 3))
+    assert s["max_abs_lateral_jerk"] == pytest.approx(20.0)
+    assert s["rms_lateral_jerk"] == pytest.approx(math.sqrt((0 + 400 + 400) / 3))
+    assert s["progress"] == pytest.approx(3.0)
+    assert s["duration"] == pytest.approx(0.3)
+
+
+def test_jerk_skips_samples_at_standstill():
+    m = RunMetrics(DIMENSIONS, MetricsParams(standstill_speed=0.01))
+    # Braking at -3 until the car stops: the body acceleration drops to 0 in one step.
+    for k, (v, a) in enumerate([(0.6, -3.0), (0.3, -3.0), (0.0, 0.0), (0.0, 0.0)]):
+        m.update(ego(k * DT, v=v, a=a), [], progress=0.0)
+    s = m.summary()
+    assert s["max_abs_longitudinal_jerk"] == pytest.approx(0.0)  # only the (0.6, 0.3) pair counts
+    assert s["max_abs_longitudinal_acceleration"] == pytest.approx(3.0)
+
+
+def test_time_must_increase():
+    m = metrics()
+    m.update(ego(1.0), [], progress=0.0)
+    with pytest.raises(ValueError, match="increase"):
+        m.update(ego(1.0), [], progress=0.0)
+    with pytest.raises(ValueError, match="NaN"):
+        m.update(ego(2.0, v=math.nan), [], progress=0.0)
+
+
+# --------------------------------------------------------------------------- red light
+
+
+STOP_LINE = np.array([[10.0, 2.0], [10.0, -2.0]])
+
+
+def test_red_light_crossing_is_detected_exactly_when_the_bumper_crosses():
+    bumper_x = [9.0, 9.6, 10.2, 10.8]
+    crossed = [crossed_stop_line(STOP_LINE, (x0, 0.0), (x1, 0.0)) for x0, x1 in zip(bumper_x, bumper_x[1:])]
+    assert crossed == [False, True, False]
+
+
+def test_arriving_on_the_line_counts_once():
+    assert crossed_stop_line(STOP_LINE, (9.5, 0.0), (10.0, 0.0))
+    assert not crossed_stop_line(STOP_LINE, (10.0, 0.0), (10.5, 0.0))
+    assert not crossed_stop_line(STOP_LINE, (9.0, 0.0), (9.99, 0.0))
+
+
+def test_crossing_beside_the_line_or_in_reverse_order():
+    assert not crossed_stop_line(STOP_LINE, (9.0, 3.0), (11.0, 3.0))  # past the line's end
+    assert crossed_stop_line(STOP_LINE[::-1], (9.0, 0.0), (11.0, 0.0))  # line given right to left
+    assert crossed_stop_line(STOP_LINE, (11.0, 1.9), (9.0, -1.9))  # either direction
+    bent = np.array([[10.0, 2.0], [10.0, 0.0], [12.0, -2.0]])
+    assert crossed_stop_line(bent, (9.8, -0.5), (11.5, -0.5))  # meets the second segment at x = 10.5
+
+
+def test_front_bumper_follows_the_ego_pose():
+    m = metrics()
+    np.testing.assert_allclose(m.front_bumper(ego(0.0, x=1.0, y=2.0, heading=math.pi / 2)), (1.0, 2.0 + FRONT))
+    # Driving the rear axle from x = 5.9 to 6.3 takes the bumper across a line at x = 10.
+    before, after = m.front_bumper(ego(0.0, x=5.9)), m.front_bumper(ego(0.1, x=6.3))
+    assert crossed_stop_line(STOP_LINE, before, after)
+
+
+def test_red_light_flags_are_counted():
+    m = metrics()
+    for k in range(4):
+        m.update(ego(k * DT, x=float(k)), [], progress=float(k), crossed_red_light=k == 2)
+    assert m.summary()["red_light_violations"] == 1
+    assert m.summary()["red_light_violation_times"] == pytest.approx([0.2])
+
+
+# --------------------------------------------------------------------------- summary and success
+
+
+def test_empty_and_agentless_runs_summarise_with_none_not_nan():
+    assert all(v is None or v == 0 or v == [] or v is False for v in metrics().summary().values())
+    m = metrics()
+    m.update(ego(0.0), [], progress=0.0)
+    s = m.summary()
+    assert s["min_distance"] is None and s["min_ttc"] is None and s["time_to_goal"] is None
+    assert s["max_abs_longitudinal_jerk"] is None  # one sample: no difference yet
+    json.dumps(s, allow_nan=False)
+
+
+def _run(collide: bool, goal: bool, braking: float) -> RunMetrics:
+    m = metrics()
+    for k in range(5):
+        agents = [car(9, 5.0 if collide and k == 3 else 40.0)]
+        m.update(ego(10.0 + k * DT, x=k * 1.0, v=10.0, a=braking if k == 2 else 0.0), agents,
+                 progress=k * 1.0, goal_reached=goal and k >= 3, crossed_red_light=False)
+    return m
+
+
+def test_clean_run_succeeds_with_time_to_goal():
+    m = _run(collide=False, goal=True, braking=-1.0)
+    evaluation = m.evaluate(SuccessCriteria(max_longitudinal_acceleration=2.0, max_longitudinal_jerk=20.0))
+    assert evaluation.success and evaluation.failures == ()
+    assert m.summary()["time_to_goal"] == pytest.approx(0.3)
+    json.dumps(m.summary(), allow_nan=False)
+
+
+def test_failed_criteria_are_listed_with_their_values():
+    m = _run(collide=True, goal=False, braking=-4.0)
+    criteria = SuccessCriteria(max_longitudinal_acceleration=3.0, max_lateral_acceleration=1.0,
+                               max_longitudinal_jerk=100.0)
+    evaluation = m.evaluate(criteria)
+    assert not evaluation.success
+    failed = {f.criterion: (f.value, f.limit) for f in evaluation.failures}
+    assert failed == {"require_goal": (False, True), "require_no_collision": (1, 0),
+                      "max_longitudinal_acceleration": (pytest.approx(4.0), 3.0)}
+    assert "got 4.0, required 3.0" in str(next(f for f in evaluation.failures
+                                               if f.criterion == "max_longitudinal_acceleration"))
+    # Criteria can be switched off.
+    relaxed = SuccessCriteria(require_goal=False, require_no_collision=False)
+    assert m.evaluate(relaxed).success
