@@ -117,7 +117,7 @@ def demo(timeout: float) -> None:
 
 #: Modules that each define ``COMMANDS``: click commands or groups added to ``hplan``.
 #: They import their heavy dependencies inside the command functions.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("hplan_cli.recording_commands", "hplan_cli.maps_commands")
 
 
 def _register_command_modules() -> None:
@@ -125,7 +125,17 @@ def _register_command_modules() -> None:
 
     for module_name in COMMAND_MODULES:
         for command in importlib.import_module(module_name).COMMANDS:
-            cli.add_command(command)
+            existing = cli.commands.get(command.name)
+            if existing is None:
+                cli.add_command(command)
+            elif isinstance(existing, click.Group) and isinstance(command, click.Group):
+                # Several modules contribute to one group (e.g. `hplan bench replay`, `hplan bench sim`).
+                for name, sub in command.commands.items():
+                    if name in existing.commands:
+                        raise RuntimeError(f"hplan {command.name} {name} is defined twice ({module_name})")
+                    existing.add_command(sub, name)
+            else:
+                raise RuntimeError(f"hplan {command.name} is defined twice ({module_name})")
 
 
 _register_command_modules()

@@ -73,8 +73,10 @@ def _scalar_or_message(slot, counter, extreme, n):
         return i * 0.25 + 0.125  # exactly representable in float32 and float64
     low, high = _INT_RANGES[typename]
     if extreme:
-        return high if i % 2 else low
-    return low + (i * 7919) % (high - low + 1) if low < 0 else (i * 7919) % (high + 1)
+        value = high if i % 2 else low
+    else:
+        value = low + (i * 7919) % (high - low + 1) if low < 0 else (i * 7919) % (high + 1)
+    return bytes([value]) if typename in ("byte", "octet") else value  # rclpy holds byte fields as bytes
 
 
 def same_message(a: object, b: object) -> bool:
