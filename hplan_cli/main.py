@@ -106,18 +106,40 @@ def isolate(command: tuple[str, ...]) -> None:
 
 
 @cli.command()
-@click.option("--timeout", default=20.0, show_default=True, type=click.FloatRange(min=1.0), help="seconds to wait for the peer")
-def demo(timeout: float) -> None:
-    """Send one of every planning_msgs type to a second process over Fast DDS and check it comes back intact."""
-    from hplan_cli.demo_interfaces import run_interfaces_demo
+@click.option("--scenario", "scenario_name", default="test_track_demo", show_default=True,
+              help="shipped scenario (or .yaml file) to drive")
+@click.option("--output", type=click.Path(file_okay=False), default="out/demo", show_default=True,
+              help="folder for the recording, node logs and metrics summary")
+@click.option("--timeout", default=20.0, show_default=True, type=click.FloatRange(min=1.0),
+              help="seconds to wait for the interface check's peer")
+def demo(scenario_name: str, output: str, timeout: float) -> None:
+    """The project's main job, as far as it is built: check the interfaces, then drive a scenario.
 
+    1. Every planning_msgs type goes to a second process over Fast DDS and back, intact.
+    2. The scenario runs in the closed-loop simulator, in lock-step with the stack's nodes in
+       their own processes, commands going over CAN; the run is recorded as a rosbag2 MCAP.
+    Until the planning nodes land, the stack is the reference-driver stand-in.
+    """
+    from pathlib import Path
+
+    from hplan_cli.demo_interfaces import run_interfaces_demo
+    from hplan_cli.sim_commands import run_demo_drive
+
+    click.echo("== 1/2 interface check: every planning_msgs type across two processes ==")
     if not run_interfaces_demo(timeout=timeout, echo=click.echo):
         raise JobFailed("interfaces demo: some messages did not come back intact (see the table above)")
+    click.echo("\n== 2/2 closed-loop drive ==")
+    run_demo_drive(scenario_name, Path(output), echo=click.echo)
 
 
 #: Modules that each define ``COMMANDS``: click commands or groups added to ``hplan``.
 #: They import their heavy dependencies inside the command functions.
-COMMAND_MODULES: tuple[str, ...] = ("hplan_cli.recording_commands", "hplan_cli.maps_commands")
+COMMAND_MODULES: tuple[str, ...] = (
+    "hplan_cli.recording_commands",
+    "hplan_cli.maps_commands",
+    "hplan_cli.scenario_commands",
+    "hplan_cli.sim_commands",
+)
 
 
 def _register_command_modules() -> None:

@@ -45,8 +45,10 @@ class QosSpec:
     depth: int
 
 
-#: Periodic streams: the newest few samples matter, none may be silently dropped in lock-step simulation.
-STREAM = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, depth=5)
+#: Periodic state streams: every consumer caches the newest sample and nothing older, so the
+#: queue holds one. (Deeper queues let a node's timer fire between two queued samples -- rclpy
+#: takes one sample per subscription per wait -- and act on a stale one.) Recorders ask for more.
+STREAM = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, depth=1)
 #: State that stays valid until replaced: late subscribers must still receive it.
 LATCHED = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, depth=1)
 #: Events and diagnostics: keep a little more so bursts are not lost.

@@ -46,6 +46,9 @@ def isolate_environment(environ: dict | None = None) -> dict:
     environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     environ.pop("ROS_STATIC_PEERS", None)  # static peers could name other hosts
     environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; the range above replaces it
+    # Writes leave in the publishing thread, in order; the lock-step simulator relies on it
+    # (data stamped t reaches a node before /clock = t). Jazzy's default, pinned here.
+    environ["RMW_FASTRTPS_PUBLICATION_MODE"] = "SYNCHRONOUS"
     if not environ.get("ROS_DOMAIN_ID"):
         environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
     return environ

@@ -27,6 +27,7 @@ class _Participant:
     completed_ns: int | None = None  # stamp of the last completed cycle
     next_due_ns: int | None = None  # its announced next deadline
     given_up_on_ns: int | None = None  # a deadline already recorded as missed
+    input_topics: tuple[str, ...] = ()  # what it subscribes to, from its announcement
 
 
 class LockstepBook:
@@ -41,15 +42,20 @@ class LockstepBook:
     def names(self) -> tuple[str, ...]:
         return tuple(self._participants)
 
-    def on_ack(self, name: str, completed_ns: int, next_due_ns: int) -> None:
+    def on_ack(self, name: str, completed_ns: int, next_due_ns: int, input_topics: Iterable[str] = ()) -> None:
         participant = self._participants.get(name)
         if participant is None:
             self.unexpected.add(name)
             return
+        participant.input_topics = tuple(input_topics)
         if participant.completed_ns is not None and completed_ns < participant.completed_ns:
             return  # an older, reordered announcement must not move the deadline back
         participant.completed_ns = completed_ns
         participant.next_due_ns = next_due_ns
+
+    def subscribers_expected(self, topic: str) -> int:
+        """How many participants announced that they subscribe to ``topic``."""
+        return sum(topic in p.input_topics for p in self._participants.values())
 
     def unannounced(self) -> tuple[str, ...]:
         """Participants that never announced a deadline (not yet started, or not lock-step enabled)."""
@@ -68,12 +74,18 @@ class LockstepBook:
         return tuple(owing)
 
     def mark_missed(self, names: Iterable[str], now_ns: int) -> list[MissedDeadline]:
-        """Record that ``names`` did not answer in time; each deadline is recorded once."""
+        """Record that ``names`` did not answer in time; each deadline is recorded once.
+
+        A participant whose period is known (from its last answer) is then expected again one
+        period later, so the simulation does not run away from a node that is only late.
+        """
         recorded = []
         for name in names:
             p = self._participants[name]
             due = p.next_due_ns if p.next_due_ns is not None else now_ns
             p.given_up_on_ns = due
+            if p.completed_ns is not None and p.next_due_ns is not None and p.next_due_ns > p.completed_ns:
+                p.next_due_ns += p.next_due_ns - p.completed_ns
             recorded.append(MissedDeadline(name, due, now_ns))
         self.missed.extend(recorded)
         return recorded

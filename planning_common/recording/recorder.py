@@ -14,7 +14,9 @@ start are still recorded. ``stop()`` finishes the bag (valid MCAP with summary).
 
 from __future__ import annotations
 
+import functools
 import os
+import struct
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -58,9 +60,15 @@ class Recorder:
     """
 
     def __init__(self, node: Node, output: str | os.PathLike, topics: Sequence[str] | None = None, *,
-                 discovery_period_s: float = 0.5, on_subscribed: Callable[[str, str], None] | None = None):
-        """``on_subscribed(topic, msg_type)`` is told about each new subscription (e.g. to print it)."""
+                 discovery_period_s: float = 0.5, on_subscribed: Callable[[str, str], None] | None = None,
+                 log_time: Callable[[str, str, bytes], int] | None = None):
+        """``on_subscribed(topic, msg_type)`` is told about each new subscription (e.g. to print it).
+
+        ``log_time(topic, msg_type, cdr) -> ns`` replaces the middleware's receive time as log
+        time, e.g. with simulated time (see ``stamp_or``), so the bag replays on that time line.
+        """
         self.node = node
+        self._log_time = log_time
         self.writer = BagWriter(output)
         self._wanted = None if topics is None else list(dict.fromkeys(topics))
         self._subscriptions: dict[str, Any] = {}
@@ -112,7 +120,8 @@ class Recorder:
                 self._add_topic(topic, msg_type)
             # Middleware timestamps (ns since the epoch); 0 where an rmw does not provide them.
             received = info.get("received_timestamp") or time.time_ns()
-            self.writer.write(topic, data, received, publish_time_ns=info.get("source_timestamp") or received)
+            logged = self._log_time(topic, msg_type, data) if self._log_time is not None else received
+            self.writer.write(topic, data, logged, publish_time_ns=info.get("source_timestamp") or received)
 
         return on_message
 
@@ -130,3 +139,31 @@ class Recorder:
             for subscription in self._subscriptions.values():
                 self.node.destroy_subscription(subscription)
         return self.writer.close()
+
+
+def leading_stamp_ns(msg_type: str, cdr: bytes) -> int | None:
+    """The stamp (ns) of a message whose first field is a std_msgs/Header or a builtin Time
+    (Clock, most stamped messages), read from its CDR bytes without deserializing; else None."""
+    if not _starts_with_stamp(msg_type) or len(cdr) < 12:
+        return None
+    order = "<" if cdr[1] & 1 else ">"  # CDR encapsulation: odd second byte = little endian
+    sec, nanosec = struct.unpack_from(order + "iI", cdr, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+@functools.lru_cache(maxsize=None)
+def _starts_with_stamp(msg_type: str) -> bool:
+    first = installed_message_class(msg_type).SLOT_TYPES[0]
+    return getattr(first, "namespaces", None) is not None and \
+        (tuple(first.namespaces), first.name) in {(("std_msgs", "msg"), "Header"), (("builtin_interfaces", "msg"), "Time")}
+
+
+def stamp_or(clock: Callable[[], int]) -> Callable[[str, str, bytes], int]:
+    """A ``log_time`` for simulation: each message's own stamp, else ``clock()`` (ns). A lock-step
+    recording then logs everything at the simulated time it belongs to, however late the recorder
+    got to it, and replays in the order it was simulated."""
+    def log_time(_topic: str, msg_type: str, cdr: bytes) -> int:
+        stamp = leading_stamp_ns(msg_type, cdr)
+        return clock() if stamp is None else stamp
+
+    return log_time

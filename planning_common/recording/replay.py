@@ -10,10 +10,13 @@ see whether a node has *processed* a message: a subscriber that takes messages
 slower than they arrive still loses the oldest of its queue (KEEP_LAST), as it would
 live.
 
-/clock (rosgraph_msgs/Clock) follows the bag's log time: it is published before
-each message whose log time is newer than the last clock, and every
-``clock_interval_s`` of wall time while waiting for the next message, so nodes with
-``use_sim_time`` see time pass smoothly. A recorded /clock topic is then not
+/clock (rosgraph_msgs/Clock) follows the bag's log time: /clock = t is published
+after every message logged at t (and before any later one), and every
+``clock_interval_s`` of wall time while waiting for the next message (never
+reaching that message's time), so nodes with ``use_sim_time`` see time pass
+smoothly -- and, as in the lock-step simulator, a node whose timer fires at t
+already holds the data stamped t. A recording made with simulated log time
+(``Recorder(log_clock=...)``) thus replays step by step as it was simulated. A recorded /clock topic is then not
 replayed (it would contradict the generated one).
 
 QoS: interface-table topics use their table QoS (so /env/route is republished
@@ -204,7 +207,10 @@ class Replayer:
         stats = ReplayStats(per_topic={p.topic_name: 0 for p in self.publishers.values()})
         first_ns = last_ns = None
         wall_start = next_report = time.monotonic()
-        for message in self.bag.messages(list(self.topics), start_ns, end_ns):
+        messages = self.bag.messages(list(self.topics), start_ns, end_ns)
+        upcoming = next(messages, None)
+        while upcoming is not None:
+            message, upcoming = upcoming, next(messages, None)
             if first_ns is None:
                 first_ns, wall_start = message.log_time_ns, time.monotonic()
                 next_report = wall_start + progress_interval_s
@@ -217,7 +223,6 @@ class Replayer:
             elif should_stop():
                 stats.stopped = True
                 break
-            self._publish_clock(message.log_time_ns)
             publisher = self.publishers[message.topic]
             publisher.publish(message.data)  # raw CDR bytes, exactly as recorded
             if rate == 0.0 and self._reliable[message.topic]:
@@ -225,6 +230,8 @@ class Replayer:
             stats.published += 1
             stats.per_topic[publisher.topic_name] += 1
             last_ns = message.log_time_ns
+            if upcoming is None or upcoming.log_time_ns > last_ns:
+                self._publish_clock(last_ns)  # every message logged at last_ns is out: time may reach it
             if progress and time.monotonic() >= next_report:
                 next_report += progress_interval_s
                 progress(ReplayProgress(stats.published, (last_ns - first_ns) / _NS_PER_S,
@@ -261,7 +268,7 @@ class Replayer:
                 return True
             time.sleep(min(remaining, self.options.clock_interval_s))
             elapsed_ns = round((time.monotonic() - wall_start) * self.options.rate * _NS_PER_S)
-            self._publish_clock(min(first_ns + elapsed_ns, message_ns))
+            self._publish_clock(min(first_ns + elapsed_ns, message_ns - 1))  # t itself comes after its data
 
     def _publish_clock(self, stamp_ns: int) -> None:
         if self.clock_publisher is None or stamp_ns <= self._last_clock_ns:

@@ -8,9 +8,11 @@ The announcement is latched (transient-local), so the simulator learns every
 node's first deadline even when it starts after the node.
 
 Nodes create one :class:`LockstepAnnouncer` for their cycle timer (only when
-their ``lockstep`` parameter is true) and call :meth:`cycle_done` as the
-last thing in the timer callback -- also on cycles that publish nothing, since
-"nothing to publish" is an answer too.
+their ``lockstep`` parameter is true), after their subscriptions -- the
+announcement lists them, and the simulator starts only once its publishers
+have matched every listed input, so no first message is lost to discovery --
+and call :meth:`cycle_done` as the last thing in the timer callback, also on
+cycles that publish nothing, since "nothing to publish" is an answer too.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ class LockstepAnnouncer:
         self._node = node
         self._timer = timer
         self._publisher = create_topic_publisher(node, T.STEP_ACK)
+        self._input_topics = sorted({subscription.topic_name for subscription in node.subscriptions})
         self.cycle_done()  # announces the first deadline before any cycle ran
 
     def cycle_done(self) -> None:
@@ -41,4 +44,5 @@ class LockstepAnnouncer:
         message.header.stamp = now.to_msg()
         message.node_name = self._node.get_fully_qualified_name()
         message.next_due = (now + Duration(nanoseconds=max(int(until_next), 0))).to_msg()
+        message.input_topics = self._input_topics
         self._publisher.publish(message)

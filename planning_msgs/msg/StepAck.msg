@@ -7,3 +7,5 @@
 std_msgs/Header header              # stamp: the (simulated) time of the completed cycle
 string node_name                    # fully qualified node name
 builtin_interfaces/Time next_due    # simulated time of the node's next cycle
+string[] input_topics               # resolved names of the topics the node subscribes to: the simulator
+                                    # starts only once its publishers have matched every one of them

@@ -180,13 +180,16 @@ def test_clock_follows_the_bag_log_time_and_replaces_a_recorded_clock(ros, tmp_p
     clocks, egos = [], []
     listener.create_subscription(Clock, T.CLOCK.value, clocks.append, QoSProfile(depth=1000))
     create_topic_subscription(listener, T.EGO_STATE, egos.append)
-    _replay(ros, bag_path, ReplayOptions(rate=1.0, clock_interval_s=0.01), lambda: len(egos) == 3,
-            clock_listener=True)
-    stamps = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clocks]
+    stamp = lambda c: c.clock.sec * 1_000_000_000 + c.clock.nanosec  # noqa: E731
+    _replay(ros, bag_path, ReplayOptions(rate=1.0, clock_interval_s=0.01),
+            lambda: len(egos) == 3 and clocks and stamp(clocks[-1]) == T0 + 200 * MS, clock_listener=True)
+    stamps = [stamp(c) for c in clocks]
     assert 42 not in [c.clock.sec for c in clocks]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)  # strictly advancing
     assert stamps[0] == T0 and stamps[-1] == T0 + 200 * MS  # from the first to the last message's log time
     assert len(stamps) >= 10  # advanced while waiting (every ~10 ms over 200 ms), not only at messages
+    # while waiting for the message at 100 ms, the clock approached but did not reach it before it was sent
+    assert T0 + 100 * MS - 1 in stamps or any(T0 < t < T0 + 100 * MS for t in stamps)
 
 
 def test_latched_topics_are_republished_transient_local(ros, tmp_path):

@@ -31,4 +31,5 @@ def test_live_runs_get_different_domain_ids():
 
 def test_a_given_domain_id_is_kept_and_static_peers_are_dropped():
     env = isolate_environment({"ROS_DOMAIN_ID": "42", "ROS_STATIC_PEERS": "192.0.2.1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
-    assert env == {"ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert env == {"ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                   "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS"}

@@ -27,9 +27,18 @@ def test_a_missed_deadline_is_recorded_once_and_the_run_goes_on():
     book.on_ack("/slow", 0, 100 * MS)
     assert book.mark_missed(book.waiting_for(100 * MS), 100 * MS) == [MissedDeadline("/slow", 100 * MS, 100 * MS)]
     assert book.waiting_for(120 * MS) == ()  # not waited for again for the same deadline
-    book.on_ack("/slow", 100 * MS, 200 * MS)  # the late answer arrives
+    assert book.waiting_for(200 * MS) == ("/slow",)  # but expected again one period later
+    book.on_ack("/slow", 100 * MS, 200 * MS)  # the late answer for 100 ms arrives
     assert book.waiting_for(200 * MS) == ("/slow",)
+    book.on_ack("/slow", 200 * MS, 300 * MS)
+    assert book.waiting_for(200 * MS) == ()
     assert book.missed == [MissedDeadline("/slow", 100 * MS, 100 * MS)]
+
+
+def test_a_participant_without_a_known_period_is_not_waited_for_again():
+    book = LockstepBook(["/n"])
+    book.mark_missed(book.waiting_for(0), 0)  # never announced
+    assert book.waiting_for(10 * MS) == ()
 
 
 def test_reordered_old_ack_does_not_move_the_deadline_back():

@@ -1,0 +1,150 @@
+"""``hplan sim`` and ``hplan bench sim``: closed-loop simulation."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+
+def _scenario(value: str):
+    """A shipped scenario's name or a scenario file; click.BadParameter with the reason otherwise."""
+    from planning_sim.scenario import ScenarioError, load_scenario, shipped_scenario_path, shipped_scenarios
+
+    try:
+        path = Path(value) if value.endswith((".yaml", ".yml")) else shipped_scenario_path(value)
+        return load_scenario(path)
+    except KeyError:
+        raise click.BadParameter(f"{value!r} is neither a scenario file nor a shipped scenario "
+                                 f"({', '.join(shipped_scenarios())})") from None
+    except ScenarioError as error:
+        raise click.BadParameter(str(error)) from None
+
+
+@click.command()
+@click.argument("scenario_name", metavar="SCENARIO")
+@click.option("--stack", "stack_name", default=None, help="start this stack's nodes, one process each (see --list-stacks)")
+@click.option("--participant", "participants", multiple=True, metavar="NODE",
+              help="an already running lock-step node to wait for, e.g. /safety_fallback (repeatable)")
+@click.option("--no-lockstep", is_flag=True, help="do not wait for the nodes; step freely (see --realtime)")
+@click.option("--realtime", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
+              help="without lock-step: simulated/wall time ratio (0 = as fast as possible)")
+@click.option("--step-timeout", default=1.0, show_default=True, type=click.FloatRange(min=0.01),
+              help="wall seconds to wait for a node before recording a missed deadline")
+@click.option("--can-interface", default="udp_multicast", show_default=True,
+              type=click.Choice(["udp_multicast", "virtual"]), help="CAN transport to the nodes")
+@click.option("--record", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="record every interface topic to this rosbag2 directory")
+@click.option("--summary", "summary_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="write the metrics summary as JSON here")
+@click.option("--logs", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="write each node's output to a log file in this folder")
+def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...], no_lockstep: bool, realtime: float,
+        step_timeout: float, can_interface: str, record: Path | None, summary_path: Path | None,
+        logs: Path | None) -> None:
+    """Run SCENARIO (a shipped name or a .yaml file) in the closed-loop simulator.
+
+    With --stack, the stack's nodes are started as processes; with --participant, nodes that
+    are already running are waited for. Prints the metrics summary.
+    """
+    from planning_common.isolation import isolate_environment
+    from planning_sim.node import SimulatorParams, write_summary
+    from planning_sim.run import run_scenario
+    from planning_sim.stacks import stack
+
+    scenario = _scenario(scenario_name)
+    try:
+        selected = stack(stack_name) if stack_name else None
+    except KeyError as error:
+        raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
+    if not no_lockstep and selected is None and not participants:
+        raise click.UsageError("lock-step needs nodes to wait for: give --stack or --participant, or --no-lockstep")
+    isolate_environment()
+    params = SimulatorParams(lockstep=not no_lockstep, realtime_factor=realtime, step_timeout=step_timeout,
+                             can_interface=can_interface)
+    with click.progressbar(length=int(scenario.duration * 10), label=f"simulating {scenario.name}",
+                           file=click.get_text_stream("stderr")) as bar:
+        def progress(now: float, _duration: float) -> None:
+            bar.update(int(now * 10) - bar.pos)
+
+        try:
+            summary = run_scenario(scenario, stack=selected, participants=participants, params=params,
+                                   record=record, log_dir=logs, progress=progress)
+        except RuntimeError as error:
+            raise click.ClickException(str(error)) from None
+    if summary_path is not None:
+        write_summary(summary, summary_path)
+    click.echo(json.dumps(summary, indent=2))
+    if summary.get("node_deaths"):
+        raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
+
+
+def run_demo_drive(scenario_name: str, output: Path, *, echo) -> dict:
+    """Drive a scenario with the reference-driver stack, recorded; print what happened."""
+    from planning_common.isolation import isolate_environment
+    from planning_sim.node import write_summary
+    from planning_sim.run import run_scenario
+    from planning_sim.stacks import stack
+
+    scenario = _scenario(scenario_name)
+    selected = stack("reference-driver")
+    isolate_environment()
+    bag = output / "recording"
+    if bag.exists():
+        import shutil
+
+        shutil.rmtree(bag)  # one demo, one recording: a stale bag would be mistaken for this run's
+    echo(f"scenario {scenario.name}: {scenario.description.strip()}")
+    echo(f"stack {selected.name}: {selected.description}; nodes {', '.join(selected.participants)}")
+    summary = run_scenario(scenario, stack=selected, record=bag, log_dir=output / "logs")
+    write_summary(summary, output / "summary.json")
+    metrics = summary["metrics"]
+    echo(f"simulated {summary['sim_time']:.1f} s in {summary['wall_time_s']:.1f} s wall, finished by {summary['finished']}; "
+         f"success {summary['success']}" + (f" (failed: {summary['failures']})" if summary["failures"] else ""))
+    echo(f"collisions {metrics['collisions']}, red-light violations {metrics['red_light_violations']}, "
+         f"progress {metrics['progress']:.0f} m, max |a_long| {metrics['max_abs_longitudinal_acceleration']:.2f} m/s^2, "
+         f"max |a_lat| {metrics['max_abs_lateral_acceleration']:.2f} m/s^2")
+    echo(f"CAN frames accepted {summary['can']['accepted_frames']}, rejected {sum(summary['can']['rejected_frames'].values())}; "
+         f"missed lock-step deadlines {len(summary['missed_deadlines'])}; node processes died: {summary['node_deaths'] or 'none'}")
+    echo(f"recording {summary['recording']} (replay: hplan replay {summary['recording']}); summary {output / 'summary.json'}")
+    if summary["node_deaths"]:
+        raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
+    return summary
+
+
+@click.group()
+def bench() -> None:
+    """Benchmarks that print their figures."""
+
+
+@bench.command("sim")
+@click.option("--scenario", "scenario_name", default="test_track_demo", show_default=True,
+              help="shipped scenario or file")
+@click.option("--duration", default=60.0, show_default=True, type=click.FloatRange(min=1.0),
+              help="simulated seconds per run (the scenario's own duration is cut or extended)")
+def bench_sim(scenario_name: str, duration: float) -> None:
+    """Wall time of simulated seconds: the world alone, and in lock-step with the reference-driver stack."""
+    import dataclasses
+
+    from planning_common.isolation import isolate_environment
+    from planning_sim.node import SimulatorParams
+    from planning_sim.run import run_scenario
+    from planning_sim.stacks import stack
+    from planning_sim.world import bench_world
+
+    scenario = dataclasses.replace(_scenario(scenario_name), duration=duration)
+    world_only = bench_world(scenario)
+    click.echo(f"{scenario.name}: {duration:.0f} s simulated")
+    click.echo(f"  world alone (in-process reference driver):   {world_only:6.2f} s wall  "
+               f"({duration / world_only:5.1f}x real time)")
+    isolate_environment()
+    started = time.monotonic()
+    summary = run_scenario(scenario, stack=stack("reference-driver"), params=SimulatorParams())
+    wall = time.monotonic() - started
+    click.echo(f"  lock-step, reference driver in its process:  {wall:6.2f} s wall  ({duration / wall:5.1f}x real time; "
+               f"simulation loop {summary['wall_time_s']:.2f} s, missed deadlines {len(summary['missed_deadlines'])})")
+
+
+COMMANDS = [sim, bench]

@@ -1,0 +1,294 @@
+"""The simulator node: the stand-in for the car.
+
+It steps a :class:`planning_sim.world.World` and is, to the nodes under test,
+just another publisher of the environment-model topics: EgoState at 50 Hz,
+ObjectList and TrafficLightStates at 10 Hz, the Route latched, and
+``/clock`` for ``use_sim_time``. Actuator commands come back the way they do
+on the car: as CAN frames (``planning_common.vehicle_interface``), checked
+for CRC and alive counter; rejected frames are counted.
+
+Lock-step (the default): every step publishes the data stamped ``t``,
+then ``/clock = t``,
+and waits until every participant that owes an answer for a deadline at or
+before ``t`` has answered (``planning_msgs/StepAck``, see
+``planning_common.ros.lockstep``). A participant that has not answered within
+``step_timeout`` seconds of wall time is recorded as a missed deadline and
+the run goes on. Only then are the CAN frames drained and the world stepped.
+So the outcome depends on the nodes' answers, not on machine load.
+
+Fault injection comes from the scenario (``World.active_faults``) and is
+applied here, at the transport edge, while the plant and ``/clock`` keep
+running.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rosgraph_msgs.msg import Clock
+
+from planning_common.interfaces import T
+from planning_common.params import parameter
+from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, route_to_msg, seconds_to_time,
+                                             traffic_lights_to_msg)
+from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
+from planning_common.vehicle_interface import (COMMAND_IDS, AccelerationCommand, FrameChecker, FrameEncoder,
+                                               SteeringCommand, VehicleMode, open_bus, receive_frame, send_frame)
+from planning_sim.lockstep import LockstepBook
+from planning_sim.world import World
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class SimulatorParams:
+    lockstep: bool = parameter(True, unit="-", description="advance /clock only when the participants answered")
+    participants: tuple[str, ...] = parameter((), unit="-",
+                                              description="fully qualified names of the lock-step nodes to wait for")
+    step_timeout: float = parameter(1.0, unit="s", low=0.01, high=60.0,
+                                    description="wall time to wait for a participant before a missed deadline")
+    startup_timeout: float = parameter(30.0, unit="s", low=0.1, high=600.0,
+                                       description="wall time to wait for every participant's first announcement")
+    realtime_factor: float = parameter(0.0, unit="-", low=0.0, high=100.0,
+                                       description="without lock-step: simulated/wall time ratio; 0 = as fast as possible")
+    environment_period: float = parameter(0.1, unit="s", low=0.02, high=1.0,
+                                          description="period of ObjectList and TrafficLightStates (10 Hz)")
+    command_timeout: float = parameter(0.1, unit="s", low=0.02, high=1.0,
+                                       description="sim time after which a CAN command no longer applies")
+    can_interface: str = parameter("udp_multicast", unit="-", description="python-can interface: virtual, udp_multicast")
+    can_channel: str = parameter("", unit="-", description="bus channel; empty = the interface's default")
+
+
+class _Actuators:
+    """The latest accepted CAN request per actuator, with its (simulated) arrival time."""
+
+    def __init__(self) -> None:
+        self.steering: SteeringCommand | None = None
+        self.acceleration: AccelerationCommand | None = None
+        self.steering_at = self.acceleration_at = -math.inf
+
+    def accept(self, frame: Any, now: float) -> None:
+        if isinstance(frame, SteeringCommand):
+            self.steering, self.steering_at = frame, now
+        elif isinstance(frame, AccelerationCommand):
+            self.acceleration, self.acceleration_at = frame, now
+
+    def requests(self, now: float, timeout: float) -> tuple[float | None, float | None]:
+        """(acceleration, steering angle) requests in force; None where absent, stale or not active."""
+        def active(command, at):
+            return command is not None and now - at <= timeout and command.mode != VehicleMode.OFF
+
+        accel = self.acceleration.acceleration if active(self.acceleration, self.acceleration_at) else None
+        steer = self.steering.steering_angle if active(self.steering, self.steering_at) else None
+        return accel, steer
+
+
+class Simulator:
+    """One scenario run. Create, then :meth:`run`; it owns its node and CAN bus until :meth:`close`."""
+
+    def __init__(self, world: World, params: SimulatorParams, *, context: Any = None,
+                 node_name: str = "simulator") -> None:
+        if params.lockstep and not params.participants:
+            raise ValueError("lock-step needs participants to wait for; pass them or set lockstep: false")
+        self.world = world
+        self.params = params
+        self.node = rclpy.create_node(node_name, context=context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self._publishers = {key: create_topic_publisher(self.node, key) for key in
+                            (T.EGO_STATE, T.OBJECTS, T.TRAFFIC_LIGHTS, T.ROUTE, T.CLOCK, T.DIAGNOSTICS)}
+        self.book = LockstepBook(params.participants) if params.lockstep else None
+        if self.book is not None:
+            create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)
+        self.bus = open_bus(params.can_interface, params.can_channel or None, receive_ids=COMMAND_IDS)
+        self.checker = FrameChecker(COMMAND_IDS)
+        self.encoder = FrameEncoder()
+        self.actuators = _Actuators()
+        self.bus_errors: list[str] = []
+        self._delayed: deque[tuple[int, T, Any]] = deque()  # (release time ns, topic, message)
+        self._route_sent: Route | None = None
+
+    # ------------------------------------------------------------ protocol
+
+    def _on_ack(self, message: Any) -> None:
+        to_ns = lambda stamp: stamp.sec * NS + stamp.nanosec  # noqa: E731
+        self.book.on_ack(message.node_name, to_ns(message.header.stamp), to_ns(message.next_due), message.input_topics)
+
+    def wait_for_participants(self) -> None:
+        """Block until every participant announced its first deadline; RuntimeError naming the absent ones."""
+        if self.book is None:
+            return
+        deadline = time.monotonic() + self.params.startup_timeout
+        while self.book.unannounced() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        if self.book.unannounced():
+            raise RuntimeError(f"lock-step participants never announced themselves within "
+                               f"{self.params.startup_timeout} s: {', '.join(self.book.unannounced())}")
+        # Discovery is asynchronous: start only when every announced input has matched our publisher,
+        # or the first messages would reach some runs' nodes and not others'.
+        def unmatched() -> list[str]:
+            return [f"{p.topic_name} ({p.get_subscription_count()} of {self.book.subscribers_expected(p.topic_name)})"
+                    for p in self._publishers.values()
+                    if p.get_subscription_count() < self.book.subscribers_expected(p.topic_name)]
+
+        while unmatched() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        if unmatched():
+            raise RuntimeError(f"lock-step participants' subscriptions never matched within "
+                               f"{self.params.startup_timeout} s: {', '.join(unmatched())}")
+
+    # ------------------------------------------------------------ one step
+
+    def _environment_messages(self, now_ns: int) -> list[tuple[T, Any]]:
+        """What the environment model publishes at ``now_ns``, faults applied."""
+        world, now = self.world, now_ns / NS
+        faults = {fault.kind: fault for fault in world.active_faults(now)}
+        out: list[tuple[T, Any]] = []
+        if "stop_ego_state" not in faults:
+            out.append((T.EGO_STATE, ego_state_to_msg(world.ego_state())))
+        period_ns = round(self.params.environment_period * NS)
+        if now_ns % period_ns == 0:
+            objects = world.objects()
+            if "nan_objects" in faults:
+                objects = _poisoned(objects)
+            out.append((T.OBJECTS, object_list_to_msg(objects)))
+            if "stop_traffic_lights" not in faults:
+                out.append((T.TRAFFIC_LIGHTS, traffic_lights_to_msg(world.traffic_lights())))
+        route = world.route()
+        if "empty_route" in faults:
+            route = Route(stamp=now, map_id=route.map_id, lanelet_ids=(), goal=Pose2D(math.nan, math.nan, math.nan))
+        if self._route_sent is None or route.lanelet_ids != self._route_sent.lanelet_ids:
+            self._route_sent = route  # latched: sent once, and again only when it changes
+            out.append((T.ROUTE, route_to_msg(route)))
+        delays = {fault.topic: fault.delay for fault in world.active_faults(now) if fault.kind == "delay"}
+        due: list[tuple[T, Any]] = []
+        for key, message in out:
+            if key.value in delays:
+                self._delayed.append((now_ns + round(delays[key.value] * NS), key, message))
+            else:
+                due.append((key, message))
+        while self._delayed and self._delayed[0][0] <= now_ns:
+            _, key, message = self._delayed.popleft()
+            due.append((key, message))
+        return due
+
+    def _publish_step(self, now_ns: int) -> None:
+        messages = self._environment_messages(now_ns)
+        # Data stamped t goes out before /clock says t. With synchronous publication (the rmw
+        # default, pinned by isolate_environment) each write is handed to the transport in the
+        # calling thread, in this order, so a node's reader holds the data before its clock ticks.
+        # (Waiting for acknowledgements instead costs Fast DDS's heartbeat period, ~3 s, per step.)
+        for key, message in messages:
+            self._publishers[key].publish(message)
+        self._publishers[T.CLOCK].publish(Clock(clock=seconds_to_time(now_ns / NS)))
+
+    def _await_answers(self, now_ns: int) -> None:
+        if self.book is None:
+            self.executor.spin_once(timeout_sec=0.0)
+            return
+        deadline = time.monotonic() + self.params.step_timeout
+        while self.book.waiting_for(now_ns):
+            if time.monotonic() >= deadline:
+                self.book.mark_missed(self.book.waiting_for(now_ns), now_ns)
+                break
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def _read_commands(self, now_ns: int) -> None:
+        while True:
+            received = receive_frame(self.bus, timeout=0.0)
+            if received.error:
+                self.bus_errors.append(received.error)
+                return
+            if not received:
+                return
+            result = self.checker.check(received.message)
+            if result:
+                self.actuators.accept(result.frame, now_ns / NS)
+
+    def _send_status(self) -> None:
+        ego = self.world.ego_state()
+        frame = self.encoder.vehicle_status(speed=ego.velocity, steering_angle=ego.steering_angle,
+                                            acceleration=ego.acceleration, mode=VehicleMode.ACTIVE, ready=True)
+        sent = send_frame(self.bus, frame)
+        if not sent:
+            self.bus_errors.append(sent.reason)
+
+    def step(self) -> None:
+        now_ns = self.world.time_ns
+        self._publish_step(now_ns)
+        self._await_answers(now_ns)
+        self._read_commands(now_ns)
+        accel, steer = self.actuators.requests(now_ns / NS, self.params.command_timeout)
+        self.world.apply_command(accel, steer)
+        self._send_status()
+        if now_ns % NS == 0:
+            self._publish_diagnostics(now_ns)
+        self.world.step()
+
+    # ------------------------------------------------------------ run
+
+    def run(self, *, progress: Callable[[float, float], None] | None = None) -> dict:
+        """Simulate until the world is finished; returns the summary."""
+        self.wait_for_participants()
+        started = time.monotonic()
+        while not self.world.finished():
+            self.step()
+            if progress is not None:
+                progress(self.world.time_ns / NS, self.world.scenario.duration)
+            if self.book is None and self.params.realtime_factor > 0.0:
+                ahead = self.world.time_ns / NS / self.params.realtime_factor - (time.monotonic() - started)
+                if ahead > 0:
+                    time.sleep(ahead)
+        return self.summary(wall_time=time.monotonic() - started)
+
+    def summary(self, wall_time: float) -> dict:
+        summary = dict(self.world.summary())
+        summary["wall_time_s"] = wall_time
+        summary["missed_deadlines"] = [
+            {"participant": m.participant, "due_s": m.due_ns / NS, "gave_up_at_s": m.step_ns / NS}
+            for m in (self.book.missed if self.book else [])]
+        summary["can"] = {"accepted_frames": self.checker.accepted,
+                          "rejected_frames": {str(getattr(k, "value", k)): v for k, v in self.checker.rejections.items()},
+                          "bus_errors": len(self.bus_errors)}
+        return summary
+
+    def _publish_diagnostics(self, now_ns: int) -> None:
+        status = DiagnosticStatus(name="simulator", hardware_id="planning_sim")
+        rejected = sum(self.checker.rejections.values())
+        missed = len(self.book.missed) if self.book else 0
+        status.level = DiagnosticStatus.WARN if (rejected or missed or self.bus_errors) else DiagnosticStatus.OK
+        status.message = f"t={now_ns / NS:.1f} s, rejected CAN frames {rejected}, missed deadlines {missed}"
+        status.values = [KeyValue(key="rejected_frames", value=str(rejected)), KeyValue(key="missed_deadlines", value=str(missed)),
+                         KeyValue(key="bus_errors", value=str(len(self.bus_errors)))]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = seconds_to_time(now_ns / NS)
+        self._publishers[T.DIAGNOSTICS].publish(array)
+
+    def close(self) -> None:
+        self.bus.shutdown()
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+
+
+def _poisoned(objects: ObjectList) -> ObjectList:
+    """The fault `nan_objects`: every object's pose and velocity become NaN (what a broken tracker sends)."""
+    nan = math.nan
+    return ObjectList(stamp=objects.stamp, frame_id=objects.frame_id, objects=tuple(
+        TrackedObject(id=o.id, object_class=o.object_class, pose=Pose2D(nan, nan, nan), velocity=(nan, nan),
+                      acceleration=(nan, nan), length=o.length, width=o.width, height=o.height,
+                      existence_probability=o.existence_probability) for o in objects.objects))
+
+
+def write_summary(summary: dict, path: str | Path) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")

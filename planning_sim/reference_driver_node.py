@@ -1,0 +1,86 @@
+"""The ``reference-driver`` stack: :class:`planning_sim.reference_driver.ReferenceDriver` as a node.
+
+ONLY a stand-in for the planning stack, for simulator checks, determinism
+tests and benchmarks: it reads the environment topics like the real nodes do
+and sends its commands over CAN like the real controller does, so the
+simulator is exercised through the car's interfaces. It reads the scenario
+file only to rebuild the route corridor the driver follows.
+
+Run: ``python -m planning_sim.reference_driver_node --ros-args -p scenario:=FILE
+-p use_sim_time:=true -p lockstep:=true``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from planning_msgs.msg import ActuatorCommand
+from rclpy.executors import ExternalShutdownException
+
+from planning_common.interfaces import T
+from planning_common.ros.conversions import ego_state_from_msg, object_list_from_msg, traffic_lights_from_msg
+from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+from planning_common.vehicle_interface import STATUS_IDS, FrameEncoder, VehicleMode, open_bus, send_frame
+from planning_sim.reference_driver import ReferenceDriver
+from planning_sim.scenario import load_scenario
+from planning_sim.world import World
+
+PERIOD = 0.02  # s: 50 Hz, the controller's rate
+
+
+class ReferenceDriverNode:
+    def __init__(self, node: rclpy.node.Node) -> None:
+        self.node = node
+        scenario = node.declare_parameter("scenario", "").value
+        if not scenario:
+            raise SystemExit("reference_driver: the parameter 'scenario' (a scenario file) is required")
+        lockstep = node.declare_parameter("lockstep", False).value
+        interface = node.declare_parameter("can_interface", "udp_multicast").value
+        self.driver = ReferenceDriver(World(load_scenario(scenario)))
+        self.bus = open_bus(interface, receive_ids=STATUS_IDS)
+        self.encoder = FrameEncoder()
+        self.ego = self.objects = self.lights = None
+        create_topic_subscription(node, T.EGO_STATE, lambda m: setattr(self, "ego", m))
+        create_topic_subscription(node, T.OBJECTS, lambda m: setattr(self, "objects", m))
+        create_topic_subscription(node, T.TRAFFIC_LIGHTS, lambda m: setattr(self, "lights", m))
+        self.command_publisher = create_topic_publisher(node, T.ACTUATOR_COMMAND)
+        self.bus_failures = 0
+        self.timer = node.create_timer(PERIOD, self.cycle)
+        self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+
+    def cycle(self) -> None:
+        if self.ego is not None:
+            ego = ego_state_from_msg(self.ego)
+            objects = object_list_from_msg(self.objects) if self.objects is not None else None
+            lights = traffic_lights_from_msg(self.lights) if self.lights is not None else None
+            acceleration, steering = self.driver.command(ego, objects, lights)
+            for frame in (self.encoder.steering(steering, 0.0, VehicleMode.ACTIVE),
+                          self.encoder.acceleration(acceleration, 0.0, VehicleMode.ACTIVE)):
+                if not send_frame(self.bus, frame):
+                    self.bus_failures += 1
+            command = ActuatorCommand(mode=ActuatorCommand.MODE_ACTIVE, steering_angle=steering, acceleration=acceleration)
+            command.header.stamp = self.node.get_clock().now().to_msg()
+            self.command_publisher.publish(command)
+        if self.lockstep is not None:
+            self.lockstep.cycle_done()
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=sys.argv if argv is None else argv)
+    node = rclpy.create_node("reference_driver")
+    driver = ReferenceDriverNode(node)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        driver.bus.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

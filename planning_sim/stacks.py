@@ -1,0 +1,114 @@
+"""Stacks the simulator can run a scenario against, and their process launcher.
+
+A stack is a list of nodes, each started as its own process (as in the
+per-node containers on the car), with simulated time, lock-step answers,
+the interface table's remappings and its parameter file. ``hplan sim`` and
+``hplan suite`` pick a stack by name; later issues add theirs to ``STACKS``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from planning_common.interfaces import NODE_PORTS, ros_remap_args
+
+
+@dataclass(frozen=True)
+class NodeLaunch:
+    module: str  # python -m MODULE runs the node
+    name: str  # ROS node name, also its key in interfaces.NODE_PORTS when it has ports there
+    parameters: tuple[tuple[str, str], ...] = ()  # extra -p name:=value
+
+    @property
+    def fully_qualified_name(self) -> str:
+        return f"/{self.name}"
+
+    def command(self, *, scenario: Path | None = None, extra: tuple[str, ...] = ()) -> list[str]:
+        args = [sys.executable, "-m", self.module]
+        args += ros_remap_args(self.name) if self.name in NODE_PORTS else ["--ros-args"]
+        args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", "lockstep:=true"]
+        if scenario is not None:
+            args += ["-p", f"scenario:={scenario}"]
+        for name, value in self.parameters:
+            args += ["-p", f"{name}:={value}"]
+        return args + list(extra)
+
+
+@dataclass(frozen=True)
+class Stack:
+    name: str
+    description: str
+    nodes: tuple[NodeLaunch, ...] = field(default_factory=tuple)
+
+    @property
+    def participants(self) -> tuple[str, ...]:
+        return tuple(node.fully_qualified_name for node in self.nodes)
+
+
+STACKS: dict[str, Stack] = {
+    "reference-driver": Stack(
+        "reference-driver",
+        "a pure-pursuit driver that stands in for the planning stack (simulator checks, benchmarks)",
+        (NodeLaunch("planning_sim.reference_driver_node", "reference_driver"),),
+    ),
+}
+
+
+def stack(name: str) -> Stack:
+    if name not in STACKS:
+        raise KeyError(f"unknown stack {name!r}; known: {', '.join(sorted(STACKS))}")
+    return STACKS[name]
+
+
+class StackProcesses:
+    """The running processes of a stack; a context manager that always stops them."""
+
+    def __init__(self, selected: Stack, *, scenario: Path | None = None, log_dir: Path | None = None,
+                 env: dict | None = None) -> None:
+        self.stack = selected
+        self._scenario = scenario
+        self._log_dir = log_dir
+        self._env = dict(os.environ if env is None else env)
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, object] = {}
+
+    def __enter__(self) -> "StackProcesses":
+        for node in self.stack.nodes:
+            if self._log_dir is not None:
+                self._log_dir.mkdir(parents=True, exist_ok=True)
+                log = open(self._log_dir / f"{node.name}.log", "w")  # noqa: SIM115 -- closed in stop()
+            else:
+                log = subprocess.DEVNULL
+            self._logs[node.name] = log
+            self.processes[node.name] = subprocess.Popen(node.command(scenario=self._scenario), env=self._env,
+                                                         stdout=log, stderr=subprocess.STDOUT)
+        return self
+
+    def dead(self) -> dict[str, int]:
+        """Nodes whose process has exited, with the exit status."""
+        return {name: p.returncode for name, p in self.processes.items() if p.poll() is not None}
+
+    def stop(self, timeout: float = 10.0) -> dict[str, int]:
+        """Terminate every process; returns the exit status of each (0 or -15 is a clean stop)."""
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.terminate()
+        deadline = time.monotonic() + timeout
+        for process in self.processes.values():
+            try:
+                process.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        for log in self._logs.values():
+            if hasattr(log, "close"):
+                log.close()
+        return {name: p.returncode for name, p in self.processes.items()}
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

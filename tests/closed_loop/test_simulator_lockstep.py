@@ -1,0 +1,59 @@
+"""The simulator in lock-step with nodes in other processes: determinism and missed deadlines."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from planning_common.recording import BagReader, deserialize
+from planning_common.ros.samples import same_message
+from planning_sim.node import SimulatorParams
+from planning_sim.run import run_scenario
+from planning_sim.scenario import load_shipped_scenario
+from planning_sim.stacks import stack
+
+
+def _recorded(bag_path) -> dict[str, list]:
+    """Every recorded message by topic, in order; log times are left out."""
+    by_topic: dict[str, list] = {}
+    with BagReader(bag_path) as bag:
+        for message in bag.messages():
+            by_topic.setdefault(message.topic, []).append(deserialize(message))
+    return by_topic
+
+
+def test_two_runs_record_identical_messages_and_sim_stamps(tmp_path):
+    scenario = dataclasses.replace(load_shipped_scenario("test_track_demo"), duration=6.0)
+    runs = []
+    for name in ("first", "second"):
+        summary = run_scenario(scenario, stack=stack("reference-driver"), record=tmp_path / name,
+                               log_dir=tmp_path / f"{name}-logs")
+        assert summary["missed_deadlines"] == [] and summary["node_deaths"] == {}
+        runs.append(_recorded(tmp_path / name))
+    first, second = runs
+    assert set(first) == set(second)
+    for topic in ("/env/ego_state", "/env/objects", "/env/traffic_lights", "/env/route", "/clock",
+                  "/control/actuator_command"):
+        assert first.get(topic), f"nothing recorded on {topic}"
+    assert len(first["/env/ego_state"]) == 300  # steps at 0, 0.02, ..., 5.98 s
+    assert len(first["/control/actuator_command"]) >= 290  # the driver answered (nearly) every step
+    for topic in first:
+        assert len(first[topic]) == len(second[topic]), topic
+        for index, (a, b) in enumerate(zip(first[topic], second[topic])):
+            assert same_message(a, b), f"{topic}[{index}] differs between the runs"
+    # the ego really drove, under the driver's commands: the runs are not trivially identical
+    start, end = first["/env/ego_state"][0].pose.position, first["/env/ego_state"][-1].pose.position
+    assert ((end.x - start.x) ** 2 + (end.y - start.y) ** 2) ** 0.5 > 40.0
+    assert len({round(c.steering_angle, 6) for c in first["/control/actuator_command"]}) > 10
+
+
+def test_a_slow_node_misses_exactly_the_deadlines_it_sleeps_through(ros_process):
+    slow = ros_process("tests.peers.slow_lockstep_node", "--ros-args", "-p", "slow_at:=[0.5, 1.2]", "-p", "sleep:=1.5")
+    scenario = dataclasses.replace(load_shipped_scenario("test_track_lap"), duration=2.0)
+    summary = run_scenario(scenario, participants=("/slow_node",),
+                           params=SimulatorParams(step_timeout=1.0, can_interface="virtual"))
+    assert slow.alive()
+    assert [(m["participant"], m["due_s"]) for m in summary["missed_deadlines"]] == \
+        [("/slow_node", 0.5), ("/slow_node", 1.2)]
+    assert summary["sim_time"] == pytest.approx(2.0)
