@@ -140,6 +140,9 @@ def bench_sim(scenario_name: str, duration: float) -> None:
     click.echo(f"  world alone (in-process reference driver):   {world_only:6.2f} s wall  "
                f"({duration / world_only:5.1f}x real time)")
     isolate_environment()
+    free = run_scenario(scenario, params=SimulatorParams(lockstep=False, can_interface="virtual"))
+    click.echo(f"  simulator node, publishing, no nodes to wait:{free['wall_time_s']:6.2f} s wall  "
+               f"({duration / free['wall_time_s']:5.1f}x real time)")
     started = time.monotonic()
     summary = run_scenario(scenario, stack=stack("reference-driver"), params=SimulatorParams())
     wall = time.monotonic() - started
