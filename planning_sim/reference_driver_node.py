@@ -16,12 +16,12 @@ import sys
 
 import rclpy
 from planning_msgs.msg import ActuatorCommand
-from rclpy.executors import ExternalShutdownException
 
 from planning_common.interfaces import T
 from planning_common.ros.conversions import ego_state_from_msg, object_list_from_msg, traffic_lights_from_msg
 from planning_common.ros.lockstep import LockstepAnnouncer
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+from planning_common.ros.runner import StartupError, run_node
 from planning_common.vehicle_interface import STATUS_IDS, FrameEncoder, VehicleMode, open_bus, send_frame
 from planning_sim.reference_driver import ReferenceDriver
 from planning_sim.scenario import load_scenario
@@ -35,7 +35,7 @@ class ReferenceDriverNode:
         self.node = node
         scenario = node.declare_parameter("scenario", "").value
         if not scenario:
-            raise SystemExit("reference_driver: the parameter 'scenario' (a scenario file) is required")
+            raise StartupError("the parameter 'scenario' (a scenario file) is required")
         lockstep = node.declare_parameter("lockstep", False).value
         interface = node.declare_parameter("can_interface", "udp_multicast").value
         self.driver = ReferenceDriver(World(load_scenario(scenario)))
@@ -49,6 +49,9 @@ class ReferenceDriverNode:
         self.bus_failures = 0
         self.timer = node.create_timer(PERIOD, self.cycle)
         self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+
+    def close(self) -> None:
+        self.bus.shutdown()
 
     def cycle(self) -> None:
         if self.ego is not None:
@@ -68,18 +71,7 @@ class ReferenceDriverNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=sys.argv if argv is None else argv)
-    node = rclpy.create_node("reference_driver")
-    driver = ReferenceDriverNode(node)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        driver.bus.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("reference_driver", ReferenceDriverNode, argv)
 
 
 if __name__ == "__main__":

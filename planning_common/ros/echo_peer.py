@@ -9,14 +9,13 @@ two DDS participants intact. It exits on SIGTERM/SIGINT.
 
 from __future__ import annotations
 
-import signal
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 
 from planning_common.ros.qos import message_class
+from planning_common.ros.runner import run_node
 
 ECHO_PREFIX = "/hplan/echo"
 ECHO_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -32,25 +31,20 @@ def parse_pairs(arguments: list[str]) -> list[tuple[str, str]]:
     return pairs
 
 
+class EchoPeer:
+    def __init__(self, node, pairs: list[tuple[str, str]]) -> None:
+        self.endpoints = []
+        for topic, msg_type in pairs:
+            cls = message_class(msg_type)
+            publisher = node.create_publisher(cls, ECHO_PREFIX + topic, ECHO_QOS)
+            self.endpoints.append(node.create_subscription(cls, topic, publisher.publish, ECHO_QOS, raw=True))
+        node.get_logger().info(f"echoing {len(pairs)} topics")
+
+
 def main(argv: list[str] | None = None) -> int:
-    pairs = parse_pairs(sys.argv[1:] if argv is None else argv)
-    rclpy.init()
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
-    node = rclpy.create_node("hplan_echo_peer")
-    keep = []
-    for topic, msg_type in pairs:
-        cls = message_class(msg_type)
-        publisher = node.create_publisher(cls, ECHO_PREFIX + topic, ECHO_QOS)
-        keep.append(node.create_subscription(cls, topic, publisher.publish, ECHO_QOS, raw=True))
-    node.get_logger().info(f"echoing {len(pairs)} topics")
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    argv = sys.argv if argv is None else argv
+    pairs = parse_pairs(remove_ros_args(argv)[1:])
+    return run_node("hplan_echo_peer", lambda node: EchoPeer(node, pairs), argv)
 
 
 if __name__ == "__main__":

@@ -10,35 +10,25 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 
 from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.runner import run_node
 
 
-def main() -> int:
-    rclpy.init(args=sys.argv)
-    node = rclpy.create_node("slow_node", parameter_overrides=[Parameter("use_sim_time", value=True)])
-    slow_at = {round(t * 1e9) for t in node.declare_parameter("slow_at", [0.5]).value}
-    sleep = node.declare_parameter("sleep", 1.5).value
+class SlowNode:
+    def __init__(self, node) -> None:
+        self.node = node
+        self.slow_at = {round(t * 1e9) for t in node.declare_parameter("slow_at", [0.5]).value}
+        self.sleep = node.declare_parameter("sleep", 1.5).value
+        timer = node.create_timer(0.1, self.cycle)
+        self.announcer = LockstepAnnouncer(node, timer)
 
-    def cycle() -> None:
-        if node.get_clock().now().nanoseconds in slow_at:
-            time.sleep(sleep)
-        announcer.cycle_done()
-
-    timer = node.create_timer(0.1, cycle)
-    announcer = LockstepAnnouncer(node, timer)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def cycle(self) -> None:
+        if self.node.get_clock().now().nanoseconds in self.slow_at:
+            time.sleep(self.sleep)
+        self.announcer.cycle_done()
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_node("slow_node", SlowNode, parameter_overrides=[Parameter("use_sim_time", value=True)]))
