@@ -114,6 +114,48 @@ def run_demo_drive(scenario_name: str, output: Path, *, echo) -> dict:
     return summary
 
 
+@click.command()
+@click.option("--stack", "stack_name", required=True, help="the stack to run every scenario against")
+@click.option("--json", "json_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="write {\"stack\": ..., \"results\": [...]} here")
+@click.option("--scenario", "scenario_names", multiple=True, help="only these shipped scenarios (repeatable)")
+@click.option("--logs", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="node logs, one folder per scenario")
+def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], logs: Path | None) -> None:
+    """Run every shipped scenario against a stack; print a table and write the results as JSON."""
+    from planning_common.isolation import isolate_environment
+    from planning_sim.scenario import shipped_scenarios
+    from planning_sim.stacks import stack
+    from planning_sim.suite import run_suite
+
+    try:
+        selected = stack(stack_name)
+    except KeyError as error:
+        raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
+    unknown = sorted(set(scenario_names) - set(shipped_scenarios()))
+    if unknown:
+        raise click.BadParameter(f"not shipped: {', '.join(unknown)}", param_hint="--scenario")
+    isolate_environment()
+
+    def show(row: dict) -> None:
+        def number(value, unit=""):
+            return "-" if value is None else f"{value:.2f}{unit}"
+
+        click.echo(f"{row['scenario']:24} success {str(row['success']):5} collisions {row['collisions']} "
+                   f"min TTC {number(row['min_ttc_s'], ' s'):>8} red {row['red_light_violations']} "
+                   f"progress {row['progress_m']:7.1f} m goal {number(row['time_to_goal_s'], ' s'):>8} "
+                   f"|a| {number(row['max_abs_long_accel'])}/{number(row['max_abs_lat_accel'])} "
+                   f"fallback {number(row['fallback_share'])} lat RMS {number(row['lateral_error_rms_m'], ' m')}")
+
+    report = run_suite(selected, scenarios=scenario_names or None, log_dir=logs, on_result=show)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+    passed = sum(row["success"] for row in report["results"])
+    click.echo(f"stack {selected.name}: {passed} of {len(report['results'])} scenarios met their success criteria; {json_path}")
+    if any(row["node_deaths"] for row in report["results"]):
+        raise click.ClickException("node processes died during the suite (see node_deaths in the JSON)")
+
+
 @click.group()
 def bench() -> None:
     """Benchmarks that print their figures."""
@@ -150,4 +192,4 @@ def bench_sim(scenario_name: str, duration: float) -> None:
                f"simulation loop {summary['wall_time_s']:.2f} s, missed deadlines {len(summary['missed_deadlines'])})")
 
 
-COMMANDS = [sim, bench]
+COMMANDS = [sim, suite, bench]

@@ -41,6 +41,7 @@ from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_ms
                                              traffic_lights_to_msg)
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
+from planning_common.trajectory import TrajectorySource
 from planning_common.vehicle_interface import (COMMAND_IDS, AccelerationCommand, FrameChecker, FrameEncoder,
                                                SteeringCommand, VehicleMode, open_bus, receive_frame, send_frame)
 from planning_sim.lockstep import LockstepBook
@@ -106,6 +107,9 @@ class Simulator:
         self.executor.add_node(self.node)
         self._publishers = {key: create_topic_publisher(self.node, key) for key in
                             (T.EGO_STATE, T.OBJECTS, T.TRAFFIC_LIGHTS, T.ROUTE, T.CLOCK, T.DIAGNOSTICS)}
+        # Which source the stack's switch selected, per decision (absent from stacks without a switch).
+        self.selected_sources: dict[int, int] = {}
+        create_topic_subscription(self.node, T.SWITCH_DECISION, self._on_decision)
         self.book = LockstepBook(params.participants) if params.lockstep else None
         if self.book is not None:
             create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)
@@ -122,6 +126,9 @@ class Simulator:
     def _on_ack(self, message: Any) -> None:
         to_ns = lambda stamp: stamp.sec * NS + stamp.nanosec  # noqa: E731
         self.book.on_ack(message.node_name, to_ns(message.header.stamp), to_ns(message.next_due), message.input_topics)
+
+    def _on_decision(self, decision: Any) -> None:
+        self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1
 
     def wait_for_participants(self) -> None:
         """Block until every participant announced its first deadline; RuntimeError naming the absent ones."""
@@ -256,6 +263,11 @@ class Simulator:
         summary["missed_deadlines"] = [
             {"participant": m.participant, "due_s": m.due_ns / NS, "gave_up_at_s": m.step_ns / NS}
             for m in (self.book.missed if self.book else [])]
+        decisions = sum(self.selected_sources.values())
+        fallback = sum(n for source, n in self.selected_sources.items()
+                       if source in (TrajectorySource.FALLBACK, TrajectorySource.SAFE_STOP))
+        summary["switch_decisions"] = {TrajectorySource(k).name: v for k, v in sorted(self.selected_sources.items())}
+        summary["fallback_share"] = fallback / decisions if decisions else None
         summary["can"] = {"accepted_frames": self.checker.accepted,
                           "rejected_frames": {str(getattr(k, "value", k)): v for k, v in self.checker.rejections.items()},
                           "bus_errors": len(self.bus_errors)}

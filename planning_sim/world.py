@@ -120,6 +120,8 @@ class World:
         self._duration_ns = seconds_to_ns(scenario.duration)
         self._command: tuple[float | None, float | None] = (None, None)
         self._s = self.corridor.start_s
+        # Rear-axle offset from the route's reference line, for the tracking-error RMS.
+        self._lateral_squares, self._lateral_samples = 0.0, 0
         self._objects: tuple[int, ObjectList] | None = None
         self._record_metrics(crossed_red_light=False)
 
@@ -179,8 +181,10 @@ class World:
     def _record_metrics(self, *, crossed_red_light: bool) -> None:
         ego = self.ego_state()
         low, high = _PROGRESS_WINDOW
-        s, _ = self._frame.project([(ego.pose.x, ego.pose.y)], self._s - low, self._s + high)
+        s, lateral = self._frame.project([(ego.pose.x, ego.pose.y)], self._s - low, self._s + high)
         self._s = float(s[0])
+        self._lateral_squares += float(lateral[0]) ** 2
+        self._lateral_samples += 1
         goal = self.scenario.ego.goal
         at_goal = math.hypot(ego.pose.x - goal.x, ego.pose.y - goal.y) <= self.scenario.ego.goal_tolerance
         agents = [AgentBox(b.id, b.object_class, b.box, b.velocity) for b in self.bodies()]
@@ -258,6 +262,7 @@ class World:
             "success": evaluation.success,
             "failures": [str(failure) for failure in evaluation.failures],
             "metrics": self.metrics.summary(),
+            "lateral_error_rms": math.sqrt(self._lateral_squares / self._lateral_samples) if self._lateral_samples else None,
             "missed_deadlines": None,
         }
 

@@ -1,0 +1,130 @@
+"""The controller node in-process: commands on ROS and CAN, controlled stop, bus failure, bad parameters."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from planning_msgs.msg import ActuatorCommand
+from rclpy.parameter import Parameter
+
+from ackermann_controller_node.node import NODE_KEY, ControllerNode
+from planning_common.interfaces import T, ros_remap_args
+from planning_common.resampling import straight_line_trajectory
+from planning_common.ros.conversions import ego_state_to_msg, trajectory_to_msg
+from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+from planning_common.scene import EgoState, Pose2D
+from planning_common.trajectory import TrajectorySource
+from planning_common.vehicle_interface import COMMAND_IDS, FrameChecker, VehicleMode, open_bus
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def channel():
+    """A virtual CAN channel of this test only."""
+    return f"ackermann-test-{uuid.uuid4().hex}"
+
+
+@pytest.fixture
+def rig(ros, channel):
+    """The controller node, a test node publishing its inputs, and a vehicle-side bus."""
+    node = ros.node(NODE_KEY, cli_args=ros_remap_args(NODE_KEY),
+                    parameter_overrides=[Parameter("can_interface", value="virtual"),
+                                         Parameter("can_channel", value=channel)])
+    controller = ControllerNode(node)
+    vehicle_bus = open_bus("virtual", channel, receive_ids=COMMAND_IDS)
+    peer = ros.node("ackermann_test_peer")
+    rig = Rig(ros, controller, peer, vehicle_bus)
+    yield rig
+    controller.close()
+    vehicle_bus.shutdown()
+
+
+class Rig:
+    def __init__(self, ros, controller, peer, vehicle_bus) -> None:
+        self.ros, self.controller, self.peer, self.bus = ros, controller, peer, vehicle_bus
+        self.commands: list[ActuatorCommand] = []
+        self.diagnostics: list[DiagnosticStatus] = []
+        self.frames = []
+        self.checker = FrameChecker(COMMAND_IDS)
+        create_topic_subscription(peer, T.ACTUATOR_COMMAND, self.commands.append)
+        create_topic_subscription(peer, T.DIAGNOSTICS, lambda m: self.diagnostics.extend(
+            s for s in m.status if s.hardware_id == "ackermann_controller"))
+        self._trajectory = create_topic_publisher(peer, T.SELECTED)
+        self._ego = create_topic_publisher(peer, T.EGO_STATE)
+        self.trajectory_age = 0.0  # s, how old each published trajectory is
+        peer.create_timer(0.05, self.publish)
+
+    def now(self) -> float:
+        return self.peer.get_clock().now().nanoseconds * 1e-9
+
+    def publish(self) -> None:
+        now = self.now()
+        trajectory = straight_line_trajectory(0.0, 0.0, 0.0, 5.0, 0.1, 50, stamp=now - self.trajectory_age,
+                                              source=TrajectorySource.FALLBACK)
+        self._trajectory.publish(trajectory_to_msg(trajectory))
+        self._ego.publish(ego_state_to_msg(EgoState(now, Pose2D(0.0, 0.3, 0.0), 4.0, 0.0, 0.0, 0.0)))
+
+    def drain_can(self) -> None:
+        while (message := self.bus.recv(0.0)) is not None:
+            result = self.checker.check(message)
+            if result:
+                self.frames.append(result.frame)
+
+    def spin_until(self, predicate, timeout=5.0) -> bool:
+        def check():
+            self.drain_can()
+            return predicate()
+        return self.ros.spin_until(check, timeout=timeout)
+
+
+def test_active_command_on_ros_and_can(rig):
+    # Before the first inputs arrive the node stops (no trajectory); from there the
+    # acceleration ramps up at the jerk limit, so wait for it to turn positive.
+    assert rig.spin_until(lambda: rig.commands and rig.commands[-1].mode == ActuatorCommand.MODE_ACTIVE
+                          and rig.commands[-1].acceleration > 0.0  # 4 m/s against 5 m/s
+                          and {type(f).__name__ for f in rig.frames if f.mode == VehicleMode.ACTIVE}
+                          >= {"SteeringCommand", "AccelerationCommand"})
+    active = rig.commands[-1]
+    assert active.target_velocity == pytest.approx(5.0)
+    assert active.steering_angle < 0.0  # 0.3 m left of the path: steer right
+    assert rig.checker.accepted >= 2 and not any(rig.checker.rejections.values())  # CRC and alive counter good
+
+
+def test_stale_trajectory_gives_controlled_stop(rig):
+    rig.trajectory_age = 0.5  # s, over the 0.3 s limit
+    assert rig.spin_until(lambda: any(f.mode == VehicleMode.CONTROLLED_STOP for f in rig.frames)
+                          and len(rig.commands) >= 5)
+    assert all(c.mode == ActuatorCommand.MODE_CONTROLLED_STOP for c in rig.commands)
+    assert rig.commands[-1].target_velocity == 0.0
+    assert rig.controller.last_output.reason.value == "trajectory_stale"
+    def stale_status():
+        return [s for s in rig.diagnostics if s.level == DiagnosticStatus.WARN
+                and {kv.key: kv.value for kv in s.values}.get("reason") == "trajectory_stale"]
+    assert rig.spin_until(stale_status, timeout=3.0)  # diagnostics come at 1 Hz
+    values = {kv.key: kv.value for kv in stale_status()[-1].values}
+    assert values["mode"] == "CONTROLLED_STOP" and float(values["processing_time_max_ms"]) > 0.0
+
+
+def test_bus_failure_raises_a_diagnostic_error_and_the_node_keeps_cycling(rig):
+    assert rig.spin_until(lambda: len(rig.frames) >= 2)
+    rig.controller.bus.shutdown()  # every send now fails with a CanError
+    assert rig.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR for s in rig.diagnostics), timeout=3.0)
+    before = len(rig.commands)
+    assert rig.spin_until(lambda: len(rig.commands) >= before + 10)  # still publishing on ROS
+    assert rig.controller.bus_failures > 0 and rig.controller.bus_error
+
+
+def test_bad_parameter_file_exits_non_zero_with_the_reason(tmp_path):
+    bad = tmp_path / "params.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    node:\n      rate: 20.0\n")
+    result = subprocess.run([sys.executable, "-m", "ackermann_controller_node.node", "--ros-args",
+                             "-p", f"params_file:={bad}", "-p", "can_interface:=virtual"],
+                            cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=30)
+    assert result.returncode != 0
+    assert "node.rate" in result.stderr and "[50.0, 100.0]" in result.stderr

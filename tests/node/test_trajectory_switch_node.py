@@ -1,0 +1,145 @@
+"""The trajectory switch node in-process: ports wired to the global topics, selection, decisions,
+diagnostics, a data-collection bag on a switch to the fallback, sim time and lock-step."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from planning_msgs.msg import StepAck, SupervisionStatus
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+from planning_common.interfaces import T, ros_remap_args
+from planning_common.recording import BagReader
+from planning_common.resampling import straight_line_trajectory
+from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, seconds_to_time, time_to_seconds,
+                                             trajectory_to_msg)
+from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+from planning_common.scene import EgoState, ObjectList, Pose2D
+from planning_common.trajectory import TrajectorySource
+from trajectory_switch_node import load_node_parameters
+from trajectory_switch_node.node import TrajectorySwitchNode
+from trajectory_switch_node.switch import Reason
+
+SPEED = 5.0  # m/s
+SEQ = 12
+
+
+def node_params(event_folder):
+    shipped = load_node_parameters()
+    return dataclasses.replace(
+        shipped,
+        switch=dataclasses.replace(shipped.switch, hysteresis_cycles=2),
+        events=dataclasses.replace(shipped.events, folder=str(event_folder), pre=1.0, post=0.3))
+
+
+class Inputs:
+    """Publishes the switch's inputs on the global topics; ``send`` says which ones."""
+
+    def __init__(self, node) -> None:
+        self.node = node
+        self.publishers = {key: create_topic_publisher(node, key) for key in
+                           (T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK, T.EGO_STATE, T.OBJECTS, T.CLOCK)}
+        self.send = {T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK, T.EGO_STATE, T.OBJECTS}
+        self.stamps: set[float] = set()  # s, of every trajectory published
+
+    def publish(self, now: float | None = None) -> None:
+        """One set of fresh inputs, stamped ``now`` (s; default: the node's clock)."""
+        now = self.node.get_clock().now().nanoseconds * 1e-9 if now is None else now
+        messages = {
+            T.EGO_STATE: ego_state_to_msg(EgoState(now, Pose2D(0.0, 0.0, 0.0), SPEED, 0.0, 0.0, 0.0)),
+            T.OBJECTS: object_list_to_msg(ObjectList(now)),
+            T.SUPERVISED: self._trajectory(now, TrajectorySource.SUPERVISED, SEQ),
+            T.FALLBACK: self._trajectory(now, TrajectorySource.FALLBACK, 3),
+            T.SUPERVISION_STATUS: SupervisionStatus(output_sequence_number=SEQ, success=True),
+        }
+        messages[T.SUPERVISION_STATUS].header.stamp = seconds_to_time(now)
+        self.stamps.add(time_to_seconds(messages[T.FALLBACK].header.stamp))
+        for key in self.send:
+            self.publishers[key].publish(messages[key])
+
+    @staticmethod
+    def _trajectory(now: float, source: TrajectorySource, sequence_number: int):
+        trajectory = straight_line_trajectory(0.0, 0.0, 0.0, SPEED, 0.1, 50, stamp=now, source=source)
+        return trajectory_to_msg(dataclasses.replace(trajectory, sequence_number=sequence_number))
+
+
+def listen(node, *keys: T) -> dict[T, list]:
+    heard = {key: [] for key in keys}
+    for key in keys:
+        create_topic_subscription(node, key, heard[key].append)
+    return heard
+
+
+def switch_statuses(diagnostics: list) -> list:
+    return [s for array in diagnostics for s in array.status if s.name == "trajectory_switch"]
+
+
+def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
+    switch_node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"))
+    switch = TrajectorySwitchNode(switch_node, node_params(tmp_path))
+    tester = ros.node("tester")
+    heard = listen(tester, T.SELECTED, T.SWITCH_DECISION, T.DIAGNOSTICS)
+    inputs = Inputs(tester)
+
+    # Before any input: nothing selected, and diagnostics stay OK.
+    assert ros.spin_until(lambda: switch_statuses(heard[T.DIAGNOSTICS]), timeout=3.0)
+    assert switch_statuses(heard[T.DIAGNOSTICS])[0].level == b"\x00"
+    assert heard[T.SWITCH_DECISION][0].reason_code == Reason.BOTH_INVALID and not heard[T.SELECTED]
+
+    publisher = tester.create_timer(0.05, inputs.publish)
+    assert ros.spin_until(lambda: heard[T.SWITCH_DECISION][-1].reason_code == Reason.SUPERVISED_OK, timeout=3.0)
+    assert ros.spin_until(lambda: heard[T.SELECTED][-1].source == TrajectorySource.SUPERVISED, timeout=1.0)
+    decision = heard[T.SWITCH_DECISION][-1]
+    assert decision.selected_source == TrajectorySource.SUPERVISED and decision.selected_sequence_number == SEQ
+    assert list(decision.input_names) == ["supervised", "supervision_status", "fallback", "ego_state", "objects"]
+    assert all(0.0 <= age < 0.2 for age in decision.input_ages)
+
+    inputs.send.discard(T.SUPERVISED)  # the supervised plan goes stale
+    assert ros.spin_until(lambda: heard[T.SWITCH_DECISION][-1].reason_code == Reason.SUPERVISED_STALE, timeout=3.0)
+    assert ros.spin_until(lambda: heard[T.SELECTED][-1].source == TrajectorySource.FALLBACK, timeout=1.0)
+    assert ros.spin_until(lambda: switch_statuses(heard[T.DIAGNOSTICS])[-1].level == b"\x01", timeout=1.0)  # WARN
+
+    assert ros.spin_until(lambda: switch.events.written, timeout=3.0), "no event bag after the switch"
+    with BagReader(switch.events.written[0]) as reader:
+        topics = {m.topic for m in reader.messages()}
+        span_s = reader.duration_ns * 1e-9
+    assert {"/planning/supervised", "/planning/fallback", "/env/ego_state", "/planning/switch_decision"} <= topics
+    assert 0.3 <= span_s <= 1.3 + 0.2  # pre + post, plus a cycle of slack
+
+    # Both candidates gone: the switch publishes nothing (never an old plan re-stamped) and raises ERROR.
+    publisher.cancel()
+    assert ros.spin_until(lambda: heard[T.SWITCH_DECISION][-1].reason_code == Reason.BOTH_INVALID, timeout=3.0)
+    selected_before = len(heard[T.SELECTED])
+    ros.spin_for(0.35)
+    assert len(heard[T.SELECTED]) == selected_before
+    assert switch_statuses(heard[T.DIAGNOSTICS])[-1].level == b"\x02"  # ERROR at once
+    # Every selected message is a received plan as it came: its stamp is one the planners sent.
+    assert {time_to_seconds(m.header.stamp) for m in heard[T.SELECTED]} <= inputs.stamps
+
+
+def test_runs_on_sim_time_in_lockstep(ros, tmp_path):
+    switch_node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"),
+                           parameter_overrides=[Parameter("use_sim_time", value=True),
+                                                Parameter("lockstep", value=True)])
+    TrajectorySwitchNode(switch_node, node_params(tmp_path))
+    tester = ros.node("tester")
+    heard = listen(tester, T.SWITCH_DECISION, T.SELECTED)
+    acks: list = []
+    create_topic_subscription(tester, T.STEP_ACK, acks.append)
+    inputs = Inputs(tester)
+    assert ros.spin_until(lambda: acks, timeout=3.0), "no lock-step announcement"
+    assert StepAck in {type(a) for a in acks}
+
+    now = 50.0
+    for _ in range(6):  # 0.6 s of simulated time, inputs fresh at every step
+        now += 0.1
+        inputs.publishers[T.CLOCK].publish(Clock(clock=seconds_to_time(now)))
+        ros.spin_for(0.05)
+        inputs.publish(now)
+        ros.spin_for(0.05)
+    assert ros.spin_until(lambda: heard[T.SELECTED] and heard[T.SELECTED][-1].source == TrajectorySource.SUPERVISED,
+                          timeout=1.0)
+    stamps = [time_to_seconds(d.header.stamp) for d in heard[T.SWITCH_DECISION]]
+    assert stamps and all(50.0 < s <= now + 1e-6 for s in stamps)  # the simulated clock, not the wall clock
+    assert len(acks) >= 3  # one per cycle after the announcement

@@ -1,0 +1,262 @@
+"""The trajectory switch core: the decision table, diagnostics escalation, rules and data-collection events."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from planning_msgs.msg import EgoState as EgoStateMsg
+
+from planning_common.params import ParameterError, from_mapping
+from planning_common.recording import BagReader
+from planning_common.resampling import straight_line_trajectory
+from planning_common.scene import EgoState, ObjectList, Pose2D
+from planning_common.trajectory import Trajectory, TrajectorySource
+from planning_common.vehicle import load_vehicle
+from trajectory_switch_node.events import EventParams, EventRecorder, MessageRingBuffer, BufferedMessage, NS
+from trajectory_switch_node.switch import (CompetenceRule, GeofenceRule, Level, Reason, RuleParams, GeofenceParams,
+                                           SupervisionVerdict, SwitchInputs, SwitchParams, TrajectorySwitch,
+                                           build_rules, points_in_polygon)
+from trajectory_switch_node.validator import TrajectoryValidator, ValidatorParams
+
+TABLE_DIR = Path(__file__).resolve().parents[1] / "fixtures" / "switch_decisions"
+TABLE = yaml.safe_load((TABLE_DIR / "decisions.yaml").read_text())
+VEHICLE = load_vehicle()
+VALIDATOR = ValidatorParams()
+PERIOD = 0.1  # s
+SPEED = 10.0  # m/s
+SUPERVISED_SEQ = 42
+LAG = 0.02  # s: how much older than the cycle the fresh inputs are
+
+
+# --------------------------------------------------------------------------- input vocabulary of the table
+
+
+def path(now: float, source: TrajectorySource, sequence_number: int, stamp: float | None = None) -> Trajectory:
+    trajectory = straight_line_trajectory(0.0, 0.0, 0.0, SPEED, 0.1, 50, stamp=now - LAG if stamp is None else stamp,
+                                          source=source)
+    return dataclasses.replace(trajectory, sequence_number=sequence_number)
+
+
+def with_nan(trajectory: Trajectory) -> Trajectory:
+    velocity = trajectory.velocity.copy()
+    velocity[3] = math.nan
+    return trajectory.with_points(velocity=velocity)
+
+
+def supervised(kind: str, now: float) -> Trajectory | None:
+    base = path(now, TrajectorySource.SUPERVISED, SUPERVISED_SEQ)
+    return {
+        "good": base,
+        "missing": None,
+        "stale": path(now, TrajectorySource.SUPERVISED, SUPERVISED_SEQ, stamp=now - 2.0 * VALIDATOR.age.max_age),
+        "nan": with_nan(base),
+        "off_ego": base.with_points(y=np.full(len(base), 1.5 * VALIDATOR.ego_deviation.max_lateral)),
+    }[kind]
+
+
+def status(kind: str, now: float) -> SupervisionVerdict | None:
+    confirm = SupervisionVerdict(stamp=now - LAG, output_sequence_number=SUPERVISED_SEQ, success=True)
+    return {
+        "confirm": confirm,
+        "missing": None,
+        "stale": dataclasses.replace(confirm, stamp=now - 2.0 * SwitchParams().status_max_age),
+        "failed": SupervisionVerdict(stamp=now - LAG, output_sequence_number=0, success=False, reason="infeasible"),
+        "other_sequence": dataclasses.replace(confirm, output_sequence_number=SUPERVISED_SEQ - 1),
+    }[kind]
+
+
+def fallback(kind: str, now: float) -> Trajectory | None:
+    base = path(now, TrajectorySource.FALLBACK, 7)
+    return {
+        "good": base,
+        "missing": None,
+        "stale": path(now, TrajectorySource.FALLBACK, 7, stamp=now - 2.0 * VALIDATOR.age.max_age),
+        "nan": with_nan(base),
+        "safe_stop": dataclasses.replace(base, source=TrajectorySource.SAFE_STOP),
+    }[kind]
+
+
+RULES = {
+    "geofence_around": lambda: GeofenceRule(np.array([[-10.0, -10.0], [100.0, -10.0], [100.0, 10.0], [-10.0, 10.0]])),
+    "geofence_elsewhere": lambda: GeofenceRule(np.array([[500.0, 500.0], [600.0, 500.0], [600.0, 600.0]])),
+    "competence_low": lambda: CompetenceRule(max_speed=0.5 * SPEED),
+}
+
+
+def table_inputs(row_inputs: dict, now: float) -> SwitchInputs:
+    ego = EgoState(now - LAG, Pose2D(0.0, 0.0, 0.0), SPEED, 0.0, 0.0, 0.0)
+    objects = {"clear": ObjectList(now - LAG), "missing": None}[row_inputs["objects"]]
+    return SwitchInputs(now=now, supervised=supervised(row_inputs["supervised"], now),
+                        status=status(row_inputs["status"], now), fallback=fallback(row_inputs["fallback"], now),
+                        ego=ego, objects=objects)
+
+
+def make_switch(**params) -> TrajectorySwitch:
+    validator = TrajectoryValidator(VALIDATOR, VEHICLE.limits.validator, VEHICLE.dimensions)
+    return TrajectorySwitch(SwitchParams(**params), validator)
+
+
+def run_row(row: dict):
+    switch = make_switch(hysteresis_cycles=TABLE["hysteresis_cycles"])
+    cycles = [step for step in row["steps"] for _ in range(step["cycles"])] + [row["inputs"]]
+    decision = None
+    for k, cycle in enumerate(cycles):
+        switch.rules = [RULES[name]() for name in cycle["rules"]]
+        decision = switch.step(table_inputs(cycle, now=1000.0 + k * PERIOD))
+    return decision
+
+
+# --------------------------------------------------------------------------- the table
+
+
+def test_table_is_what_its_generator_writes():
+    spec = importlib.util.spec_from_file_location("make_table", TABLE_DIR / "make_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.render() == (TABLE_DIR / "decisions.yaml").read_text()
+
+
+def test_table_covers_the_required_rows():
+    reasons = {row["expect"]["reason"] for row in TABLE["rows"]}
+    assert reasons == {reason.name for reason in Reason}  # every reason code appears at least once
+    names = {row["name"] for row in TABLE["rows"]}
+    assert {"both_invalid", "status_missing", "status_for_another_sequence_number",
+            "recovery_after_n_minus_1_good_cycles", "recovery_after_n_good_cycles"} <= names
+
+
+@pytest.mark.parametrize("row", TABLE["rows"], ids=[row["name"] for row in TABLE["rows"]])
+def test_decision_table(row):
+    decision = run_row(row)
+    assert (decision.source.name, decision.reason_code.name) == (row["expect"]["source"], row["expect"]["reason"]), \
+        decision.reason
+    if decision.reason_code == Reason.BOTH_INVALID:
+        assert decision.trajectory is None and decision.level == Level.ERROR
+
+
+# --------------------------------------------------------------------------- behaviour around the table
+
+
+def good_inputs(now: float, **changes) -> SwitchInputs:
+    row = {"supervised": "good", "status": "confirm", "fallback": "good", "objects": "clear", **changes}
+    return table_inputs(row, now)
+
+
+def test_selected_trajectory_is_the_received_one_and_never_an_old_one_restamped():
+    switch = make_switch(hysteresis_cycles=1)
+    first = good_inputs(10.0)
+    assert switch.step(first).trajectory is first.supervised
+    nothing = switch.step(good_inputs(10.1, supervised="missing", fallback="missing"))
+    assert nothing.trajectory is None and nothing.reason_code == Reason.BOTH_INVALID
+
+
+def test_diagnostics_escalate_with_consecutive_failures_and_recover():
+    switch = make_switch(hysteresis_cycles=2, warn_after=2, error_after=4)
+    levels = [switch.step(good_inputs(10.0 + k * PERIOD, supervised="missing")).level for k in range(5)]
+    assert levels == [Level.OK, Level.WARN, Level.WARN, Level.ERROR, Level.ERROR]
+    recovering = switch.step(good_inputs(10.5))
+    assert recovering.reason_code == Reason.HYSTERESIS and recovering.level == Level.OK
+
+
+def test_diagnostics_stay_ok_before_the_first_trajectory():
+    switch = make_switch()
+    waiting = switch.step(SwitchInputs(now=1.0))
+    assert waiting.reason_code == Reason.BOTH_INVALID and waiting.level == Level.OK
+    switch.step(good_inputs(1.1, supervised="missing"))
+    assert switch.step(SwitchInputs(now=1.2)).level == Level.ERROR
+
+
+def test_leaving_the_supervised_plan_is_flagged_once():
+    switch = make_switch(hysteresis_cycles=1)
+    flags = [switch.step(good_inputs(10.0 + k * PERIOD, supervised=kind)).left_supervised
+             for k, kind in enumerate(["good", "good", "missing", "missing", "good", "nan"])]
+    assert flags == [False, False, True, False, False, True]
+
+
+def test_rules_run_in_order_and_the_first_veto_is_reported():
+    switch = make_switch(hysteresis_cycles=1)
+    switch.rules = [RULES["competence_low"](), RULES["geofence_elsewhere"]()]
+    decision = switch.step(good_inputs(10.0))
+    assert decision.reason_code == Reason.RULE and "rule competence" in decision.reason
+
+
+def test_points_in_polygon():
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    inside = points_in_polygon(np.array([[1.0, 1.0], [3.0, 1.0], [1.0, -0.5], [1.9, 1.9]]), square)
+    assert inside.tolist() == [True, False, False, True]
+
+
+def test_build_rules_from_parameters():
+    assert build_rules(RuleParams()) == []
+    fence = RuleParams(geofence=GeofenceParams(enable=True, polygon=(0.0, 0.0, 1.0, 0.0, 1.0, 1.0)))
+    assert [rule.name for rule in build_rules(fence)] == ["geofence"]
+    with pytest.raises(ValueError, match="even number"):
+        build_rules(RuleParams(geofence=GeofenceParams(enable=True, polygon=(0.0, 0.0, 1.0))))
+
+
+def test_switch_parameters_are_validated():
+    with pytest.raises(ParameterError, match="error_after"):
+        from_mapping(SwitchParams, {"warn_after": 5, "error_after": 2})
+    with pytest.raises(ParameterError, match="hysteresis_cycles"):
+        from_mapping(SwitchParams, {"hysteresis_cycles": 0})
+
+
+# --------------------------------------------------------------------------- data-collection events
+
+
+def ego_msg(t_ns: int) -> EgoStateMsg:
+    msg = EgoStateMsg()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, NS)
+    return msg
+
+
+def feed(recorder: EventRecorder, start_s: float, end_s: float, step_s: float = 0.1) -> None:
+    for t in np.arange(start_s, end_s + 1e-9, step_s):
+        t_ns = round(t * NS)
+        recorder.record("/env/ego_state", "planning_msgs/msg/EgoState", t_ns, ego_msg(t_ns))
+
+
+def test_ring_buffer_keeps_its_span_and_resets_when_the_clock_goes_back():
+    buffer = MessageRingBuffer(span_ns=NS)
+    for k in range(30):
+        buffer.append(BufferedMessage("/a", "std_msgs/msg/Empty", k * NS // 10, None))
+    assert len(buffer) == 11  # 1.9 s .. 2.9 s
+    buffer.append(BufferedMessage("/a", "std_msgs/msg/Empty", 0, None))
+    assert len(buffer) == 1
+
+
+def test_event_bag_holds_the_inputs_from_pre_before_to_post_after(tmp_path):
+    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=1.0, post=0.5, min_interval=0.0))
+    feed(recorder, 0.0, 3.0)
+    assert recorder.trigger(3 * NS, "supervised missing")
+    assert recorder.poll(round(3.4 * NS)) == []  # post window still open
+    feed(recorder, 3.1, 4.0)
+    (bag,) = recorder.poll(round(3.5 * NS))
+    with BagReader(bag) as reader:
+        times = [m.log_time_ns / NS for m in reader.messages()]
+    assert times == pytest.approx(np.arange(2.0, 3.5 + 1e-9, 0.1))
+
+
+def test_events_are_rate_limited(tmp_path):
+    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=0.5, post=0.0, min_interval=10.0))
+    feed(recorder, 0.0, 1.0)
+    assert recorder.trigger(1 * NS, "a")
+    assert not recorder.trigger(round(5.0 * NS), "b")
+    assert recorder.trigger(round(11.0 * NS), "c")
+    assert recorder.dropped_rate == 1
+
+
+def test_events_respect_the_disk_budget(tmp_path):
+    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=5.0, post=0.0, min_interval=0.0,
+                                         max_disk_mb=0.001))  # about 1 kB: room for one small event at most
+    feed(recorder, 0.0, 0.1)
+    recorder.trigger(round(0.1 * NS), "small")
+    assert len(recorder.poll(round(0.1 * NS))) == 1
+    feed(recorder, 0.2, 5.0)
+    recorder.trigger(5 * NS, "large")
+    assert recorder.poll(5 * NS) == [] and recorder.dropped_disk == 1

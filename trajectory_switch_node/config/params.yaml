@@ -1,0 +1,57 @@
+# trajectory_switch_node parameters (ROS layout: also usable with --params-file).
+# The dynamic limits (curvature, lateral acceleration, velocity, acceleration,
+# jerk, steering angle and rate) are not here: they are the `limits.validator`
+# set of vehicle.yaml, which nests between the OCP and the controller.
+# Ranges are checked at start (trajectory_switch_node/__init__.py and the
+# dataclasses it names).
+/**:
+  ros__parameters:
+    period: 0.1                   # s, [0.01, 1]: 10 Hz cycle
+    vehicle_file: ""              # path to a vehicle.yaml; "" = planning_common/config/vehicle.yaml
+    switch:
+      hysteresis_cycles: 5        # cycles, [1, 1000]: good supervised cycles before returning to it
+      status_max_age: 0.3         # s, [0.01, 10]: an older SupervisionStatus counts as missing
+      warn_after: 1               # cycles, [1, 1000]: consecutive cycles without the supervised plan -> WARN
+      error_after: 20             # cycles, [1, 10000]: ... -> ERROR (both invalid is ERROR at once)
+    validator:                    # every check: enable, is_critical (non-critical failures are only reported)
+      finite: {enable: true, is_critical: true}
+      min_points: {enable: true, is_critical: true, min_points: 3}            # points, [2, 10000]
+      monotone_time: {enable: true, is_critical: true, min_time_step: 0.01}   # s, [1e-6, 1]
+      point_spacing: {enable: true, is_critical: true, max_spacing: 5.0}      # m, [0.01, 100]
+      curvature: {enable: true, is_critical: true}                            # limits.validator.curvature
+      lateral: {enable: true, is_critical: true, max_lateral_jerk: 5.0}       # m/s^3, [0.1, 100]; accel from limits
+      longitudinal: {enable: true, is_critical: true}                         # velocity, acceleration, jerk limits
+      steering: {enable: true, is_critical: true}                             # steering angle and rate limits
+      ego_deviation:
+        enable: true
+        is_critical: true
+        max_lateral: 1.0          # m, [0.01, 20]
+        max_longitudinal: 2.0     # m, [0.01, 50]
+        max_yaw: 0.35             # rad, [0.01, pi]
+      age: {enable: true, is_critical: true, max_age: 0.25}                   # s, [0.01, 10]
+      shift:                      # non-critical: switching planners legitimately shifts the plan
+        enable: true
+        is_critical: false
+        max_shift: 1.0            # m, [0.01, 50]
+        horizon: 2.0              # s, [0.1, 20]
+      collision:
+        enable: true
+        is_critical: true
+        horizon: 3.0              # s, [0.1, 10]: checked span from the first point
+        time_step: 0.1            # s, [0.01, 1]
+        margin: 0.2               # m, [0, 5]: ego box inflation on every side
+        max_object_age: 1.0       # s, [0.01, 10]
+    rules:                        # vetoes on the supervised plan, evaluated in this order
+      geofence:
+        enable: false
+        polygon: []               # m, flat x0, y0, x1, y1, ... (map frame), at least 3 vertices
+      competence:
+        enable: false
+        max_speed: 20.0           # m/s, [0, 100]
+    events:                       # data-collection bags around each switch to the fallback
+      enable: true
+      folder: out/switch_events   # relative to the working directory
+      pre: 10.0                   # s, [0, 60]
+      post: 5.0                   # s, [0, 60]
+      min_interval: 30.0          # s, [0, 3600]: rate limit
+      max_disk_mb: 512.0          # MiB, [0, 1e6]: disk budget of the folder

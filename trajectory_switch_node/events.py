@@ -1,0 +1,175 @@
+"""Data-collection events: the switch's inputs around every switch to the fallback.
+
+No ROS graph needed: the node feeds every received message into an
+:class:`EventRecorder`, calls :meth:`EventRecorder.trigger` when it switches
+to the fallback and :meth:`EventRecorder.poll` every cycle. Once the post
+window has passed, the messages from ``pre`` s before to ``post`` s after the
+trigger are written as one rosbag2 MCAP bag with
+``planning_common.recording.BagWriter``, into the configured folder. These
+bags feed the learned planner's training set.
+
+Bounds: a ring buffer holds only the last ``pre`` s of messages (an open
+event copies them at its trigger and collects the post window itself); triggers closer
+than ``min_interval`` s to the last accepted one are dropped; an event is not
+written when the folder plus the event's uncompressed size would exceed the
+disk budget (already recorded data is never deleted to make room).
+
+Times are ROS-clock nanoseconds (simulated time under ``use_sim_time``).
+"""
+
+from __future__ import annotations
+
+import collections
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from rclpy.serialization import serialize_message
+
+from planning_common.params import parameter
+from planning_common.recording import BagWriter
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class EventParams:
+    enable: bool = parameter(True, unit="-", description="record a bag at every switch to the fallback")
+    folder: str = parameter("out/switch_events", unit="-",
+                            description="where event bags go; relative paths are relative to the working directory")
+    pre: float = parameter(10.0, unit="s", low=0.0, high=60.0, description="recorded span before the switch")
+    post: float = parameter(5.0, unit="s", low=0.0, high=60.0, description="recorded span after the switch")
+    min_interval: float = parameter(30.0, unit="s", low=0.0, high=3600.0,
+                                    description="triggers closer than this to the last accepted one are dropped")
+    max_disk_mb: float = parameter(512.0, unit="MiB", low=0.0, high=1e6,
+                                   description="disk budget of the folder; events that would exceed it are dropped")
+
+
+class BufferedMessage(NamedTuple):
+    topic: str
+    msg_type: str  # package/msg/Type
+    log_time_ns: int  # receive time, ns of the node clock
+    message: Any  # an rclpy message object
+
+
+class MessageRingBuffer:
+    """The messages of the last ``span_ns`` ns, oldest first."""
+
+    def __init__(self, span_ns: int) -> None:
+        self.span_ns = span_ns
+        self._messages: collections.deque[BufferedMessage] = collections.deque()
+
+    def __len__(self) -> int:
+        return len(self._messages)
+
+    def append(self, item: BufferedMessage) -> None:
+        if self._messages and item.log_time_ns < self._messages[-1].log_time_ns:
+            # The clock went back (a simulation restarted): older entries belong to another run.
+            self._messages.clear()
+        self._messages.append(item)
+        while self._messages[0].log_time_ns < item.log_time_ns - self.span_ns:
+            self._messages.popleft()
+
+    def between(self, start_ns: int, end_ns: int) -> list[BufferedMessage]:
+        """The messages with start_ns <= log time <= end_ns."""
+        return [m for m in self._messages if start_ns <= m.log_time_ns <= end_ns]
+
+
+@dataclass
+class _PendingEvent:
+    trigger_ns: int
+    end_ns: int  # trigger + post
+    reason: str
+    messages: list[BufferedMessage]  # the pre window at the trigger, then what arrives until end_ns
+
+
+def folder_size(folder: Path) -> int:
+    """Bytes in all files below ``folder``; 0 when it does not exist."""
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
+
+
+class EventRecorder:
+    """Buffers inputs and writes one bag per accepted trigger once its post window has passed."""
+
+    def __init__(self, params: EventParams) -> None:
+        self.params = params
+        self.folder = Path(params.folder)
+        self.buffer = MessageRingBuffer(round(params.pre * NS))
+        self._pending: list[_PendingEvent] = []
+        self._last_trigger_ns: int | None = None
+        self.written: list[Path] = []
+        self.dropped_rate = 0  # triggers dropped by the rate limit
+        self.dropped_disk = 0  # events dropped by the disk budget
+        self.last_error = ""  # why the last write failed; "" when it did not
+
+    def record(self, topic: str, msg_type: str, log_time_ns: int, message: Any) -> None:
+        if not self.params.enable:
+            return
+        item = BufferedMessage(topic, msg_type, log_time_ns, message)
+        self.buffer.append(item)
+        for event in self._pending:
+            if event.trigger_ns <= log_time_ns <= event.end_ns:  # later arrivals at the trigger time too
+                event.messages.append(item)
+
+    def trigger(self, now_ns: int, reason: str) -> bool:
+        """Request an event around ``now_ns``; False when disabled or rate-limited."""
+        if not self.params.enable:
+            return False
+        if self._last_trigger_ns is not None and 0 <= now_ns - self._last_trigger_ns < self.params.min_interval * NS:
+            self.dropped_rate += 1
+            return False
+        self._last_trigger_ns = now_ns
+        messages = self.buffer.between(now_ns - round(self.params.pre * NS), now_ns)
+        self._pending.append(_PendingEvent(now_ns, now_ns + round(self.params.post * NS), reason, messages))
+        return True
+
+    def poll(self, now_ns: int) -> list[Path]:
+        """Write every event whose post window has passed; returns the new bag directories."""
+        due = [e for e in self._pending if now_ns >= e.end_ns]
+        return self._write_all(due)
+
+    def flush(self) -> list[Path]:
+        """Write every pending event with what the buffer holds now (at shutdown)."""
+        return self._write_all(list(self._pending))
+
+    def _write_all(self, events: list[_PendingEvent]) -> list[Path]:
+        paths = []
+        for event in events:
+            self._pending.remove(event)
+            path = self._write(event)
+            if path is not None:
+                paths.append(path)
+        self.written += paths
+        return paths
+
+    def _write(self, event: _PendingEvent) -> Path | None:
+        # Serialise first: the uncompressed size bounds the bag, so the budget holds before writing.
+        records = [(m, serialize_message(m.message)) for m in event.messages]
+        size = sum(len(data) for _, data in records)
+        if folder_size(self.folder) + size > self.params.max_disk_mb * 1024 * 1024:
+            self.dropped_disk += 1
+            return None
+        path = self._unique_path(event)
+        custom = {"trigger": "switch_to_fallback", "reason": event.reason, "trigger_time_ns": str(event.trigger_ns),
+                  "pre_s": str(self.params.pre), "post_s": str(self.params.post)}
+        try:
+            with BagWriter(path, custom_data=custom) as writer:
+                for m, data in records:
+                    writer.write(m.topic, data, m.log_time_ns, msg_type=m.msg_type)
+        except OSError as error:  # a full or read-only disk must not stop the switch
+            self.last_error = f"writing {path} failed: {error}"
+            return None
+        return path
+
+    def _unique_path(self, event: _PendingEvent) -> Path:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        slug = re.sub(r"[^A-Za-z0-9]+", "_", event.reason.split(";")[0]).strip("_")[:40]
+        base = f"event_{event.trigger_ns}_{slug}" if slug else f"event_{event.trigger_ns}"
+        path, n = self.folder / base, 1
+        while path.exists():
+            path, n = self.folder / f"{base}_{n}", n + 1
+        return path
+
+
+__all__ = ["BufferedMessage", "EventParams", "EventRecorder", "MessageRingBuffer", "folder_size"]

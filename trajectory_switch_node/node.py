@@ -1,0 +1,162 @@
+"""The trajectory switch as a ROS 2 node: converts messages at the edge, the cores decide.
+
+Every cycle (10 Hz) it publishes the selected trajectory -- the received
+message itself, never re-stamped -- or nothing when both candidates are
+invalid, a ``planning_msgs/SwitchDecision``, and a ``/diagnostics`` status
+with the cycle's processing time. Every received input also goes into the
+data-collection event buffer (see :mod:`trajectory_switch_node.events`).
+
+Run: ``python -m trajectory_switch_node.node --ros-args -r ... -p params_file:=FILE
+-p use_sim_time:=true -p lockstep:=true`` (``hplan`` wires the ports with
+``planning_common.interfaces.ros_remap_args("trajectory_switch")``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from planning_msgs.msg import SwitchDecision
+from rclpy.node import Node
+
+from planning_common.ros.runner import run_node
+from planning_common.interfaces import NODE_PORTS, TOPICS, T
+from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, seconds_to_time,
+                                             time_to_seconds, trajectory_from_msg)
+from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
+from planning_common.vehicle import load_vehicle
+from trajectory_switch_node import NodeParameters, load_node_parameters
+from trajectory_switch_node.events import EventRecorder
+from trajectory_switch_node.switch import Decision, SupervisionVerdict, SwitchInputs, TrajectorySwitch, build_rules
+from trajectory_switch_node.validator import TrajectoryValidator
+
+NODE_KEY = "trajectory_switch"
+#: Input port -> short name used in SwitchDecision.input_names.
+INPUTS = {
+    "~/input/supervised": "supervised",
+    "~/input/supervision_status": "supervision_status",
+    "~/input/fallback": "fallback",
+    "~/input/ego_state": "ego_state",
+    "~/input/objects": "objects",
+}
+
+
+class TrajectorySwitchNode:
+    """Wires :class:`TrajectorySwitch` to a node's ports; ``params`` overrides the ``params_file`` parameter."""
+
+    def __init__(self, node: Node, params: NodeParameters | None = None) -> None:
+        self.node = node
+        params_file = node.declare_parameter("params_file", "").value
+        lockstep = node.declare_parameter("lockstep", False).value
+        self.params = params if params is not None else load_node_parameters(params_file or None)
+        vehicle = load_vehicle(self.params.vehicle_file or None)
+        validator = TrajectoryValidator(self.params.validator, vehicle.limits.validator, vehicle.dimensions)
+        self.switch = TrajectorySwitch(self.params.switch, validator, build_rules(self.params.rules))
+        self.events = EventRecorder(self.params.events)
+        self.latest: dict[str, object | None] = dict.fromkeys(INPUTS.values())
+        self._topics: dict[str, tuple[str, str]] = {}  # short name -> (resolved topic, msg type), for the bags
+        port_types = {p.name: TOPICS[p.topic].msg_type for p in NODE_PORTS[NODE_KEY]}
+        for port_name, key in INPUTS.items():
+            subscription = create_port_subscription(node, NODE_KEY, port_name,
+                                                    lambda msg, key=key: self._receive(key, msg))
+            self._topics[key] = (subscription.topic_name, port_types[port_name])
+        self.trajectory_publisher = create_port_publisher(node, NODE_KEY, "~/output/trajectory")
+        self.decision_publisher = create_port_publisher(node, NODE_KEY, "~/output/decision")
+        self._decision_topic = (self.decision_publisher.topic_name, port_types["~/output/decision"])
+        self.diagnostics_publisher = create_topic_publisher(node, T.DIAGNOSTICS)
+        self.last_decision: Decision | None = None
+        self.timer = node.create_timer(self.params.period, self.cycle)
+        # Last: the announcement lists the subscriptions created above.
+        self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+
+    def _now_ns(self) -> int:
+        return self.node.get_clock().now().nanoseconds
+
+    def _receive(self, key: str, msg: object) -> None:
+        self.latest[key] = msg
+        topic, msg_type = self._topics[key]
+        self.events.record(topic, msg_type, self._now_ns(), msg)
+
+    def cycle(self) -> None:
+        started = time.perf_counter()
+        now_ns = self._now_ns()
+        now = now_ns * 1e-9
+        inputs, problems = self._inputs(now)
+        decision = self.switch.step(inputs)
+        self.last_decision = decision
+        if decision.trajectory is not None:
+            chosen = "supervised" if decision.trajectory is inputs.supervised else "fallback"
+            self.trajectory_publisher.publish(self.latest[chosen])
+        decision_msg = self._decision_msg(decision, now)
+        self.decision_publisher.publish(decision_msg)
+        self.events.record(*self._decision_topic, now_ns, decision_msg)
+        if decision.left_supervised:
+            self.events.trigger(now_ns, decision.reason)
+        self.events.poll(now_ns)
+        self._publish_diagnostics(decision, now, problems, time.perf_counter() - started)
+        if self.lockstep is not None:
+            self.lockstep.cycle_done()
+
+    def _inputs(self, now: float) -> tuple[SwitchInputs, list[str]]:
+        """The latest messages as core types; a message that cannot be converted counts as missing."""
+        converters = {"supervised": trajectory_from_msg, "fallback": trajectory_from_msg,
+                      "ego_state": ego_state_from_msg, "objects": object_list_from_msg,
+                      "supervision_status": _verdict_from_msg}
+        values, problems = {}, []
+        for key, convert in converters.items():
+            msg = self.latest[key]
+            try:
+                values[key] = convert(msg) if msg is not None else None
+            except ValueError as error:  # e.g. an unknown source enum or a zero quaternion
+                values[key] = None
+                problems.append(f"{key} unusable: {error}")
+        return SwitchInputs(now=now, supervised=values["supervised"], status=values["supervision_status"],
+                            fallback=values["fallback"], ego=values["ego_state"], objects=values["objects"]), problems
+
+    def _decision_msg(self, decision: Decision, now: float) -> SwitchDecision:
+        msg = SwitchDecision()
+        msg.header.stamp = seconds_to_time(max(now, 0.0))
+        msg.header.frame_id = "map"
+        msg.selected_source = int(decision.source)
+        msg.selected_sequence_number = int(decision.trajectory.sequence_number) if decision.trajectory else 0
+        msg.reason_code = int(decision.reason_code)
+        msg.reason = decision.reason
+        msg.input_names = list(self.latest)
+        msg.input_ages = [now - time_to_seconds(m.header.stamp) if m is not None else math.inf
+                          for m in self.latest.values()]
+        return msg
+
+    def _publish_diagnostics(self, decision: Decision, now: float, problems: list[str], cycle_time: float) -> None:
+        status = DiagnosticStatus(name="trajectory_switch", hardware_id="trajectory_switch_node")
+        status.level = bytes([int(decision.level)])
+        status.message = "; ".join([decision.reason, *problems])
+        if not self.switch.seen_input:
+            status.message = "waiting for the first trajectory"
+        values = {"reason_code": int(decision.reason_code), "selected_source": decision.source.name,
+                  "consecutive_failures": self.switch.failure_cycles, "cycle_time_ms": f"{cycle_time * 1e3:.2f}",
+                  "events_written": len(self.events.written), "events_dropped_rate": self.events.dropped_rate,
+                  "events_dropped_disk": self.events.dropped_disk, "event_error": self.events.last_error}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = seconds_to_time(max(now, 0.0))
+        self.diagnostics_publisher.publish(array)
+
+    def close(self) -> None:
+        """Write pending events with what has been buffered (at shutdown)."""
+        self.events.flush()
+
+
+def _verdict_from_msg(msg) -> SupervisionVerdict:
+    return SupervisionVerdict(stamp=time_to_seconds(msg.header.stamp), output_sequence_number=msg.output_sequence_number,
+                              success=msg.success, reason=msg.reason)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(NODE_KEY, TrajectorySwitchNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,414 @@
+"""Trajectory validator: the checks every candidate passes before the switch may select it.
+
+Pure numpy, no ROS. Every check has an ``enable`` and an ``is_critical`` flag:
+a failed critical check makes the candidate invalid, a failed non-critical
+one is only reported. Dynamic thresholds come from the vehicle's
+``limits.validator`` set (``planning_common/config/vehicle.yaml``, nested
+between the OCP and the controller, so whatever the OCP plans passes and
+whatever passes the controller can follow); the others come from the node's
+parameter file.
+
+Structural checks (finite values, point count, monotone time) run first; when
+one of them fails, the checks that need a well-formed trajectory are skipped
+rather than run on garbage, and the result is invalid anyway.
+
+Units: SI throughout -- s, m, rad, m/s, m/s^2, m/s^3, 1/m, rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from planning_common.geometry import angle_difference, boxes_overlap, to_local, vehicle_box, OrientedBox
+from planning_common.params import parameter
+from planning_common.resampling import state_at
+from planning_common.scene import EgoState, ObjectList, Pose2D, TrackedObject
+from planning_common.trajectory import Trajectory
+from planning_common.vehicle import Dimensions, Limits
+
+# --------------------------------------------------------------------------- parameters
+
+
+def _enable() -> bool:
+    return parameter(True, unit="-", description="run this check")
+
+
+def _critical(default: bool = True) -> bool:
+    return parameter(default, unit="-", description="a failure makes the candidate invalid (else only reported)")
+
+
+@dataclass(frozen=True)
+class FlagsOnly:
+    """A check without a threshold of its own (or with thresholds from the vehicle limits)."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+
+
+@dataclass(frozen=True)
+class MinPointsCheck:
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    min_points: int = parameter(3, unit="-", low=2, high=10000, description="fewest points a trajectory may have")
+
+
+@dataclass(frozen=True)
+class MonotoneTimeCheck:
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    min_time_step: float = parameter(0.01, unit="s", low=1e-6, high=1.0,
+                                     description="smallest step between consecutive point times")
+
+
+@dataclass(frozen=True)
+class PointSpacingCheck:
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_spacing: float = parameter(5.0, unit="m", low=0.01, high=100.0,
+                                   description="largest distance between consecutive points")
+
+
+@dataclass(frozen=True)
+class LateralCheck:
+    """Lateral acceleration v^2 kappa against the vehicle limits, and its rate."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_lateral_jerk: float = parameter(5.0, unit="m/s^3", low=0.1, high=100.0,
+                                        description="largest |d(v^2 kappa)/dt| between consecutive points")
+
+
+@dataclass(frozen=True)
+class EgoDeviationCheck:
+    """Deviation of the ego pose from the trajectory's state at the ego stamp, in that state's frame."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_lateral: float = parameter(1.0, unit="m", low=0.01, high=20.0, description="largest lateral deviation")
+    max_longitudinal: float = parameter(2.0, unit="m", low=0.01, high=50.0,
+                                        description="largest longitudinal deviation")
+    max_yaw: float = parameter(0.35, unit="rad", low=0.01, high=math.pi, description="largest heading deviation")
+
+
+@dataclass(frozen=True)
+class AgeCheck:
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_age: float = parameter(0.25, unit="s", low=0.01, high=10.0,
+                               description="largest age (node clock - trajectory stamp)")
+
+
+@dataclass(frozen=True)
+class ShiftCheck:
+    """Position shift against the previously selected trajectory at equal absolute times.
+
+    Non-critical by default: a switch between planners legitimately shifts the
+    plan, and rejecting the fallback for it would leave nothing to drive.
+    """
+
+    enable: bool = _enable()
+    is_critical: bool = _critical(False)
+    max_shift: float = parameter(1.0, unit="m", low=0.01, high=50.0,
+                                 description="largest position difference at equal absolute times")
+    horizon: float = parameter(2.0, unit="s", low=0.1, high=20.0, description="compared time span from now")
+
+
+@dataclass(frozen=True)
+class CollisionCheck:
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    horizon: float = parameter(3.0, unit="s", low=0.1, high=10.0,
+                               description="checked span from the trajectory's first point")
+    time_step: float = parameter(0.1, unit="s", low=0.01, high=1.0, description="sampling step of the ego box")
+    margin: float = parameter(0.2, unit="m", low=0.0, high=5.0,
+                              description="ego box inflation on every side")
+    max_object_age: float = parameter(1.0, unit="s", low=0.01, high=10.0,
+                                      description="an older object list cannot confirm the trajectory free")
+
+
+@dataclass(frozen=True)
+class ValidatorParams:
+    finite: FlagsOnly = field(default_factory=FlagsOnly)
+    min_points: MinPointsCheck = field(default_factory=MinPointsCheck)
+    monotone_time: MonotoneTimeCheck = field(default_factory=MonotoneTimeCheck)
+    point_spacing: PointSpacingCheck = field(default_factory=PointSpacingCheck)
+    curvature: FlagsOnly = field(default_factory=FlagsOnly)
+    lateral: LateralCheck = field(default_factory=LateralCheck)
+    longitudinal: FlagsOnly = field(default_factory=FlagsOnly)
+    steering: FlagsOnly = field(default_factory=FlagsOnly)
+    ego_deviation: EgoDeviationCheck = field(default_factory=EgoDeviationCheck)
+    age: AgeCheck = field(default_factory=AgeCheck)
+    shift: ShiftCheck = field(default_factory=ShiftCheck)
+    collision: CollisionCheck = field(default_factory=CollisionCheck)
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    name: str  # the check's key in ValidatorParams
+    passed: bool
+    critical: bool
+    message: str = ""  # what failed, with value and threshold; empty on success
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    results: tuple[CheckResult, ...]
+
+    @property
+    def valid(self) -> bool:
+        """No critical check failed."""
+        return not self.critical_failures
+
+    @property
+    def failures(self) -> tuple[CheckResult, ...]:
+        return tuple(r for r in self.results if not r.passed)
+
+    @property
+    def critical_failures(self) -> tuple[CheckResult, ...]:
+        return tuple(r for r in self.failures if r.critical)
+
+    def failed(self, name: str) -> bool:
+        """Whether check ``name`` ran and failed."""
+        return any(r.name == name for r in self.failures)
+
+    def summary(self) -> str:
+        """One line naming every failure; "ok" when none."""
+        return "; ".join(f"{r.name}: {r.message}" for r in self.failures) or "ok"
+
+
+@dataclass(frozen=True)
+class ValidationContext:
+    """What a candidate is judged against."""
+
+    now: float  # s, node clock
+    ego: EgoState | None = None
+    objects: ObjectList | None = None
+    previous: Trajectory | None = None  # the trajectory selected last cycle
+
+
+# --------------------------------------------------------------------------- checks
+#
+# Each check returns "" when it passes and a message naming value and
+# threshold when it fails.
+
+
+def _outside(name: str, values: np.ndarray, interval: tuple[float, float], unit: str) -> str:
+    """Message for the worst value outside [low, high]; "" when all are inside."""
+    low, high = interval
+    if values.size == 0:
+        return ""
+    worst_low, worst_high = float(values.min()), float(values.max())
+    if worst_high > high:
+        return f"{name} {worst_high:.4g} {unit} above {high:.4g}"
+    if worst_low < low:
+        return f"{name} {worst_low:.4g} {unit} below {low:.4g}"
+    return ""
+
+
+def _above(name: str, value: float, limit: float, unit: str) -> str:
+    return f"{name} {value:.4g} {unit} above {limit:.4g}" if value > limit else ""
+
+
+def _first(*messages: str) -> str:
+    return next((m for m in messages if m), "")
+
+
+def _malformation(traj: Trajectory) -> str:
+    """Why the dependent checks cannot run on ``traj``; "" when they can."""
+    if not (traj.is_finite() and math.isfinite(traj.stamp)):
+        return "not finite"
+    if len(traj) < 2:
+        return "fewer than two points"
+    if np.any(np.diff(traj.t) <= 0.0):
+        return "point times not strictly increasing"
+    return ""
+
+
+def _rates(values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Finite-difference rates between consecutive points (unit of values per s)."""
+    return np.diff(values) / np.diff(t)
+
+
+class TrajectoryValidator:
+    """Runs the configured checks on one candidate trajectory."""
+
+    def __init__(self, params: ValidatorParams, limits: Limits, dimensions: Dimensions) -> None:
+        self.params = params
+        self.limits = limits
+        self.dimensions = dimensions
+        # Structural checks gate the others; their order is the order of reporting.
+        self._structural: tuple[tuple[str, Callable[[Trajectory, ValidationContext], str]], ...] = (
+            ("finite", self._check_finite),
+            ("min_points", self._check_min_points),
+            ("monotone_time", self._check_monotone_time),
+        )
+        self._dependent: tuple[tuple[str, Callable[[Trajectory, ValidationContext], str]], ...] = (
+            ("point_spacing", self._check_point_spacing),
+            ("curvature", self._check_curvature),
+            ("lateral", self._check_lateral),
+            ("longitudinal", self._check_longitudinal),
+            ("steering", self._check_steering),
+            ("ego_deviation", self._check_ego_deviation),
+            ("age", self._check_age),
+            ("shift", self._check_shift),
+            ("collision", self._check_collision),
+        )
+
+    def validate(self, trajectory: Trajectory, context: ValidationContext) -> ValidationResult:
+        results = [self._run(name, check, trajectory, context) for name, check in self._structural]
+        results = [r for r in results if r is not None]
+        problem = _malformation(trajectory)
+        if problem:
+            # The other checks need a well-formed trajectory. Even with the
+            # structural checks disabled, a malformed one never passes.
+            if all(r.passed for r in results):
+                results.append(CheckResult("well_formed", False, True, problem))
+            return ValidationResult(tuple(results))
+        results += [self._run(name, check, trajectory, context) for name, check in self._dependent]
+        return ValidationResult(tuple(r for r in results if r is not None))
+
+    def _run(self, name: str, check: Callable[[Trajectory, ValidationContext], str], trajectory: Trajectory,
+             context: ValidationContext) -> CheckResult | None:
+        flags = getattr(self.params, name)
+        if not flags.enable:
+            return None
+        message = check(trajectory, context)
+        return CheckResult(name, not message, flags.is_critical, message)
+
+    # -- structural
+
+    def _check_finite(self, traj: Trajectory, context: ValidationContext) -> str:
+        return "" if traj.is_finite() and math.isfinite(traj.stamp) else "NaN or infinity in the trajectory"
+
+    def _check_min_points(self, traj: Trajectory, context: ValidationContext) -> str:
+        need = self.params.min_points.min_points
+        return f"{len(traj)} points, need {need}" if len(traj) < need else ""
+
+    def _check_monotone_time(self, traj: Trajectory, context: ValidationContext) -> str:
+        if len(traj) < 2:
+            return "fewer than two points have no time steps"
+        step = float(np.diff(traj.t).min())
+        limit = self.params.monotone_time.min_time_step
+        return f"time step {step:.4g} s below {limit:.4g}" if step < limit else ""
+
+    # -- shape and dynamics (stored per-point values: the controller tracks exactly these)
+
+    def _check_point_spacing(self, traj: Trajectory, context: ValidationContext) -> str:
+        spacing = float(np.hypot(np.diff(traj.x), np.diff(traj.y)).max())
+        return _above("point spacing", spacing, self.params.point_spacing.max_spacing, "m")
+
+    def _check_curvature(self, traj: Trajectory, context: ValidationContext) -> str:
+        return _outside("curvature", traj.curvature, self.limits.curvature, "1/m")
+
+    def _check_lateral(self, traj: Trajectory, context: ValidationContext) -> str:
+        lateral = traj.velocity ** 2 * traj.curvature
+        jerk = float(np.abs(_rates(lateral, traj.t)).max())
+        return _first(_outside("lateral acceleration", lateral, self.limits.lateral_acceleration, "m/s^2"),
+                      _above("lateral jerk", jerk, self.params.lateral.max_lateral_jerk, "m/s^3"))
+
+    def _check_longitudinal(self, traj: Trajectory, context: ValidationContext) -> str:
+        return _first(_outside("velocity", traj.velocity, self.limits.velocity, "m/s"),
+                      _outside("acceleration", traj.acceleration, self.limits.acceleration, "m/s^2"),
+                      _outside("jerk", traj.jerk, self.limits.jerk, "m/s^3"))
+
+    def _check_steering(self, traj: Trajectory, context: ValidationContext) -> str:
+        return _first(_outside("steering angle", traj.steering_angle, self.limits.steering_angle, "rad"),
+                      _outside("steering rate", traj.steering_rate, self.limits.steering_rate, "rad/s"))
+
+    # -- consistency with the world
+
+    def _check_ego_deviation(self, traj: Trajectory, context: ValidationContext) -> str:
+        ego = context.ego
+        if ego is None or not ego.is_finite():
+            return "no valid ego state to compare with"
+        # The planned state for the moment the ego state was measured; holding
+        # the end points outside the trajectory keeps a stopped plan comparable.
+        state = state_at(traj, ego.stamp - traj.stamp, extrapolate=True)
+        planned = Pose2D(state["x"], state["y"], state["heading"])
+        longitudinal, lateral = to_local(np.array([ego.pose.x, ego.pose.y]), planned)
+        yaw = abs(float(angle_difference(ego.pose.heading, planned.heading)))
+        p = self.params.ego_deviation
+        return _first(_above("lateral deviation", abs(float(lateral)), p.max_lateral, "m"),
+                      _above("longitudinal deviation", abs(float(longitudinal)), p.max_longitudinal, "m"),
+                      _above("yaw deviation", yaw, p.max_yaw, "rad"))
+
+    def _check_age(self, traj: Trajectory, context: ValidationContext) -> str:
+        return _above("age", context.now - traj.stamp, self.params.age.max_age, "s")
+
+    def _check_shift(self, traj: Trajectory, context: ValidationContext) -> str:
+        previous = context.previous
+        if previous is None or len(previous) < 2 or not previous.is_finite():
+            return ""  # nothing selected before: no shift to speak of
+        p = self.params.shift
+        times = traj.stamp + traj.t  # absolute, s
+        window = (times >= context.now) & (times <= context.now + p.horizon)
+        window &= (times >= previous.stamp + previous.t[0]) & (times <= previous.stamp + previous.t[-1])
+        if not np.any(window):
+            return ""  # no common time span to compare
+        shift = 0.0
+        for time, x, y in zip(times[window], traj.x[window], traj.y[window]):
+            other = state_at(previous, float(time - previous.stamp), extrapolate=False)
+            shift = max(shift, math.hypot(x - other["x"], y - other["y"]))
+        return _above("shift from the previous trajectory", shift, p.max_shift, "m")
+
+    def _check_collision(self, traj: Trajectory, context: ValidationContext) -> str:
+        objects = context.objects
+        p = self.params.collision
+        if objects is None:
+            return "no object list to check against"
+        if context.now - objects.stamp > p.max_object_age:
+            return f"object list {context.now - objects.stamp:.3g} s old, above {p.max_object_age:.3g}"
+        if not all(obj.is_finite() for obj in objects.objects):
+            return "object list holds NaN or infinity"
+        d = self.dimensions
+        end = min(traj.t[-1], traj.t[0] + p.horizon)
+        for t in np.arange(traj.t[0], end + 1e-9, p.time_step):
+            state = state_at(traj, float(t), extrapolate=False)
+            ego_box = vehicle_box(Pose2D(state["x"], state["y"], state["heading"]),
+                                  d.rear_axle_to_front_bumper + p.margin, d.rear_axle_to_rear_bumper + p.margin,
+                                  d.width + 2.0 * p.margin)
+            since_objects = traj.stamp + float(t) - objects.stamp
+            for obj in objects.objects:
+                box = object_box_at(obj, since_objects)
+                # Boxes farther apart than their half-diagonals cannot touch: skip the exact test.
+                reach = 0.5 * (math.hypot(ego_box.length, ego_box.width) + math.hypot(box.length, box.width))
+                if math.hypot(box.x - ego_box.x, box.y - ego_box.y) > reach:
+                    continue
+                if boxes_overlap(ego_box, box):
+                    return f"collision with object {obj.id} at t = {t:.2f} s"
+        return ""
+
+
+def object_box_at(obj: TrackedObject, time: float) -> OrientedBox:
+    """The object's box ``time`` s after its ObjectList stamp.
+
+    Follows the most probable predicted path (linear interpolation, held at
+    its ends); an object without predictions keeps its current box. Times
+    before the stamp use the current box.
+    """
+    pose = obj.pose
+    if obj.predicted_paths and time > 0.0:
+        path = max(obj.predicted_paths, key=lambda p: p.probability)
+        if len(path.poses) and path.time_step > 0.0:
+            steps = np.arange(len(path.poses)) * path.time_step
+            x = float(np.interp(time, steps, path.poses[:, 0]))
+            y = float(np.interp(time, steps, path.poses[:, 1]))
+            # Interpolate the heading through its wrapped difference, never across the +-pi seam.
+            headings = path.poses[0, 2] + np.concatenate(([0.0], np.cumsum(angle_difference(
+                path.poses[1:, 2], path.poses[:-1, 2])))) if len(path.poses) > 1 else path.poses[:, 2]
+            pose = Pose2D(x, y, float(np.interp(time, steps, headings)))
+    return OrientedBox(pose.x, pose.y, pose.heading, obj.length, obj.width)
+
+
+__all__ = [
+    "AgeCheck", "CheckResult", "CollisionCheck", "EgoDeviationCheck", "FlagsOnly", "LateralCheck",
+    "MinPointsCheck", "MonotoneTimeCheck", "PointSpacingCheck", "ShiftCheck", "TrajectoryValidator",
+    "ValidationContext", "ValidationResult", "ValidatorParams", "object_box_at",
+]
