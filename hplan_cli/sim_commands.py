@@ -31,7 +31,7 @@ def _scenario(value: str):
 @click.option("--no-lockstep", is_flag=True, help="do not wait for the nodes; step freely (see --realtime)")
 @click.option("--realtime", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
               help="without lock-step: simulated/wall time ratio (0 = as fast as possible)")
-@click.option("--step-timeout", default=1.0, show_default=True, type=click.FloatRange(min=0.01),
+@click.option("--step-timeout", default=5.0, show_default=True, type=click.FloatRange(min=0.01),
               help="wall seconds to wait for a node before recording a missed deadline")
 @click.option("--can-interface", default="udp_multicast", show_default=True,
               type=click.Choice(["udp_multicast", "virtual"]), help="CAN transport to the nodes")

@@ -106,7 +106,9 @@ TOPICS: dict[T, Topic] = dict([
     _topic(T.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", EVENTS, None, "node status"),
     _topic(T.CLOCK, "rosgraph_msgs/msg/Clock", QosSpec(Reliability.RELIABLE, Durability.VOLATILE, depth=1), None,
            "simulation time for use_sim_time"),
-    _topic(T.STEP_ACK, "planning_msgs/msg/StepAck", LATCHED, None,
+    # Latched, and deep: several nodes answer at once on this one unkeyed topic, and a reader's
+    # keep-last queue is shared by all writers -- with depth 1 simultaneous answers overwrite each other.
+    _topic(T.STEP_ACK, "planning_msgs/msg/StepAck", QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, depth=50), None,
            "lock-step simulation: a node completed a cycle; latched per node so a late simulator sees it"),
 ])
 

@@ -48,6 +48,7 @@ from planning_sim.lockstep import LockstepBook
 from planning_sim.world import World
 
 NS = 1_000_000_000
+CLOCK_REPEAT = 0.05  # s of wall time between repeats of /clock while waiting for answers
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,9 @@ class SimulatorParams:
     lockstep: bool = parameter(True, unit="-", description="advance /clock only when the participants answered")
     participants: tuple[str, ...] = parameter((), unit="-",
                                               description="fully qualified names of the lock-step nodes to wait for")
-    step_timeout: float = parameter(1.0, unit="s", low=0.01, high=60.0,
+    # Generous: in lock-step a deadline is about a node that hangs or died, not about real-time
+    # budgets (those are measured by benchmarks); a loaded 2-core machine can stall a node for 1 s.
+    step_timeout: float = parameter(5.0, unit="s", low=0.01, high=60.0,
                                     description="wall time to wait for a participant before a missed deadline")
     startup_timeout: float = parameter(30.0, unit="s", low=0.1, high=600.0,
                                        description="wall time to wait for every participant's first announcement")
@@ -202,11 +205,17 @@ class Simulator:
         if self.book is None:
             self.executor.spin_once(timeout_sec=0.0)
             return
-        deadline = time.monotonic() + self.params.step_timeout
+        started = last_clock = time.monotonic()
         while self.book.waiting_for(now_ns):
-            if time.monotonic() >= deadline:
+            waited = time.monotonic()
+            if waited - started >= self.params.step_timeout:
                 self.book.mark_missed(self.book.waiting_for(now_ns), now_ns)
                 break
+            if waited - last_clock >= CLOCK_REPEAT:
+                # rclpy subscribes to /clock best-effort: a tick lost under load would leave the node
+                # waiting for a time that never comes. Repeating the same time changes nothing else.
+                self._publishers[T.CLOCK].publish(Clock(clock=seconds_to_time(now_ns / NS)))
+                last_clock = waited
             self.executor.spin_once(timeout_sec=0.005)
 
     def _read_commands(self, now_ns: int) -> None:

@@ -36,7 +36,7 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
     params = dataclasses.replace(params, participants=participants) if params.lockstep else params
     context = rclpy.Context()
     rclpy.init(context=context)
-    processes = StackProcesses(stack, scenario=scenario.source, log_dir=log_dir) if stack is not None else None
+    processes = StackProcesses(stack, scenario=scenario, log_dir=log_dir) if stack is not None else None
     simulator = recorder = None
     try:
         simulator = Simulator(World(scenario), params, context=context)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from planning_common.interfaces import NODE_PORTS, ros_remap_args
+from planning_sim.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -23,17 +24,23 @@ class NodeLaunch:
     module: str  # python -m MODULE runs the node
     name: str  # ROS node name, also its key in interfaces.NODE_PORTS when it has ports there
     parameters: tuple[tuple[str, str], ...] = ()  # extra -p name:=value
+    scenario_parameters: tuple[str, ...] = ()  # "scenario" (its file) and/or "map" (shipped name or path)
 
     @property
     def fully_qualified_name(self) -> str:
         return f"/{self.name}"
 
-    def command(self, *, scenario: Path | None = None, extra: tuple[str, ...] = ()) -> list[str]:
+    def command(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = ()) -> list[str]:
+        """The node's command line; nodes declaring ``map`` or ``scenario`` parameters take them from
+        the scenario (a node on the car is given its map the same way)."""
         args = [sys.executable, "-m", self.module]
         args += ros_remap_args(self.name) if self.name in NODE_PORTS else ["--ros-args"]
         args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", "lockstep:=true"]
         if scenario is not None:
-            args += ["-p", f"scenario:={scenario}"]
+            if "scenario" in self.scenario_parameters:
+                args += ["-p", f"scenario:={scenario.source}"]
+            if "map" in self.scenario_parameters:
+                args += ["-p", f"map:={scenario.map.label}"]
         for name, value in self.parameters:
             args += ["-p", f"{name}:={value}"]
         return args + list(extra)
@@ -54,7 +61,14 @@ STACKS: dict[str, Stack] = {
     "reference-driver": Stack(
         "reference-driver",
         "a pure-pursuit driver that stands in for the planning stack (simulator checks, benchmarks)",
-        (NodeLaunch("planning_sim.reference_driver_node", "reference_driver"),),
+        (NodeLaunch("planning_sim.reference_driver_node", "reference_driver", scenario_parameters=("scenario",)),),
+    ),
+    "fallback": Stack(
+        "fallback",
+        "the deterministic branch alone: safety fallback -> trajectory switch -> Ackermann controller -> CAN",
+        (NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
+         NodeLaunch("trajectory_switch_node.node", "trajectory_switch"),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
     ),
 }
 
@@ -68,7 +82,7 @@ def stack(name: str) -> Stack:
 class StackProcesses:
     """The running processes of a stack; a context manager that always stops them."""
 
-    def __init__(self, selected: Stack, *, scenario: Path | None = None, log_dir: Path | None = None,
+    def __init__(self, selected: Stack, *, scenario: Scenario | None = None, log_dir: Path | None = None,
                  env: dict | None = None) -> None:
         self.stack = selected
         self._scenario = scenario

@@ -1,0 +1,43 @@
+# safety_fallback_node parameters (ROS layout; loaded and range-checked at start by
+# safety_fallback_node.core.load_fallback_params, which names any bad value).
+# The node's own ROS parameters (map, params_file, lockstep, use_sim_time) are not here.
+# Vehicle dimensions come from planning_common/config/vehicle.yaml.
+/**:
+  ros__parameters:
+    safety_fallback:
+      horizon: 5.0                # s, [1, 10]: output duration
+      time_step: 0.1              # s, [0.01, 0.5]: output point spacing (51 points over 5 s)
+      path_step: 0.5              # m, [0.1, 2]: velocity-profile grid
+      plan_time: 5.0              # s, [1, 20]: path planned per m/s ...
+      plan_margin: 20.0           # m, [0, 200]: ... or the comfortable stopping distance plus this
+      speed_cap: 20.0             # m/s, [0.5, 40]: cap below the map's limits
+      lateral_acceleration: 2.0   # m/s^2, [0.5, 5]: curve speed sqrt(a_lat / |kappa|)
+      max_acceleration: 1.0       # m/s^2, [0.1, 2]
+      comfort_deceleration: 1.0   # m/s^2, [0.3, 3]: lights, limits, stops
+      max_jerk: 2.0               # m/s^3, [0.5, 3]: inside the validator's [-4, 3]
+      tracking_time: 0.5          # s, [0.1, 5]: output correction towards the profile
+      max_deceleration: 4.0       # m/s^2, [1, 4.5]: a light closer than its stopping distance is driven through
+      stop_line_margin: 0.25      # m, [0, 0.5]: front bumper stops this far before a stop line
+      lane_change_time: 6.0       # s, [1, 15]: blend length per m/s, at least 2 vehicle lengths
+      max_lateral_offset: 4.0     # m, [0.5, 20]: ego farther from the reference is off the route
+      input_timeout: 1.0          # s, [0.05, 10]: objects / lights older than this are stale
+      ego_timeout: 0.5            # s, [0.02, 5]: older ego state -> publish nothing
+      objects:
+        stop_gap: 4.0             # m, [0.5, 20]: front bumper to the object when stopped
+        longitudinal_margin: 1.0  # m, [0, 10]
+        lateral_margin: 0.5       # m, [0, 3]: each side of the swept ego box
+        time_margin: 1.0          # s, [0, 5]: time-window half-width at prediction time 0 ...
+        time_margin_growth: 0.2   # -, [0, 2]: ... plus this per s of prediction time
+        prediction_time: 5.0      # s, [0, 10]
+        min_probability: 0.1      # -, [0, 1]
+        release_cycles: 5         # cycles, [1, 100]: conflict-free cycles before releasing a stop
+        release_acceleration: 0.5 # m/s^2, [0.1, 2]: rise of the speed cap after a release
+      right_of_way:
+        conflict_distance: 25.0   # m, [1, 100]: object this close to the junction conflicts
+        junction_offset: 8.0      # m, [0, 50]: junction centre beyond the stop line
+        conflict_time: 6.0        # s, [0, 15]
+        all_way_dwell: 1.0        # s, [0, 10]: standstill at an all-way stop before going
+        arrival_distance: 1.5     # m, [0.1, 5]
+      safe_stop:
+        deceleration: 2.0         # m/s^2, [0.5, 4.5]
+        jerk: 2.0                 # m/s^3, [0.5, 4]

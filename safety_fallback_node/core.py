@@ -1,0 +1,757 @@
+"""The safety fallback's pure core: a centerline planner with a safe stop (no ROS).
+
+Each cycle (:meth:`FallbackPlanner.plan`) turns the latest inputs into one of
+
+* ``FOLLOW_ROUTE``: a 5 s trajectory along the route corridor's reference line
+  (the lane centerlines, with the corridor's lane-change blend), at the
+  highest speed the map, the speed cap, the curvature and every stop allow;
+* ``STANDSTILL``: the same plan when it holds the vehicle at rest (a red light,
+  an object ahead, the goal);
+* ``SAFE_STOP``: a stop at bounded deceleration and jerk along the last known
+  path (the corridor, else the last planned path, else straight ahead) when
+  objects or lights are missing, stale or invalid, or the route is missing,
+  invalid or does not hold the vehicle;
+* ``NO_PUBLISH``: no trajectory at all when the ego state is missing, stale or
+  invalid -- without a pose nothing can be anchored, and the controller's own
+  controlled stop on a stale trajectory takes over.
+
+Velocity planning (all along the path's arc length ``s``, m)
+    The reference speed is ``min(speed limit, speed_cap, sqrt(a_lat / |kappa|))``,
+    lowered so that every later limit is met braking at ``comfort_deceleration``.
+    Each stop -- red light, yield line with traffic, all-way stop, object ahead,
+    goal -- adds a braking profile ``sqrt(2 b (s_stop - s))`` that reaches 0 exactly
+    where the rear axle must stand, with ``b`` the comfortable deceleration or,
+    when that no longer suffices, the deceleration needed (up to
+    ``max_deceleration``). A forward pass bounds the rise at ``max_acceleration``.
+    Objects whose boxes (now, or predicted while the swept ego box gets there) overlap
+    that box along the path add a stop behind them.
+
+Output motion
+    The profile's corners (braking onset, standstill) are jerk steps, which the
+    validator and controller refuse, so the 0.1 s output follows the profile with
+    bounded jerk (``max_jerk``), reading its acceleration half a ramp ahead and
+    never passing the planned standstill point.
+
+Conventions: ``map`` frame, m, s, rad, m/s; the ego pose and the trajectory are
+the rear-axle centre; the front bumper is ``rear_axle_to_front_bumper`` ahead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from planning_common.geometry import cumulative_arc_length, polyline_curvature, polyline_heading, project_point, \
+    wrap_angle
+from planning_common.maps import Corridor, HDMap, StopKind, StopPoint
+from planning_common.params import load_parameters, parameter
+from planning_common.scene import EgoState, LightState, ObjectList, Route, TrackedObject, TrafficLightStates
+from planning_common.trajectory import Trajectory, TrajectorySource
+from planning_common.vehicle import VehicleParams, load_vehicle
+
+#: Speeds below this (m/s) count as standing still.
+STANDSTILL_SPEED = 0.05
+
+#: Time step (s) of the constant-velocity extrapolation of an object without predictions:
+#: the typical prediction step, fine enough against boxes a few metres long.
+_EXTRAPOLATION_STEP = 0.5
+
+#: Light states that let the route through; every other state (red, red-yellow,
+#: yellow, unknown, off) is treated as red, as the issue asks.
+_GO_STATES = frozenset({LightState.GREEN})
+
+
+def default_params_file() -> Path:
+    """The ``params.yaml`` shipped with the package."""
+    return Path(__file__).resolve().parent / "config" / "params.yaml"
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class ObjectRules:
+    """When an object's box conflicts with the swept ego box, and how the speed cap recovers."""
+
+    stop_gap: float = parameter(4.0, unit="m", low=0.5, high=20.0,
+                                description="front bumper to the object box when stopped behind it")
+    longitudinal_margin: float = parameter(1.0, unit="m", low=0.0, high=10.0,
+                                           description="added ahead and behind the swept ego box")
+    lateral_margin: float = parameter(0.5, unit="m", low=0.0, high=3.0,
+                                      description="added to each side of the swept ego box")
+    time_margin: float = parameter(1.0, unit="s", low=0.0, high=5.0,
+                                   description="half-width of the time window at prediction time 0")
+    time_margin_growth: float = parameter(0.2, unit="-", low=0.0, high=2.0,
+                                          description="window half-width added per s of prediction time")
+    prediction_time: float = parameter(5.0, unit="s", low=0.0, high=10.0, description="predicted poses checked")
+    min_probability: float = parameter(0.1, unit="-", low=0.0, high=1.0,
+                                       description="predicted paths and objects less likely than this are ignored")
+    release_cycles: int = parameter(5, unit="cycles", low=1, high=100,
+                                    description="conflict-free cycles before an object stop is released")
+    release_acceleration: float = parameter(0.5, unit="m/s^2", low=0.1, high=2.0,
+                                            description="rate of rise of the speed cap after a release")
+
+
+@dataclass(frozen=True)
+class RightOfWayRules:
+    """Yield lines and all-way stops (stop points of kind YIELD / ALL_WAY_STOP)."""
+
+    conflict_distance: float = parameter(25.0, unit="m", low=1.0, high=100.0,
+                                         description="an object predicted this close to the junction is conflicting")
+    junction_offset: float = parameter(8.0, unit="m", low=0.0, high=50.0,
+                                       description="junction centre taken this far beyond the stop line")
+    conflict_time: float = parameter(6.0, unit="s", low=0.0, high=15.0,
+                                     description="predicted poses within this time count")
+    all_way_dwell: float = parameter(1.0, unit="s", low=0.0, high=10.0,
+                                     description="standstill at an all-way stop before going")
+    arrival_distance: float = parameter(1.5, unit="m", low=0.1, high=5.0,
+                                        description="front bumper this close to the line counts as arrived")
+
+
+@dataclass(frozen=True)
+class SafeStopParams:
+    deceleration: float = parameter(2.0, unit="m/s^2", low=0.5, high=4.5, description="safe-stop braking")
+    jerk: float = parameter(2.0, unit="m/s^3", low=0.5, high=4.0, description="safe-stop braking onset rate")
+
+
+@dataclass(frozen=True)
+class FallbackParams:
+    """Every tunable of the fallback; see ``config/params.yaml`` for the shipped values."""
+
+    horizon: float = parameter(5.0, unit="s", low=1.0, high=10.0, description="output trajectory duration")
+    time_step: float = parameter(0.1, unit="s", low=0.01, high=0.5, description="output point spacing in time")
+    path_step: float = parameter(0.5, unit="m", low=0.1, high=2.0, description="velocity-profile grid spacing")
+    plan_time: float = parameter(5.0, unit="s", low=1.0, high=20.0,
+                                 description="path planned ahead per m/s of speed (with the stopping distance + margin)")
+    plan_margin: float = parameter(20.0, unit="m", low=0.0, high=200.0,
+                                   description="path planned beyond the comfortable stopping distance")
+    speed_cap: float = parameter(20.0, unit="m/s", low=0.5, high=40.0, description="speed cap below the map limits")
+    lateral_acceleration: float = parameter(2.0, unit="m/s^2", low=0.5, high=5.0,
+                                            description="curve speed: v <= sqrt(a_lat / |curvature|)")
+    max_acceleration: float = parameter(1.0, unit="m/s^2", low=0.1, high=2.0, description="planned acceleration")
+    comfort_deceleration: float = parameter(1.0, unit="m/s^2", low=0.3, high=3.0,
+                                            description="planned braking for limits, lights and stops")
+    max_jerk: float = parameter(2.0, unit="m/s^3", low=0.5, high=3.0,
+                                description="longitudinal jerk bound of the output (inside the validator's)")
+    tracking_time: float = parameter(0.5, unit="s", low=0.1, high=5.0,
+                                     description="time constant of the output's correction towards the profile")
+    max_deceleration: float = parameter(4.0, unit="m/s^2", low=1.0, high=4.5,
+                                        description="hardest planned braking; a light closer than its stopping "
+                                                    "distance is driven through")
+    stop_line_margin: float = parameter(0.25, unit="m", low=0.0, high=0.5,
+                                        description="front bumper stops this far before a stop line")
+    lane_change_time: float = parameter(6.0, unit="s", low=1.0, high=15.0,
+                                        description="lane-change blend length per m/s of route speed")
+    max_lateral_offset: float = parameter(4.0, unit="m", low=0.5, high=20.0,
+                                          description="ego farther than this from the reference is off the route")
+    input_timeout: float = parameter(1.0, unit="s", low=0.05, high=10.0,
+                                     description="objects and lights older than this are stale")
+    ego_timeout: float = parameter(0.5, unit="s", low=0.02, high=5.0, description="ego state older than this is stale")
+    objects: ObjectRules = field(default_factory=ObjectRules)
+    right_of_way: RightOfWayRules = field(default_factory=RightOfWayRules)
+    safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
+
+
+@dataclass(frozen=True)
+class _ParamsFile:
+    safety_fallback: FallbackParams
+
+
+def load_fallback_params(path: str | Path | None = None) -> FallbackParams:
+    """Load and validate a fallback parameter file (default: the shipped one)."""
+    return load_parameters(_ParamsFile, path or default_params_file()).safety_fallback
+
+
+# --------------------------------------------------------------------------- inputs and outputs
+
+
+class FallbackState(str, enum.Enum):
+    FOLLOW_ROUTE = "follow_route"
+    STANDSTILL = "standstill"
+    SAFE_STOP = "safe_stop"
+    NO_PUBLISH = "no_publish"
+
+
+@dataclass(frozen=True)
+class FallbackInput:
+    """What one cycle sees: the latest message of each input (None when none arrived) and the time."""
+
+    now: float  # s, the node clock
+    ego: EgoState | None
+    objects: ObjectList | None
+    lights: TrafficLightStates | None
+    route: Route | None
+
+
+@dataclass(frozen=True)
+class VelocityProfile:
+    """The planned speed along the path, beyond the output horizon."""
+
+    s: np.ndarray  # m, corridor arc length of the rear axle
+    velocity: np.ndarray  # m/s
+    standstill_s: float | None  # m, where the rear axle comes to rest; None when it does not within the plan
+
+
+@dataclass(frozen=True)
+class FallbackOutput:
+    trajectory: Trajectory | None  # None exactly when state is NO_PUBLISH
+    state: FallbackState
+    reason: str
+    compute_time: float  # s, wall time of the cycle
+    profile: VelocityProfile | None = None  # FOLLOW_ROUTE / STANDSTILL only
+
+
+# --------------------------------------------------------------------------- paths
+
+
+class _Path(NamedTuple):
+    """A path from the trajectory's first point (``s = 0``), continued straight past its end."""
+
+    s: np.ndarray  # m, ascending from 0
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray  # rad, unwrapped
+    curvature: np.ndarray  # 1/m
+
+    def at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, heading, curvature) at arc lengths ``q`` (m); straight along the end heading beyond it."""
+        end = self.s[-1]
+        beyond = np.maximum(q - end, 0.0)
+        inside = np.minimum(q, end)
+        heading = np.interp(inside, self.s, self.heading)
+        x = np.interp(inside, self.s, self.x) + beyond * math.cos(self.heading[-1])
+        y = np.interp(inside, self.s, self.y) + beyond * math.sin(self.heading[-1])
+        curvature = np.where(q > end, 0.0, np.interp(inside, self.s, self.curvature))
+        return x, y, heading, curvature
+
+    @classmethod
+    def straight(cls, ego: EgoState) -> _Path:
+        p = ego.pose
+        return cls(np.array([0.0, 1.0]), np.array([p.x, p.x + math.cos(p.heading)]),
+                   np.array([p.y, p.y + math.sin(p.heading)]), np.full(2, p.heading), np.zeros(2))
+
+    @classmethod
+    def from_polyline(cls, points: np.ndarray, ego: EgoState) -> _Path | None:
+        """The part of a polyline ahead of the ego's foot point; None when too short to carry a heading."""
+        keep = np.ones(len(points), dtype=bool)
+        keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-6
+        points = points[keep]
+        if len(points) < 2:
+            return None
+        foot = project_point((ego.pose.x, ego.pose.y), points).s
+        s = cumulative_arc_length(points) - foot
+        ahead = s > 0.0
+        if np.count_nonzero(ahead) < 1:
+            return None
+        heading = np.unwrap(polyline_heading(points))
+        curvature = polyline_curvature(points)
+        x0, y0 = (np.interp(0.0, s, points[:, i]) for i in (0, 1))
+        return cls(np.concatenate(([0.0], s[ahead])), np.concatenate(([x0], points[ahead, 0])),
+                   np.concatenate(([y0], points[ahead, 1])),
+                   np.concatenate(([np.interp(0.0, s, heading)], heading[ahead])),
+                   np.concatenate(([np.interp(0.0, s, curvature)], curvature[ahead])))
+
+
+# --------------------------------------------------------------------------- velocity profile
+
+
+@dataclass(frozen=True)
+class _Stop:
+    """A place where the rear axle must stand, and why."""
+
+    s: float  # m, corridor arc length of the rear axle at standstill
+    deceleration: float  # m/s^2, planned braking towards it
+    reason: str
+
+
+def _braking_deceleration(v: float, distance: float, comfortable: float, hardest: float) -> float:
+    """The comfortable deceleration (m/s^2), or what stopping within ``distance`` (m) from ``v``
+    (m/s) needs, up to ``hardest``."""
+    if distance <= 0.0:
+        return hardest
+    return min(max(comfortable, v * v / (2.0 * distance)), hardest)
+
+
+def _limit_envelope(s: np.ndarray, limit: np.ndarray, deceleration: float) -> np.ndarray:
+    """``limit`` lowered so that each later limit is met braking at ``deceleration``:
+    ``v(s)^2 = min over s' >= s of limit(s')^2 + 2 b (s' - s)``, a reversed running minimum."""
+    reach = limit * limit + 2.0 * deceleration * s
+    return np.sqrt(np.maximum(np.minimum.accumulate(reach[::-1])[::-1] - 2.0 * deceleration * s, 0.0))
+
+
+def _rise_limit(s: np.ndarray, v: np.ndarray, acceleration: float) -> np.ndarray:
+    """``v`` with every rise bounded by ``acceleration``: the forward twin of the envelope."""
+    reach = v * v - 2.0 * acceleration * s
+    return np.sqrt(np.maximum(np.minimum.accumulate(reach) + 2.0 * acceleration * s, 0.0))
+
+
+def _segment_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Time (s) at each grid point, constant acceleration per segment; inf from the first standstill on."""
+    mean = v[:-1] + v[1:]
+    with np.errstate(divide="ignore"):
+        dt = np.where(mean > 1e-9, 2.0 * np.diff(s) / np.where(mean > 1e-9, mean, 1.0), np.inf)
+    return np.concatenate(([0.0], np.cumsum(dt)))
+
+
+class _Rollout(NamedTuple):
+    along: np.ndarray  # m, distance driven from the first point
+    velocity: np.ndarray  # m/s
+    acceleration: np.ndarray  # m/s^2, applied from each point on
+
+
+def _rollout(v0: float, a0: float, desired, *, steps: int, dt: float, jerk: float, low: float, high: float,
+             s_max: float = math.inf) -> _Rollout:
+    """Integrate the longitudinal motion for ``steps`` steps of ``dt`` (s) with the acceleration
+    ``desired(s, v)`` (m/s^2 at distance s m, speed v m/s) limited to ``[low, high]`` and its
+    rate to ``jerk`` (m/s^3), from speed ``v0`` and acceleration ``a0``. Constant acceleration
+    per step; the motion stops at speed 0 (no reversing) and at ``s_max`` (m)."""
+    along, velocity, accel = np.empty(steps + 1), np.empty(steps + 1), np.empty(steps + 1)
+    s, v, a = 0.0, v0, min(max(a0, low), high)
+    for k in range(steps + 1):
+        a = min(max(desired(s, v), a - jerk * dt, low), a + jerk * dt, high)
+        along[k], velocity[k], accel[k] = s, v, a
+        if v + a * dt <= 0.0:  # comes to rest within the step and stays there
+            s, v = s + (v * v / (-2.0 * a) if a < 0.0 else 0.0), 0.0
+        else:
+            s, v = s + v * dt + 0.5 * a * dt * dt, v + a * dt
+        if s >= s_max:  # the guard that keeps a tracking lag from ever carrying it past a stop
+            s, v = s_max, 0.0
+    return _Rollout(along, velocity, accel)
+
+
+# --------------------------------------------------------------------------- objects
+
+
+def _object_samples(obj: TrackedObject, stamp: float, now: float, rules: ObjectRules) -> tuple[np.ndarray, np.ndarray]:
+    """Box-centre poses (``(M, 3)``) of an object now and on its likely predicted paths, and
+    their times (s) from ``now``. Without a prediction the object keeps its velocity."""
+    p = obj.pose
+    poses, times = [np.array([[p.x, p.y, p.heading]])], [np.array([0.0])]
+    likely = [path for path in obj.predicted_paths if path.probability >= rules.min_probability and path.time_step > 0]
+    if likely:
+        for path in likely:
+            t = np.arange(len(path.poses)) * path.time_step + stamp - now
+            keep = (t > 0.0) & (t <= rules.prediction_time)
+            poses.append(path.poses[keep])
+            times.append(t[keep])
+    else:
+        t = np.arange(1, int(rules.prediction_time / _EXTRAPOLATION_STEP) + 1) * _EXTRAPOLATION_STEP
+        poses.append(np.column_stack((p.x + obj.velocity[0] * t, p.y + obj.velocity[1] * t, np.full_like(t, p.heading))))
+        times.append(t)
+    return np.concatenate(poses), np.concatenate(times)
+
+
+def _box_corners(poses: np.ndarray, length: float, width: float) -> np.ndarray:
+    """Corners (``(4M, 2)``) of boxes at box-centre poses (``(M, 3)``)."""
+    local = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * (length / 2.0, width / 2.0)
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    x = poses[:, 0:1] + c * local[:, 0] - s * local[:, 1]
+    y = poses[:, 1:2] + s * local[:, 0] + c * local[:, 1]
+    return np.column_stack((x.ravel(), y.ravel()))
+
+
+# --------------------------------------------------------------------------- the planner
+
+
+@dataclass
+class _RouteCache:
+    route: Route
+    corridor: Corridor
+    goal_s: float  # m, rear axle at the goal
+
+
+class FallbackPlanner:
+    """The fallback's state across cycles: route corridor, last path, object hold, all-way stops."""
+
+    def __init__(self, hdmap: HDMap, params: FallbackParams | None = None, vehicle: VehicleParams | None = None) -> None:
+        self.hdmap = hdmap
+        self.params = params or FallbackParams()
+        self.vehicle = vehicle or load_vehicle()
+        dims = self.vehicle.dimensions
+        self._front = dims.rear_axle_to_front_bumper
+        self._rear = dims.rear_axle_to_rear_bumper
+        self._half_width = dims.width / 2.0
+        self._wheelbase = dims.wheelbase
+        self._route: _RouteCache | None = None
+        self._s: float | None = None  # m, last ego arc length on the corridor
+        self._last_path: np.ndarray | None = None  # (K, 2), the last planned path, for a safe stop
+        self._sequence = 0
+        # (rear-axle target s m, reason) of the last object stop, held until release_cycles clear cycles.
+        self._object_hold: tuple[float, str] | None = None
+        self._clear_cycles = 0
+        self._speed_cap = self.params.speed_cap  # m/s, lowered by an object stop, rising after its release
+        self._cap_release: tuple[float, float] | None = None  # (time s, speed m/s) of the last release
+        self._all_way: dict[int, float] = {}  # element id -> time (s) the ego stood at its line
+        self._all_way_released: set[int] = set()
+
+    # ------------------------------------------------------------------- cycle
+
+    def plan(self, inputs: FallbackInput) -> FallbackOutput:
+        """One cycle: the trajectory to publish (or none), the state and its reason."""
+        started = time.perf_counter()
+        trajectory, state, reason, profile = self._plan(inputs)
+        return FallbackOutput(trajectory, state, reason, time.perf_counter() - started, profile)
+
+    def _plan(self, inputs: FallbackInput):
+        p = self.params
+        ego = inputs.ego
+        if ego is None:
+            return None, FallbackState.NO_PUBLISH, "no ego state received", None
+        if not ego.is_finite():
+            return None, FallbackState.NO_PUBLISH, "ego state holds NaN or infinity", None
+        if not (inputs.now - ego.stamp <= p.ego_timeout):
+            return None, FallbackState.NO_PUBLISH, f"ego state is stale ({inputs.now - ego.stamp:.2f} s old)", None
+
+        cache, s_ego, problem = None, None, self._route_problem(inputs.route)
+        if problem is None:
+            cache, problem = self._corridor_for(inputs.route)
+        if cache is not None:
+            s_ego, problem = self._locate(cache.corridor, ego)
+            cache = cache if s_ego is not None else None
+        # The corridor found above still guides the safe stop when only perception is at fault.
+        problem = problem or self._perception_problem(inputs)
+        if problem is not None:
+            return self._safe_stop(ego, cache, s_ego, problem), FallbackState.SAFE_STOP, problem, None
+        return self._follow(inputs, cache, s_ego)
+
+    @staticmethod
+    def _route_problem(route: Route | None) -> str | None:
+        """Why the latched route cannot be used; None if it can. A route never goes stale."""
+        if route is None:
+            return "route missing"
+        if not route.is_valid():
+            return "route invalid (empty or NaN goal)"
+        return None
+
+    def _perception_problem(self, inputs: FallbackInput) -> str | None:
+        """Why the objects or lights cannot be used (missing, stale, NaN); None if they can."""
+        timeout = self.params.input_timeout
+        for name, message in (("objects", inputs.objects), ("traffic lights", inputs.lights)):
+            if message is None:
+                return f"{name} missing"
+            age = inputs.now - message.stamp
+            if not (age <= timeout):
+                return f"{name} stale ({age:.2f} s old, limit {timeout:.2f} s)"
+        if not all(obj.is_finite() for obj in inputs.objects.objects):
+            return "objects hold NaN or infinity"
+        return None
+
+    def _corridor_for(self, route: Route) -> tuple[_RouteCache | None, str | None]:
+        """The corridor of a route, built once per route."""
+        if self._route is not None and self._route.route == route:
+            return self._route, None
+        if route.map_id != self.hdmap.map_id:
+            return None, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}"
+        p, dims = self.params, self.vehicle.dimensions
+        try:
+            top = min(max(self.hdmap.speed_limit(i) for i in route.lanelet_ids), p.speed_cap)
+            corridor = self.hdmap.corridor(route.lanelet_ids,
+                                           lane_change_length=max(2.0 * dims.length, p.lane_change_time * top))
+        except (KeyError, ValueError) as error:
+            return None, f"route not drivable: {error}"
+        # The goal lies on the route's last lanelet: search only there, or on a loop (goal just behind
+        # the start) it would project onto the start and the plan would stop at once.
+        last_lanelet = self.hdmap.lane(route.lanelet_ids[-1]).length
+        window = (max(0.0, corridor.length - last_lanelet - 1.0), corridor.length)
+        goal_s = float(corridor.frenet((route.goal.x, route.goal.y), s_range=window).s[0])
+        self._route = _RouteCache(route, corridor, min(goal_s, corridor.length - self._front))
+        self._s = None  # a new route: search it whole
+        self._all_way.clear()
+        self._all_way_released.clear()
+        return self._route, None
+
+    def _locate(self, corridor: Corridor, ego: EgoState) -> tuple[float | None, str | None]:
+        """The ego's arc length on the corridor, or why it is not on it."""
+        window = None if self._s is None else (self._s - 10.0, self._s + 60.0)
+        frenet = corridor.frenet((ego.pose.x, ego.pose.y), s_range=window)
+        s, lateral = float(frenet.s[0]), float(frenet.lateral[0])
+        if abs(lateral) > self.params.max_lateral_offset or not (-1.0 <= s <= corridor.length):
+            self._s = None
+            return None, f"route does not hold the ego ({lateral:.1f} m beside, s = {s:.1f} m)"
+        self._s = s
+        return s, None
+
+    # ------------------------------------------------------------------- route following
+
+    def _follow(self, inputs: FallbackInput, cache: _RouteCache, s0: float):
+        p, ego = self.params, inputs.ego
+        corridor = cache.corridor
+        v0 = max(ego.velocity, 0.0)
+        length = max(p.plan_time * v0 + 0.5 * p.max_acceleration * p.horizon ** 2,
+                     v0 * v0 / (2.0 * p.comfort_deceleration) + p.plan_margin)
+        s_end = min(s0 + length, corridor.length)
+
+        stops = [self._stop_ahead(cache.goal_s, s0, v0, "goal")] + self._rule_stops(inputs, corridor, s0, s_end, v0)
+        grid, profile, limit = self._grid(corridor, s0, s_end, stops)
+        nominal = self._profile(grid, limit, v0, stops)
+        object_stop = self._object_conflict(inputs, corridor, grid, nominal, s0)
+        if object_stop is not None:
+            stops = stops + [object_stop]
+            grid, profile, limit = self._grid(corridor, s0, s_end, stops)
+        velocity = self._profile(grid, np.minimum(limit, self._speed_cap), v0, stops)
+
+        rest = np.flatnonzero(~np.isfinite(_segment_times(grid, velocity)))
+        standstill_s = float(grid[rest[0] - 1]) if len(rest) else (float(grid[-1]) if velocity[-1] <= 1e-9 else None)
+        motion = self._track(grid - s0, velocity, v0, ego.acceleration,
+                             math.inf if standstill_s is None else standstill_s - s0)
+        speed = motion.velocity
+        path = _Path(grid - s0, profile.x, profile.y, np.unwrap(profile.heading), profile.curvature)
+        self._last_path = np.column_stack((profile.x, profile.y))
+        trajectory = self._trajectory(ego, path, motion, TrajectorySource.FALLBACK)
+        binding = min((st for st in stops if st.s <= s_end), key=lambda st: st.s, default=None)
+        if float(np.max(speed)) <= STANDSTILL_SPEED:
+            state, reason = FallbackState.STANDSTILL, f"standing: {binding.reason if binding else 'end of route'}"
+        elif binding is not None and standstill_s is not None:
+            state, reason = FallbackState.FOLLOW_ROUTE, f"stopping in {standstill_s - s0:.1f} m: {binding.reason}"
+        else:
+            state, reason = FallbackState.FOLLOW_ROUTE, "following the route"
+        return trajectory, state, reason, VelocityProfile(grid, velocity, standstill_s)
+
+    def _grid(self, corridor: Corridor, s0: float, s_end: float, stops: list[_Stop]):
+        """The profile grid from ``s0`` to ``s_end`` (m) with every stop on it -- a stop between grid
+        points would come to rest only at the next one, past it -- the corridor there, and the
+        speed limit: map, cap and curvature."""
+        p = self.params
+        grid = np.unique(np.concatenate((np.arange(s0, s_end, p.path_step), [s_end],
+                                         [st.s for st in stops if s0 < st.s < s_end])))
+        grid = grid[np.concatenate(([True], np.diff(grid) > 1e-6))]
+        profile = corridor.at(grid)
+        curve = np.sqrt(p.lateral_acceleration / np.maximum(np.abs(profile.curvature), 1e-9))
+        return grid, profile, np.minimum(np.minimum(profile.speed_limit, p.speed_cap), curve)
+
+    def _profile(self, grid: np.ndarray, limit: np.ndarray, v0: float, stops: list[_Stop]) -> np.ndarray:
+        p = self.params
+        v = _limit_envelope(grid, limit, p.comfort_deceleration)
+        # Above the limit already (a new cap, a curve): come down comfortably rather than at once.
+        v = np.maximum(v, np.sqrt(np.maximum(v0 * v0 - 2.0 * p.comfort_deceleration * (grid - grid[0]), 0.0)))
+        for stop in stops:
+            v = np.minimum(v, np.sqrt(2.0 * stop.deceleration * np.maximum(stop.s - grid, 0.0)))
+        # Every stop is reachable from v0 and the limits bend down from v0, so this only
+        # keeps the forward pass from starting above the current speed.
+        v[0] = min(v[0], v0)
+        return _rise_limit(grid, v, p.max_acceleration)
+
+    def _track(self, s: np.ndarray, v: np.ndarray, v0: float, a0: float, s_max: float) -> _Rollout:
+        """The output motion: the profile ``v(s)`` (m/s over m from the ego) followed with bounded
+        jerk, its own acceleration ``v dv/ds`` plus a correction of the speed error over
+        ``tracking_time`` -- the profile's corners (braking onset, standstill) have jerk steps
+        the validator and the controller would refuse."""
+        p = self.params
+        squared = v * v
+        slope = np.diff(squared) / (2.0 * np.diff(s))  # m/s^2, constant per segment
+
+        # A corner of the profile is taken as a jerk-limited ramp centred on it, so the speed after
+        # the ramp matches the profile: the acceleration is read half a ramp time ahead (the speed
+        # error where the vehicle is).
+        lead = p.comfort_deceleration / (2.0 * p.max_jerk)  # s
+
+        def desired(at: float, speed: float) -> float:
+            ahead = at + speed * lead
+            if ahead >= s_max:
+                # The last metres: the constant deceleration that ends exactly at the standstill point
+                # (a correction towards a zero profile would only creep up on it exponentially).
+                return -speed * speed / (2.0 * max(s_max - at, 1e-6))
+            segment = min(max(int(np.searchsorted(s, ahead, side="right")) - 1, 0), len(slope) - 1)
+            # v^2 is linear in s along a segment of constant acceleration; v itself is not.
+            return float(slope[segment]) + (math.sqrt(float(np.interp(at, s, squared))) - speed) / p.tracking_time
+
+        return _rollout(v0, a0, desired, steps=round(p.horizon / p.time_step), dt=p.time_step, jerk=p.max_jerk,
+                        low=-p.max_deceleration, high=p.max_acceleration, s_max=s_max)
+
+    # ------------------------------------------------------------------- stops
+
+    def _stop_ahead(self, target_s: float, s0: float, v0: float, reason: str) -> _Stop:
+        """A stop of the rear axle at ``target_s`` (m), or as close behind it as braking at
+        ``max_deceleration`` allows -- for what cannot be driven through (objects, the goal)."""
+        p = self.params
+        distance = max(target_s - s0, v0 * v0 / (2.0 * p.max_deceleration))
+        return _Stop(s0 + distance, _braking_deceleration(v0, distance, p.comfort_deceleration, p.max_deceleration),
+                     reason)
+
+    def _stop_at_line(self, line_s: float, s0: float, v0: float, reason: str) -> _Stop | None:
+        """The stop that puts the front bumper ``stop_line_margin`` before a line at ``line_s``
+        (m), or None when the line is passed or cannot be reached at rest even at max deceleration."""
+        p = self.params
+        to_line = line_s - (s0 + self._front)  # m, front bumper to the line
+        hardest = v0 * v0 / (2.0 * p.max_deceleration)
+        if to_line < 0.0 or hardest > to_line:
+            return None
+        distance = max(to_line - p.stop_line_margin, hardest)  # never past the line
+        return _Stop(s0 + distance, _braking_deceleration(v0, distance, p.comfort_deceleration, p.max_deceleration),
+                     reason)
+
+    def _rule_stops(self, inputs: FallbackInput, corridor: Corridor, s0: float, s_end: float, v0: float) -> list[_Stop]:
+        """Stops for the regulatory elements ahead: lights not green, yield lines with conflicting
+        traffic, all-way stops until the ego has stood at the line and the junction is clear."""
+        stops = []
+        for point in corridor.stops_between(s0, s_end):
+            element = point.regulatory_element_id
+            if point.kind == StopKind.TRAFFIC_LIGHT:
+                state = inputs.lights.state_of(element)
+                if state in _GO_STATES:
+                    continue
+                reason = f"traffic light {element} is {state.name}"
+            else:
+                traffic = self._junction_traffic(inputs, corridor, point, s0)
+                if point.kind == StopKind.YIELD and traffic is None:
+                    continue
+                if point.kind == StopKind.ALL_WAY_STOP and self._all_way_may_go(inputs, point, s0, v0, traffic):
+                    continue
+                reason = f"{point.kind.value} {element}" + (f", object {traffic} near" if traffic is not None else "")
+            stop = self._stop_at_line(point.s, s0, v0, reason)
+            if stop is not None:
+                stops.append(stop)
+        return stops
+
+    def _junction_traffic(self, inputs: FallbackInput, corridor: Corridor, point: StopPoint, s0: float) -> int | None:
+        """The id of an object that is, or is predicted within ``conflict_time`` to be, near the
+        junction behind a stop line, other than traffic ahead on the ego's own path; else None."""
+        rules, ow = self.params.right_of_way, self.params.objects
+        centre = corridor.at(point.s + rules.junction_offset)
+        cx, cy = float(centre.x[0]), float(centre.y[0])
+        horizon = dataclasses.replace(ow, prediction_time=rules.conflict_time)
+        for obj in inputs.objects.objects:
+            if obj.existence_probability < ow.min_probability:
+                continue
+            poses, _ = _object_samples(obj, inputs.objects.stamp, inputs.now, horizon)
+            if np.min(np.hypot(poses[:, 0] - cx, poses[:, 1] - cy)) > rules.conflict_distance:
+                continue
+            # A vehicle ahead in the ego's own lane is followed, not yielded to.
+            here = corridor.frenet((obj.pose.x, obj.pose.y), s_range=(s0, point.s + 2 * rules.junction_offset))
+            heading_gap = abs(wrap_angle(obj.pose.heading - float(corridor.at(here.s[0]).heading[0])))
+            if abs(here.lateral[0]) < self._half_width + ow.lateral_margin and heading_gap < math.pi / 4:
+                continue
+            return obj.id
+        return None
+
+    def _all_way_may_go(self, inputs: FallbackInput, point: StopPoint, s0: float, v0: float,
+                        traffic: int | None) -> bool:
+        """At an all-way stop: go once the ego has stood at the line for ``all_way_dwell`` with no
+        traffic near; once released the element stays released for the rest of the route."""
+        rules, element = self.params.right_of_way, point.regulatory_element_id
+        if element in self._all_way_released:
+            return True
+        at_line = point.s - (s0 + self._front) <= rules.arrival_distance and v0 <= STANDSTILL_SPEED
+        if not at_line:
+            self._all_way.pop(element, None)
+            return False
+        since = self._all_way.setdefault(element, inputs.now)
+        if inputs.now - since >= rules.all_way_dwell and traffic is None:
+            self._all_way_released.add(element)
+            return True
+        return False
+
+    def _object_conflict(self, inputs: FallbackInput, corridor: Corridor, grid: np.ndarray, nominal: np.ndarray,
+                         s0: float) -> _Stop | None:
+        """The stop behind the nearest object whose box -- now, or predicted while the swept ego
+        box is there within a widening time window -- overlaps the swept ego box along the path.
+        A found stop is held until ``release_cycles`` conflict-free cycles pass; then the speed
+        cap rises from the current speed at ``release_acceleration``."""
+        p, rules = self.params, self.params.objects
+        v0 = max(inputs.ego.velocity, 0.0)
+        t_nominal = _segment_times(grid, nominal)
+        reach_t = t_nominal[np.isfinite(t_nominal)]
+        reach_s = grid[: len(reach_t)]
+        half = self._half_width + rules.lateral_margin
+        nearest: tuple[float, int] | None = None
+        for obj in inputs.objects.objects:
+            if obj.existence_probability < rules.min_probability:
+                continue
+            poses, times = _object_samples(obj, inputs.objects.stamp, inputs.now, rules)
+            corners = _box_corners(poses, obj.length, obj.width)
+            frenet = corridor.frenet(corners, s_range=(grid[0] - 10.0, grid[-1] + 10.0))
+            s_lo = frenet.s.reshape(-1, 4).min(axis=1) - rules.longitudinal_margin
+            s_hi = frenet.s.reshape(-1, 4).max(axis=1) + rules.longitudinal_margin
+            lat = frenet.lateral.reshape(-1, 4)
+            on_path = (lat.min(axis=1) <= half) & (lat.max(axis=1) >= -half)
+            if on_path[0] and s_hi[0] <= s0 + self._front:
+                continue  # behind in the ego's own lane: its business to keep clear, braking would not help
+            ahead = (s_hi > s0 + self._front) & (s_lo < grid[-1] + self._front)
+            # The swept ego box within the time window around each sample (nominal timing).
+            window = rules.time_margin + rules.time_margin_growth * times
+            ego_lo = np.interp(times - window, reach_t, reach_s, right=np.inf) - self._rear
+            ego_hi = np.interp(times + window, reach_t, reach_s) + self._front
+            in_time = (times == 0.0) | ((s_lo <= ego_hi) & (s_hi >= ego_lo))
+            conflict = on_path & ahead & in_time
+            if not np.any(conflict):
+                continue
+            s_obj = float(np.min(s_lo[conflict])) + rules.longitudinal_margin
+            if conflict[0]:
+                # A vehicle ahead moving along the path may brake too: keep its stopping distance free.
+                heading = float(corridor.at(s_obj).heading[0])
+                along = max(obj.velocity[0] * math.cos(heading) + obj.velocity[1] * math.sin(heading), 0.0)
+                s_obj = max(s_obj, float(s_lo[0]) + rules.longitudinal_margin + along * along / (2 * p.max_deceleration))
+            if nearest is None or s_obj < nearest[0]:
+                nearest = (s_obj, obj.id)
+
+        if nearest is not None:
+            self._object_hold = (nearest[0] - rules.stop_gap - self._front, f"object {nearest[1]} ahead")
+            self._clear_cycles = 0
+            self._cap_release, self._speed_cap = None, p.speed_cap
+            return self._stop_ahead(self._object_hold[0], s0, v0, self._object_hold[1])
+        if self._object_hold is not None:
+            self._clear_cycles += 1
+            if self._clear_cycles < rules.release_cycles:
+                target, reason = self._object_hold
+                return self._stop_ahead(target, s0, v0, f"{reason} (held, clear for {self._clear_cycles} cycles)")
+            self._object_hold = None
+            self._cap_release = (inputs.now, v0)  # released: the cap rises from the current speed, not at once
+        if self._cap_release is not None:
+            since, start = self._cap_release
+            self._speed_cap = start + rules.release_acceleration * max(inputs.now - since, 0.0)
+            if self._speed_cap >= p.speed_cap:
+                self._cap_release, self._speed_cap = None, p.speed_cap
+        return None
+
+    # ------------------------------------------------------------------- safe stop
+
+    def _safe_stop(self, ego: EgoState, cache: _RouteCache | None, s_ego: float | None, reason: str) -> Trajectory:
+        """A stop at bounded deceleration and jerk along the corridor when it still holds the ego,
+        else along the last planned path, else straight ahead."""
+        p, stop = self.params, self.params.safe_stop
+        # Braking starts from the current acceleration, never from a positive one (that would
+        # delay it), and once at rest the brake is released towards 0 at the same jerk.
+        motion = _rollout(max(ego.velocity, 0.0), min(ego.acceleration, 0.0),
+                          lambda s, v: -stop.deceleration if v > 0.0 else 0.0, steps=round(p.horizon / p.time_step),
+                          dt=p.time_step, jerk=stop.jerk, low=-stop.deceleration, high=0.0)
+        path = None
+        if cache is not None and s_ego is not None:
+            grid = np.arange(s_ego, min(s_ego + motion.along[-1] + 1.0, cache.corridor.length), p.path_step)
+            if len(grid) >= 2:
+                prof = cache.corridor.at(grid)
+                path = _Path(grid - s_ego, prof.x, prof.y, np.unwrap(prof.heading), prof.curvature)
+        if path is None and self._last_path is not None:
+            path = _Path.from_polyline(self._last_path, ego)
+        if path is None:
+            path = _Path.straight(ego)
+        return self._trajectory(ego, path, motion, TrajectorySource.SAFE_STOP)
+
+    # ------------------------------------------------------------------- output
+
+    def _trajectory(self, ego: EgoState, path: _Path, motion: _Rollout, source: TrajectorySource) -> Trajectory:
+        """The full-state trajectory of a motion along a path; steering from the curvature,
+        jerk and steering rate by forward differences."""
+        dt = self.params.time_step
+        along, speed, accel = motion
+        x, y, heading, curvature = path.at(along)
+        steering = np.arctan(self._wheelbase * curvature)
+        self._sequence += 1
+        return Trajectory(
+            stamp=ego.stamp, source=source, sequence_number=self._sequence, initialized_from_vehicle_state=False,
+            t=np.arange(len(along)) * dt, x=x, y=y, heading=wrap_angle(heading), velocity=speed,
+            acceleration=accel, curvature=curvature, steering_angle=steering, s=along - along[0],
+            jerk=np.append(np.diff(accel) / dt, 0.0), steering_rate=np.append(np.diff(steering) / dt, 0.0))
+
+
+__all__ = [
+    "FallbackInput", "FallbackOutput", "FallbackParams", "FallbackPlanner", "FallbackState", "ObjectRules",
+    "RightOfWayRules", "SafeStopParams", "STANDSTILL_SPEED", "VelocityProfile", "default_params_file",
+    "load_fallback_params",
+]
