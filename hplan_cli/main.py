@@ -110,15 +110,17 @@ def isolate(command: tuple[str, ...]) -> None:
               help="shipped scenario (or .yaml file) to drive")
 @click.option("--output", type=click.Path(file_okay=False), default="out/demo", show_default=True,
               help="folder for the recording, node logs and metrics summary")
+@click.option("--stack", "stack_name", default="fallback", show_default=True, help="stack to drive with")
 @click.option("--timeout", default=20.0, show_default=True, type=click.FloatRange(min=1.0),
               help="seconds to wait for the interface check's peer")
-def demo(scenario_name: str, output: str, timeout: float) -> None:
+def demo(scenario_name: str, output: str, stack_name: str, timeout: float) -> None:
     """The project's main job, as far as it is built: check the interfaces, then drive a scenario.
 
     1. Every planning_msgs type goes to a second process over Fast DDS and back, intact.
     2. The scenario runs in the closed-loop simulator, in lock-step with the stack's nodes in
        their own processes, commands going over CAN; the run is recorded as a rosbag2 MCAP.
-    Until the planning nodes land, the stack is the reference-driver stand-in.
+    The stack is the deterministic branch (safety fallback -> switch -> controller) until the
+    learned planner and the supervision land.
     """
     from pathlib import Path
 
@@ -129,7 +131,7 @@ def demo(scenario_name: str, output: str, timeout: float) -> None:
     if not run_interfaces_demo(timeout=timeout, echo=click.echo):
         raise JobFailed("interfaces demo: some messages did not come back intact (see the table above)")
     click.echo("\n== 2/2 closed-loop drive ==")
-    run_demo_drive(scenario_name, Path(output), echo=click.echo)
+    run_demo_drive(scenario_name, Path(output), stack_name=stack_name, echo=click.echo)
 
 
 #: Modules that each define ``COMMANDS``: click commands or groups added to ``hplan``.

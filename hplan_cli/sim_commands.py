@@ -81,15 +81,15 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
         raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
 
 
-def run_demo_drive(scenario_name: str, output: Path, *, echo) -> dict:
-    """Drive a scenario with the reference-driver stack, recorded; print what happened."""
+def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "fallback", echo) -> dict:
+    """Drive a scenario with a stack, recorded; print what happened."""
     from planning_common.isolation import isolate_environment
     from planning_sim.node import write_summary
     from planning_sim.run import run_scenario
     from planning_sim.stacks import stack
 
     scenario = _scenario(scenario_name)
-    selected = stack("reference-driver")
+    selected = stack(stack_name)
     isolate_environment()
     bag = output / "recording"
     if bag.exists():
@@ -106,6 +106,9 @@ def run_demo_drive(scenario_name: str, output: Path, *, echo) -> dict:
     echo(f"collisions {metrics['collisions']}, red-light violations {metrics['red_light_violations']}, "
          f"progress {metrics['progress']:.0f} m, max |a_long| {metrics['max_abs_longitudinal_acceleration']:.2f} m/s^2, "
          f"max |a_lat| {metrics['max_abs_lateral_acceleration']:.2f} m/s^2")
+    if summary["fallback_share"] is not None:
+        echo(f"switch decisions {summary['switch_decisions']}; lateral error RMS {summary['lateral_error_rms']:.3f} m, "
+             f"max speed {summary['max_speed'] * 3.6:.1f} km/h")
     echo(f"CAN frames accepted {summary['can']['accepted_frames']}, rejected {sum(summary['can']['rejected_frames'].values())}; "
          f"missed lock-step deadlines {len(summary['missed_deadlines'])}; node processes died: {summary['node_deaths'] or 'none'}")
     echo(f"recording {summary['recording']} (replay: hplan replay {summary['recording']}); summary {output / 'summary.json'}")

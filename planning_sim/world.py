@@ -122,6 +122,7 @@ class World:
         self._s = self.corridor.start_s
         # Rear-axle offset from the route's reference line, for the tracking-error RMS.
         self._lateral_squares, self._lateral_samples = 0.0, 0
+        self._max_speed = 0.0  # m/s
         self._objects: tuple[int, ObjectList] | None = None
         self._record_metrics(crossed_red_light=False)
 
@@ -185,6 +186,7 @@ class World:
         self._s = float(s[0])
         self._lateral_squares += float(lateral[0]) ** 2
         self._lateral_samples += 1
+        self._max_speed = max(self._max_speed, ego.velocity)
         goal = self.scenario.ego.goal
         at_goal = math.hypot(ego.pose.x - goal.x, ego.pose.y - goal.y) <= self.scenario.ego.goal_tolerance
         agents = [AgentBox(b.id, b.object_class, b.box, b.velocity) for b in self.bodies()]
@@ -262,6 +264,8 @@ class World:
             "success": evaluation.success,
             "failures": [str(failure) for failure in evaluation.failures],
             "metrics": self.metrics.summary(),
+            "max_speed": self._max_speed,
+            "final_speed": self._plant.state.velocity,
             "lateral_error_rms": math.sqrt(self._lateral_squares / self._lateral_samples) if self._lateral_samples else None,
             "missed_deadlines": None,
         }

@@ -6,7 +6,7 @@ name: yield_at_junction
 description: Yield on the test track's back straight to two cars crossing from the right.
 map: test_track
 seed: 0
-duration: 40.0
+duration: 55.0                      # s: time to wait for both cars and still reach the goal
 ego:
   start: {lanelet: 1012, s: 20.0}     # x = 480 m, y = 100 m, westbound
   velocity: 12.0

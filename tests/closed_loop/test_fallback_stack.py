@@ -1,0 +1,111 @@
+"""The deterministic branch in closed loop: safety fallback -> switch -> controller -> CAN -> simulator,
+each node in its own process, in lock-step."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from planning_sim.run import run_scenario
+from planning_sim.scenario import Fault, load_shipped_scenario
+from planning_sim.stacks import stack
+
+
+def _run(name: str, **changes) -> dict:
+    scenario = dataclasses.replace(load_shipped_scenario(name), **changes)
+    summary = run_scenario(scenario, stack=stack("fallback"))
+    metrics = summary["metrics"]
+    print(f"{name}: success {summary['success']} ({summary['failures']}), collisions {metrics['collisions']}, "
+          f"progress {metrics['progress']:.1f} m, time to goal {metrics['time_to_goal']}, lateral RMS "
+          f"{summary['lateral_error_rms']:.3f} m, max speed {summary['max_speed'] * 3.6:.1f} km/h, "
+          f"fallback share {summary['fallback_share']}, missed deadlines {len(summary['missed_deadlines'])}")
+    assert summary["node_deaths"] == {}, "a node process died"
+    assert summary["missed_deadlines"] == []
+    return summary
+
+
+def test_stops_behind_a_stopped_vehicle():
+    summary = _run("stopped_vehicle")
+    assert summary["success"], summary["failures"]
+    assert summary["metrics"]["collisions"] == 0
+
+
+@pytest.mark.long
+def test_test_track_lap_tracks_the_centerline_at_speed():
+    summary = _run("test_track_lap")
+    assert summary["success"], summary["failures"]
+    assert summary["metrics"]["collisions"] == 0
+    assert summary["lateral_error_rms"] < 0.3
+    assert summary["max_speed"] * 3.6 >= 45.0
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("name", ["urban_lane_following", "red_light_stop_and_go", "follow_slower_lead",
+                                  "yield_at_junction"])
+def test_reaches_the_success_criteria(name):
+    summary = _run(name)
+    assert summary["success"], summary["failures"]
+    assert summary["metrics"]["collisions"] == 0 and summary["metrics"]["red_light_violations"] == 0
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("name", ["test_track_demo", "cut_in", "unprotected_left_turn", "pedestrian_crosswalk"])
+def test_other_scenarios_end_without_collision(name):
+    assert _run(name)["metrics"]["collisions"] == 0
+
+
+FAULT_AT = 3.0
+
+
+def _series(bag_path):
+    from planning_common.recording import BagReader, deserialize
+
+    def stamp(message):
+        return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+    series = {"decisions": [], "commands": [], "egos": []}
+    with BagReader(bag_path) as bag:
+        for record in bag.messages(["/planning/switch_decision", "/control/actuator_command", "/env/ego_state"]):
+            m = deserialize(record)
+            if record.topic == "/planning/switch_decision":
+                series["decisions"].append((stamp(m), m.selected_source))
+            elif record.topic == "/control/actuator_command":
+                series["commands"].append((stamp(m), m.mode, m.acceleration))
+            else:
+                series["egos"].append((stamp(m), m.velocity, m.acceleration))
+    return series
+
+
+@pytest.mark.parametrize("kind", ["stop_ego_state", "nan_objects", "empty_route"])
+def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path):
+    """Safe stop: the switch selects SAFE_STOP or the controller reports a controlled stop, within 0.5 s of
+    simulated time; then the commanded deceleration stays at least 0.5 m/s^2 until the car is slow (below
+    1 m/s the controlled-stop law -0.5 1/s * v asks for less) and the car all but stands."""
+    from planning_msgs.msg import ActuatorCommand, Trajectory
+
+    scenario = dataclasses.replace(load_shipped_scenario("follow_slower_lead"), duration=FAULT_AT + 12.0,
+                                   faults=(Fault(at=FAULT_AT, kind=kind),))
+    summary = run_scenario(scenario, stack=stack("fallback"), record=tmp_path / "bag")
+    assert summary["node_deaths"] == {}, "a node process died"
+    assert summary["metrics"]["collisions"] == 0
+    series = _series(summary["recording"])
+    reactions = [t for t, source in series["decisions"] if t >= FAULT_AT and source == Trajectory.SOURCE_SAFE_STOP]
+    reactions += [t for t, mode, _ in series["commands"] if t >= FAULT_AT and mode == ActuatorCommand.MODE_CONTROLLED_STOP]
+    assert reactions, "no safe stop after the fault"
+    reacted = min(reactions)
+    assert reacted - FAULT_AT <= 0.5, f"safe stop began {reacted - FAULT_AT:.2f} s after the fault"
+    speed_at = dict((round(t, 2), v) for t, v, _ in series["egos"])
+    before = [v for t, v, _ in series["egos"] if t <= FAULT_AT]
+    assert before and before[-1] > 3.0  # it was driving when the fault came
+    # From 0.5 s after the reaction (deceleration builds up jerk-limited) the commands keep braking.
+    for t, mode, acceleration in series["commands"]:
+        if t < reacted + 0.5:
+            continue
+        v = speed_at.get(round(t, 2))
+        if v is None:  # no ego state (the fault itself): the controller must be in its controlled stop
+            assert mode == ActuatorCommand.MODE_CONTROLLED_STOP, t
+        elif v >= 1.0:
+            assert acceleration <= -0.5, (t, v, acceleration)
+    # The controlled-stop law -0.5 1/s * v decays exponentially: "standstill" within the run is < 0.5 m/s.
+    assert summary["final_speed"] < min(0.5, 0.1 * before[-1]), "the car did not come to a standstill"
