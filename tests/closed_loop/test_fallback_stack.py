@@ -12,11 +12,11 @@ from planning_sim.scenario import Fault, load_shipped_scenario
 from planning_sim.stacks import stack
 
 
-def _run(name: str, **changes) -> dict:
+def _run(report_figure, name: str, **changes) -> dict:
     scenario = dataclasses.replace(load_shipped_scenario(name), **changes)
     summary = run_scenario(scenario, stack=stack("fallback"))
     metrics = summary["metrics"]
-    print(f"{name}: success {summary['success']} ({summary['failures']}), collisions {metrics['collisions']}, "
+    report_figure(f"fallback stack, {name}: success {summary['success']} ({summary['failures']}), collisions {metrics['collisions']}, "
           f"progress {metrics['progress']:.1f} m, time to goal {metrics['time_to_goal']}, lateral RMS "
           f"{summary['lateral_error_rms']:.3f} m, max speed {summary['max_speed'] * 3.6:.1f} km/h, "
           f"fallback share {summary['fallback_share']}, missed deadlines {len(summary['missed_deadlines'])}")
@@ -25,15 +25,15 @@ def _run(name: str, **changes) -> dict:
     return summary
 
 
-def test_stops_behind_a_stopped_vehicle():
-    summary = _run("stopped_vehicle")
+def test_stops_behind_a_stopped_vehicle(report_figure):
+    summary = _run(report_figure, "stopped_vehicle")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
 
 
 @pytest.mark.long
-def test_test_track_lap_tracks_the_centerline_at_speed():
-    summary = _run("test_track_lap")
+def test_test_track_lap_tracks_the_centerline_at_speed(report_figure):
+    summary = _run(report_figure, "test_track_lap")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
     assert summary["lateral_error_rms"] < 0.3
@@ -43,16 +43,16 @@ def test_test_track_lap_tracks_the_centerline_at_speed():
 @pytest.mark.long
 @pytest.mark.parametrize("name", ["urban_lane_following", "red_light_stop_and_go", "follow_slower_lead",
                                   "yield_at_junction"])
-def test_reaches_the_success_criteria(name):
-    summary = _run(name)
+def test_reaches_the_success_criteria(name, report_figure):
+    summary = _run(report_figure, name)
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0 and summary["metrics"]["red_light_violations"] == 0
 
 
 @pytest.mark.long
 @pytest.mark.parametrize("name", ["test_track_demo", "cut_in", "unprotected_left_turn", "pedestrian_crosswalk"])
-def test_other_scenarios_end_without_collision(name):
-    assert _run(name)["metrics"]["collisions"] == 0
+def test_other_scenarios_end_without_collision(name, report_figure):
+    assert _run(report_figure, name)["metrics"]["collisions"] == 0
 
 
 FAULT_AT = 3.0
@@ -78,7 +78,7 @@ def _series(bag_path):
 
 
 @pytest.mark.parametrize("kind", ["stop_ego_state", "nan_objects", "empty_route"])
-def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path):
+def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path, report_figure):
     """Safe stop: the switch selects SAFE_STOP or the controller reports a controlled stop, within 0.5 s of
     simulated time; then the commanded deceleration stays at least 0.5 m/s^2 until the car is slow (below
     1 m/s the controlled-stop law -0.5 1/s * v asks for less) and the car all but stands."""
@@ -94,6 +94,8 @@ def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path):
     reactions += [t for t, mode, _ in series["commands"] if t >= FAULT_AT and mode == ActuatorCommand.MODE_CONTROLLED_STOP]
     assert reactions, "no safe stop after the fault"
     reacted = min(reactions)
+    report_figure(f"fault {kind} at {FAULT_AT} s: safe stop after {reacted - FAULT_AT:.2f} s, "
+                  f"final speed {summary['final_speed']:.2f} m/s, collisions {summary['metrics']['collisions']}")
     assert reacted - FAULT_AT <= 0.5, f"safe stop began {reacted - FAULT_AT:.2f} s after the fault"
     speed_at = dict((round(t, 2), v) for t, v, _ in series["egos"])
     before = [v for t, v, _ in series["egos"] if t <= FAULT_AT]
