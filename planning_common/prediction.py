@@ -219,9 +219,10 @@ def _successors(hdmap: HDMap, lanelet_id: int, inverted: bool) -> tuple[tuple[in
 def _distinct_roots(hdmap: HDMap, matches: tuple[LaneletMatch, ...]) -> list[LaneletMatch]:
     """The matches without the second copy of a lanelet join (see the module docstring)."""
     drop = set()
+    successors = [set(_successors(hdmap, m.lanelet_id, m.inverted)) for m in matches]  # once per match, not per pair
     for a, b in itertools.permutations(range(len(matches)), 2):
         ma, mb = matches[a], matches[b]
-        if (mb.lanelet_id, mb.inverted) in _successors(hdmap, ma.lanelet_id, ma.inverted):
+        if (mb.lanelet_id, mb.inverted) in successors[a]:
             on_predecessor = ma.arc_length < hdmap.lane(ma.lanelet_id, ma.inverted).length
             drop.add(b if on_predecessor else a)
     return [m for i, m in enumerate(matches) if i not in drop]

@@ -38,7 +38,7 @@ from rosgraph_msgs.msg import Clock
 from planning_common.interfaces import T
 from planning_common.params import parameter
 from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, route_to_msg, seconds_to_time,
-                                             traffic_lights_to_msg)
+                                             time_to_nanoseconds, traffic_lights_to_msg)
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
 from planning_common.trajectory import TrajectorySource
@@ -127,8 +127,8 @@ class Simulator:
     # ------------------------------------------------------------ protocol
 
     def _on_ack(self, message: Any) -> None:
-        to_ns = lambda stamp: stamp.sec * NS + stamp.nanosec  # noqa: E731
-        self.book.on_ack(message.node_name, to_ns(message.header.stamp), to_ns(message.next_due), message.input_topics)
+        self.book.on_ack(message.node_name, time_to_nanoseconds(message.header.stamp),
+                         time_to_nanoseconds(message.next_due), message.input_topics)
 
     def _on_decision(self, decision: Any) -> None:
         self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1
@@ -161,7 +161,8 @@ class Simulator:
     def _environment_messages(self, now_ns: int) -> list[tuple[T, Any]]:
         """What the environment model publishes at ``now_ns``, faults applied."""
         world, now = self.world, now_ns / NS
-        faults = {fault.kind: fault for fault in world.active_faults(now)}
+        active = world.active_faults(now)
+        faults = {fault.kind: fault for fault in active}
         out: list[tuple[T, Any]] = []
         if "stop_ego_state" not in faults:
             out.append((T.EGO_STATE, ego_state_to_msg(world.ego_state())))
@@ -179,7 +180,7 @@ class Simulator:
         if self._route_sent is None or route.lanelet_ids != self._route_sent.lanelet_ids:
             self._route_sent = route  # latched: sent once, and again only when it changes
             out.append((T.ROUTE, route_to_msg(route)))
-        delays = {fault.topic: fault.delay for fault in world.active_faults(now) if fault.kind == "delay"}
+        delays = {fault.topic: fault.delay for fault in active if fault.kind == "delay"}
         due: list[tuple[T, Any]] = []
         for key, message in out:
             if key.value in delays:

@@ -23,17 +23,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from planning_common.maps import StopKind
+from planning_common.maps import Corridor, StopKind
 from planning_common.scene import EgoState, LightState, ObjectList, TrafficLightStates
 from planning_sim.agents import PathFrame, speed_envelope
+from planning_common.vehicle import VehicleParams
 from planning_sim.lights import STOP_STATES
-
-if TYPE_CHECKING:
-    from planning_sim.world import World
 
 
 @dataclass(frozen=True)
@@ -54,9 +50,9 @@ class DriverGains:
 class ReferenceDriver:
     """Commands for the World's ego (see the module docstring)."""
 
-    def __init__(self, world: World, gains: DriverGains = DriverGains()) -> None:
+    def __init__(self, corridor: Corridor, vehicle: VehicleParams, gains: DriverGains = DriverGains()) -> None:
+        """Follow ``corridor`` (the ego route's, e.g. ``World.corridor``) with ``vehicle``'s dimensions."""
         self.gains = gains
-        corridor = world.corridor
         self.frame = PathFrame(corridor.reference)
         profile = corridor.at(self.frame.s)
         curve = np.sqrt(gains.lateral_acceleration / np.maximum(np.abs(profile.curvature), 1e-9))
@@ -64,10 +60,10 @@ class ReferenceDriver:
         self._goal_s = corridor.goal_s
         self._lights = tuple((stop.s, stop.regulatory_element_id) for stop in corridor.stops
                              if stop.kind == StopKind.TRAFFIC_LIGHT)
-        dims = world.vehicle.dimensions
+        dims = vehicle.dimensions
         self._wheelbase = dims.wheelbase
         self._front = dims.rear_axle_to_front_bumper
-        self._max_steering = world.vehicle.limits.controller.steering_angle[1]
+        self._max_steering = vehicle.limits.controller.steering_angle[1]
         self._s = corridor.start_s
 
     def _stop_distances(self, front: float, v: float, objects: ObjectList | None,

@@ -4,7 +4,7 @@ ONLY a stand-in for the planning stack, for simulator checks, determinism
 tests and benchmarks: it reads the environment topics like the real nodes do
 and sends its commands over CAN like the real controller does, so the
 simulator is exercised through the car's interfaces. It reads the scenario
-file only to rebuild the route corridor the driver follows.
+file only to plan the route corridor the driver follows.
 
 Run: ``python -m planning_sim.reference_driver_node --ros-args -p scenario:=FILE
 -p use_sim_time:=true -p lockstep:=true``.
@@ -24,8 +24,8 @@ from planning_common.ros.qos import create_topic_publisher, create_topic_subscri
 from planning_common.ros.runner import StartupError, run_node
 from planning_common.vehicle_interface import STATUS_IDS, FrameEncoder, VehicleMode, open_bus, send_frame
 from planning_sim.reference_driver import ReferenceDriver
-from planning_sim.scenario import load_scenario
-from planning_sim.world import World
+from planning_common.vehicle import load_vehicle
+from planning_sim.scenario import load_map, load_scenario
 
 PERIOD = 0.02  # s: 50 Hz, the controller's rate
 
@@ -38,13 +38,16 @@ class ReferenceDriverNode:
             raise StartupError("the parameter 'scenario' (a scenario file) is required")
         lockstep = node.declare_parameter("lockstep", False).value
         interface = node.declare_parameter("can_interface", "udp_multicast").value
-        self.driver = ReferenceDriver(World(load_scenario(scenario)))
+        spec = load_scenario(scenario)
+        hdmap = load_map(spec.map)
+        self.driver = ReferenceDriver(hdmap.corridor(hdmap.plan_route(spec.ego.start, spec.ego.goal)), load_vehicle())
         self.bus = open_bus(interface, receive_ids=STATUS_IDS)
         self.encoder = FrameEncoder()
         self.ego = self.objects = self.lights = None
-        create_topic_subscription(node, T.EGO_STATE, lambda m: setattr(self, "ego", m))
-        create_topic_subscription(node, T.OBJECTS, lambda m: setattr(self, "objects", m))
-        create_topic_subscription(node, T.TRAFFIC_LIGHTS, lambda m: setattr(self, "lights", m))
+        # Converted on arrival: objects and lights come at 10 Hz, the cycle runs at 50 Hz.
+        create_topic_subscription(node, T.EGO_STATE, lambda m: setattr(self, "ego", ego_state_from_msg(m)))
+        create_topic_subscription(node, T.OBJECTS, lambda m: setattr(self, "objects", object_list_from_msg(m)))
+        create_topic_subscription(node, T.TRAFFIC_LIGHTS, lambda m: setattr(self, "lights", traffic_lights_from_msg(m)))
         self.command_publisher = create_topic_publisher(node, T.ACTUATOR_COMMAND)
         self.bus_failures = 0
         self.timer = node.create_timer(PERIOD, self.cycle)
@@ -55,10 +58,7 @@ class ReferenceDriverNode:
 
     def cycle(self) -> None:
         if self.ego is not None:
-            ego = ego_state_from_msg(self.ego)
-            objects = object_list_from_msg(self.objects) if self.objects is not None else None
-            lights = traffic_lights_from_msg(self.lights) if self.lights is not None else None
-            acceleration, steering = self.driver.command(ego, objects, lights)
+            acceleration, steering = self.driver.command(self.ego, self.objects, self.lights)
             for frame in (self.encoder.steering(steering, 0.0, VehicleMode.ACTIVE),
                           self.encoder.acceleration(acceleration, 0.0, VehicleMode.ACTIVE)):
                 if not send_frame(self.bus, frame):

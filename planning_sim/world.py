@@ -279,7 +279,7 @@ def bench_world(scenario: str | Scenario, *, params: WorldParams | None = None) 
     from planning_sim.reference_driver import ReferenceDriver
 
     world = World(load_shipped_scenario(scenario) if isinstance(scenario, str) else scenario, params=params)
-    driver = ReferenceDriver(world)
+    driver = ReferenceDriver(world.corridor, world.vehicle)
     period_ns = 100_000_000
     objects, lights = None, None
     started = wallclock.perf_counter()

@@ -139,6 +139,8 @@ class Corridor:
         self.reference = _readonly(reference)
         self.s = _readonly(cumulative_arc_length(reference))
         self.heading = _readonly(polyline_heading(reference))
+        # Unwrapped once: at() interpolates through a +pi/-pi step along it, not through 0.
+        self._heading_unwrapped = _readonly(np.unwrap(self.heading))
         self.curvature = _readonly(polyline_curvature(reference))
         self.left_bound = _readonly(left_bound)
         self.right_bound = _readonly(right_bound)
@@ -189,8 +191,7 @@ class Corridor:
         segment = _segment_at(self.s, q)
         return CorridorProfile(
             x=xy[:, 0], y=xy[:, 1],
-            # Unwrapped, a step from +3.1 to -3.1 rad interpolates through pi, not through 0.
-            heading=wrap_angle(np.interp(q, self.s, np.unwrap(self.heading))),
+            heading=wrap_angle(np.interp(q, self.s, self._heading_unwrapped)),
             curvature=np.interp(q, self.s, self.curvature),
             left_bound=np.interp(q, self.s, self.left_bound),
             right_bound=np.interp(q, self.s, self.right_bound),

@@ -23,6 +23,7 @@ from typing import Callable
 from rclpy.executors import ExternalShutdownException
 from rclpy.serialization import serialize_message
 
+from planning_common.ros.conversions import time_to_nanoseconds
 from planning_common.interfaces import TOPICS, T
 from planning_common.recording.reader import BagReader
 from planning_common.recording.replay import ReplayOptions, Replayer, ReplayStats
@@ -90,7 +91,7 @@ def _receiver_main() -> None:
     node = rclpy.create_node("hplan_bench_receiver")
 
     def on_message(message, info) -> None:
-        stamp = message.header.stamp.sec * _NS_PER_S + message.header.stamp.nanosec
+        stamp = time_to_nanoseconds(message.header.stamp)
         print(stamp, info["received_timestamp"], flush=True)
 
     for key, _rate in STREAMS:

@@ -30,6 +30,11 @@ def time_to_seconds(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def time_to_nanoseconds(stamp: Time) -> int:
+    """Exact integer nanoseconds (lock-step bookkeeping must not round)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def seconds_to_time(seconds: float) -> Time:
     """builtin_interfaces/Time of a non-negative, finite time in seconds (rounded to the nanosecond)."""
     if not math.isfinite(seconds) or seconds < 0.0:

@@ -60,9 +60,10 @@ FAULT_AT = 3.0
 
 def _series(bag_path):
     from planning_common.recording import BagReader, deserialize
+    from planning_common.ros.conversions import time_to_seconds
 
     def stamp(message):
-        return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        return time_to_seconds(message.header.stamp)
 
     series = {"decisions": [], "commands": [], "egos": []}
     with BagReader(bag_path) as bag:

@@ -8,6 +8,7 @@ import threading
 from planning_common.interfaces import T
 from planning_common.recording import BagReader, deserialize
 from planning_common.recording.replay import ReplayOptions, Replayer
+from planning_common.ros.conversions import time_to_nanoseconds
 from planning_common.ros.qos import create_topic_subscription
 from planning_common.ros.samples import same_message
 from planning_sim.run import run_scenario
@@ -18,7 +19,7 @@ ENVIRONMENT = (T.EGO_STATE.value, T.OBJECTS.value, T.TRAFFIC_LIGHTS.value, T.ROU
 
 
 def _stamp_ns(message) -> int:
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+    return time_to_nanoseconds(message.header.stamp)
 
 
 def test_replayed_drive_gives_the_same_commands(ros, ros_process, tmp_path):
@@ -48,8 +49,10 @@ def test_replayed_drive_gives_the_same_commands(ros, ros_process, tmp_path):
             thread.join()
     ros.spin_for(0.3)
     assert driver.alive()
-    common = sorted(set(simulated) & set(replayed))
-    assert len(common) >= 0.9 * len(simulated), (len(common), len(simulated))
+    # The first 0.2 s are left out: whether the fresh node already holds the first objects and lights
+    # depends on how fast its side of discovery completed, which the replayer cannot see.
+    common = sorted(t for t in set(simulated) & set(replayed) if t >= 200_000_000)
+    assert len(common) >= 0.85 * len(simulated), (len(common), len(simulated))
     # Replay is not lock-step: a node whose timer fires before it has taken the newest sample acts
     # on the previous step's data. Every replayed command must be the simulated one of its step or,
     # at worst, of a neighbouring step (same inputs, one step apart) -- and most must be exact.

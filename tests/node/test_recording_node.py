@@ -15,6 +15,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
+from planning_common.ros.conversions import time_to_nanoseconds
 from planning_common.interfaces import TOPICS, T
 from planning_common.recording import BagError, BagReader, BagWriter, deserialize, write_bag
 from planning_common.recording.definitions import type_description_hash
@@ -180,7 +181,7 @@ def test_clock_follows_the_bag_log_time_and_replaces_a_recorded_clock(ros, tmp_p
     clocks, egos = [], []
     listener.create_subscription(Clock, T.CLOCK.value, clocks.append, QoSProfile(depth=1000))
     create_topic_subscription(listener, T.EGO_STATE, egos.append)
-    stamp = lambda c: c.clock.sec * 1_000_000_000 + c.clock.nanosec  # noqa: E731
+    stamp = lambda c: time_to_nanoseconds(c.clock)  # noqa: E731
     _replay(ros, bag_path, ReplayOptions(rate=1.0, clock_interval_s=0.01),
             lambda: len(egos) == 3 and clocks and stamp(clocks[-1]) == T0 + 200 * MS, clock_listener=True)
     stamps = [stamp(c) for c in clocks]

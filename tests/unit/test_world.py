@@ -159,7 +159,7 @@ def test_crossing_the_stop_line_of_a_route_light_at_red_is_a_violation(state, vi
 
 def test_the_reference_driver_completes_the_lap_without_collision():
     world = World(load_shipped_scenario("test_track_lap"))
-    driver = ReferenceDriver(world)
+    driver = ReferenceDriver(world.corridor, world.vehicle)
     while not world.finished():
         if world.time_ns % 100_000_000 == 0:
             objects, lights = world.objects(), world.traffic_lights()
