@@ -1,0 +1,501 @@
+"""The trajectory supervision's pure core: reference in, drivable trajectory or failure out (no ROS).
+
+Each cycle (:meth:`TrajectorySupervisor.step`):
+
+1. validate the inputs -- a reference with NaN, fewer than two points, time going
+   backwards or too old, a missing/stale/NaN ego state, missing/stale/NaN objects, a
+   missing or undrivable route: a failed report with the reason, and the solver is not called;
+2. a standstill reference with the vehicle standing still gives a standstill trajectory;
+3. choose the initial state (bi-level stabilisation): the state on the previously
+   published trajectory at ``now``, unless the vehicle deviates from it beyond a
+   threshold (speed, lateral, heading, steering), stands still, or the last cycle
+   failed -- then the measured state;
+4. build the initial guess (the previous solution shifted by the elapsed time and rolled
+   out from the initial state, else the reference itself), match the reference, the
+   corridor and the nearest object circles to it, and solve the OCP (:mod:`.ocp`);
+5. re-evaluate every constraint group on the output with the independent
+   :mod:`.checker`; success needs a converged solve, slack within its tolerance, every
+   group within the check tolerance and -- outside lock-step simulation -- the real-time
+   budget met. On failure there is no trajectory, only the report.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning_common.maps import Corridor, HDMap
+from planning_common.object_motion import object_pose_hypotheses
+from planning_common.geometry import covering_circles_local, wrap_angle
+from planning_common.scene import EgoState, ObjectList, Route
+from planning_common.trajectory import Trajectory, TrajectorySource
+from planning_common.vehicle import VehicleParams
+from trajectory_supervision_node.checker import CONSTRAINT_GROUPS, check_trajectory
+from trajectory_supervision_node.matching import circle_centres, match_reference
+from trajectory_supervision_node.ocp import IA, IDELTA, IPSI, IS, IV, IX, IY, NX, PARK_DISTANCE, Solution, \
+    SupervisionOCP
+from trajectory_supervision_node.params import SupervisionParams
+
+#: Radius (m) of a parked object-circle slot.
+_PARKED_RADIUS = 0.1
+#: Lane-change blend of the route corridor per m/s of the route's top speed (as the fallback plans it).
+_LANE_CHANGE_TIME = 6.0
+
+
+class Initialization(enum.IntEnum):
+    """Where the OCP's initial state came from (values of SupervisionStatus.INIT_*)."""
+
+    PREVIOUS_PLAN = 0
+    VEHICLE_STATE = 1
+
+
+@dataclass(frozen=True)
+class SupervisionInput:
+    now: float  # s, node clock
+    reference: Trajectory | None
+    ego: EgoState | None
+    objects: ObjectList | None
+    route: Route | None
+    lockstep: bool = False  # lock-step simulation: iteration and 0.5 s cap instead of the wall budget
+
+
+@dataclass(frozen=True)
+class SupervisionReport:
+    stamp: float  # s
+    reference_sequence_number: int
+    output_sequence_number: int  # 0 on failure
+    success: bool
+    solver_status: str
+    iterations: int
+    solve_time: float  # s, wall clock inside the solver
+    realtime_budget_exceeded: bool
+    initialization: Initialization
+    max_violation: dict[str, float]  # constraint group -> max violation on the output (checker units)
+    max_slack: dict[str, float]  # same keys; 0 for hard groups
+    reason: str  # "" on success
+
+
+@dataclass(frozen=True)
+class SupervisionResult:
+    trajectory: Trajectory | None  # source SUPERVISED, only on success
+    report: SupervisionReport
+    ego_circles: np.ndarray | None  # (N+1, n, 2) circle centres of the output
+    ego_radius: float  # m
+    corridor_left: np.ndarray | None  # (M, 2) corridor edges over the output's extent
+    corridor_right: np.ndarray | None
+    compute_time: float = 0.0  # s, the whole step
+
+
+@dataclass
+class _Previous:
+    """What the next cycle starts from."""
+
+    solution: Solution
+    stamp: float  # s, time of the solution's first point
+    trajectory: Trajectory | None  # the published output (None after a failure)
+
+
+@dataclass
+class _RouteCache:
+    route: Route
+    corridor: Corridor
+
+
+def _zero_groups() -> dict[str, float]:
+    return {group: 0.0 for group in CONSTRAINT_GROUPS}
+
+
+class TrajectorySupervisor:
+    """One OCP, built at construction, solved once per :meth:`step`."""
+
+    def __init__(self, hdmap: HDMap, params: SupervisionParams, vehicle: VehicleParams) -> None:
+        self.hdmap = hdmap
+        self.params = params
+        self.vehicle = vehicle
+        self.ocp = SupervisionOCP(params, vehicle)
+        self.times = np.arange(params.steps + 1) * params.dt
+        self.ego_offsets = self.ocp.ego.offsets
+        self.ego_radius = self.ocp.ego.radius
+        self._previous: _Previous | None = None
+        self._route: _RouteCache | None = None
+        self._s: float | None = None  # m, last ego arc length on the corridor
+        self._sequence = 0
+
+    # ------------------------------------------------------------------ the cycle
+
+    def step(self, inputs: SupervisionInput) -> SupervisionResult:
+        started = time.perf_counter()
+        result = self._step(inputs)
+        return dataclasses.replace(result, compute_time=time.perf_counter() - started)
+
+    def _step(self, inputs: SupervisionInput) -> SupervisionResult:
+        reference_sequence = inputs.reference.sequence_number if inputs.reference is not None else 0
+        problem = self._input_problem(inputs)
+        cache = None
+        if problem is None:
+            cache, problem = self._corridor_for(inputs.route)
+        if problem is None:
+            problem = self._locate(cache.corridor, inputs.ego)
+        if problem is not None:
+            return self._failure(inputs, reference_sequence, problem, "rejected_input")
+        ego, reference, corridor = inputs.ego, inputs.reference, cache.corridor
+
+        if (float(np.max(reference.velocity)) <= self.params.standstill_reference_speed
+                and abs(ego.velocity) <= self.params.replan.standstill_speed):
+            return self._standstill(inputs, corridor)
+
+        x0, initialization = self._initial_state(inputs)
+        guess_states, guess_controls, lam = self._initial_guess(inputs, x0)
+        parameters = self._parameters(reference, corridor, inputs.objects, guess_states, inputs.now)
+        w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
+        solution = self.ocp.solve(x0, parameters, w_guess, *lam)
+        iterations, solve_time = solution.iterations, solution.solve_time
+        trajectory = self._trajectory(solution, inputs.now, initialization)
+        report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
+                                  objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
+        if solution.converged and report.violated(self.params.solver.check_tolerance):
+            # The corridor and the object pairs were matched on the guess; re-match them on the
+            # solution and solve once more from it (the iterate may have moved along a tangent).
+            parameters = self._parameters(reference, corridor, inputs.objects, solution.states, inputs.now)
+            solution = self.ocp.solve(x0, parameters, solution.w, solution.lam_w, solution.lam_g)
+            iterations += solution.iterations
+            solve_time += solution.solve_time
+            trajectory = self._trajectory(solution, inputs.now, initialization)
+            report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
+                                      objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
+        return self._verdict(inputs, reference_sequence, solution, trajectory, report, initialization,
+                             iterations, solve_time, corridor)
+
+    def _verdict(self, inputs, reference_sequence, solution, trajectory, report, initialization, iterations,
+                 solve_time, corridor) -> SupervisionResult:
+        sp = self.params.solver
+        budget_exceeded = solve_time > sp.time_budget
+        slack = {group: 0.0 for group in CONSTRAINT_GROUPS}
+        slack["corridor"] = float(np.max(solution.corridor_slack[1:], initial=0.0))
+        slack["obstacles"] = float(np.max(solution.obstacle_slack[1:], initial=0.0))
+        reasons = []
+        if not solution.converged:
+            reasons.append(f"solver did not converge ({solution.solver_status})")
+        if max(slack.values()) > sp.slack_tolerance:
+            reasons.append("soft constraints needed slack " + ", ".join(
+                f"{g} {v:.3g}" for g, v in slack.items() if v > sp.slack_tolerance))
+        violated = report.violated(sp.check_tolerance)
+        if violated:
+            reasons.append("independent check: " + ", ".join(
+                f"{g} {report.max_violation[g]:.3g}" for g in violated))
+        if budget_exceeded and not inputs.lockstep:
+            reasons.append(f"solve took {solve_time * 1e3:.1f} ms, budget {sp.time_budget * 1e3:.1f} ms")
+        success = not reasons
+        if success:
+            self._sequence += 1
+            trajectory = dataclasses.replace(trajectory, sequence_number=self._sequence)
+        self._previous = _Previous(solution, inputs.now, trajectory if success else None)
+        status = SupervisionReport(
+            stamp=inputs.now, reference_sequence_number=reference_sequence,
+            output_sequence_number=self._sequence if success else 0, success=success,
+            solver_status=solution.solver_status, iterations=iterations, solve_time=solve_time,
+            realtime_budget_exceeded=budget_exceeded, initialization=initialization,
+            max_violation=dict(report.max_violation), max_slack=slack, reason="; ".join(reasons))
+        circles = circle_centres(solution.states, self.ego_offsets)
+        left, right = self._corridor_edges(corridor, solution.states) if success else (None, None)
+        return SupervisionResult(trajectory if success else None, status, circles if success else None,
+                                 self.ego_radius, left, right)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _input_problem(self, inputs: SupervisionInput) -> str | None:
+        """Why the inputs cannot be supervised; None when they can."""
+        p, now = self.params, inputs.now
+        ref = inputs.reference
+        if ref is None:
+            return "no reference received"
+        if len(ref) < 2:
+            return f"reference has {len(ref)} point(s), needs at least 2"
+        if not ref.is_finite():
+            return "reference holds NaN or infinity"
+        if np.any(np.diff(ref.t) <= 0.0):
+            return "reference time goes backwards (time_from_start not strictly increasing)"
+        if not now - ref.stamp <= p.reference_timeout:
+            return f"reference stale ({now - ref.stamp:.2f} s old, limit {p.reference_timeout:.2f} s)"
+        ego = inputs.ego
+        if ego is None:
+            return "no ego state received"
+        if not ego.is_finite():
+            return "ego state holds NaN or infinity"
+        if not now - ego.stamp <= p.ego_timeout:
+            return f"ego state stale ({now - ego.stamp:.2f} s old, limit {p.ego_timeout:.2f} s)"
+        objects = inputs.objects
+        if objects is None:
+            return "no objects received"
+        if not now - objects.stamp <= p.objects_timeout:
+            return f"objects stale ({now - objects.stamp:.2f} s old, limit {p.objects_timeout:.2f} s)"
+        if not all(obj.is_finite() for obj in objects.objects):
+            return "objects hold NaN or infinity"
+        if inputs.route is None:
+            return "no route received"
+        if not inputs.route.is_valid():
+            return "route invalid (empty or NaN goal)"
+        return None
+
+    def _corridor_for(self, route: Route) -> tuple[_RouteCache | None, str | None]:
+        if self._route is not None and self._route.route == route:
+            return self._route, None
+        if route.map_id != self.hdmap.map_id:
+            return None, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}"
+        try:
+            top = max(self.hdmap.speed_limit(i) for i in route.lanelet_ids)
+            corridor = self.hdmap.corridor(route.lanelet_ids, lane_change_length=max(
+                2.0 * self.vehicle.dimensions.length, _LANE_CHANGE_TIME * top))
+        except (KeyError, ValueError) as error:
+            return None, f"route not drivable: {error}"
+        self._route = _RouteCache(route, corridor)
+        self._s = None
+        return self._route, None
+
+    def _locate(self, corridor: Corridor, ego: EgoState) -> str | None:
+        window = None if self._s is None else (self._s - 10.0, self._s + 60.0)
+        frenet = corridor.frenet((ego.pose.x, ego.pose.y), s_range=window)
+        s, lateral = float(frenet.s[0]), float(frenet.lateral[0])
+        if not (frenet.right_bound[0] - 1.0 <= lateral <= frenet.left_bound[0] + 1.0) or not -5.0 <= s <= corridor.length:
+            self._s = None
+            return f"ego is not on the route corridor ({lateral:.1f} m beside, s = {s:.1f} m)"
+        self._s = s
+        return None
+
+    # ------------------------------------------------------------------ initial state and guess
+
+    def _measured_state(self, ego: EgoState) -> np.ndarray:
+        limits = self.vehicle.limits.ocp
+        # Clipped into the bounds: a measured state outside them (noise, a hard brake) would make
+        # the first interval infeasible, and the plan has to bring the vehicle back inside anyway.
+        return np.array([ego.pose.x, ego.pose.y, 0.0,
+                         float(np.clip(ego.velocity, *limits.velocity)),
+                         float(np.clip(ego.acceleration, *limits.acceleration)), ego.pose.heading,
+                         float(np.clip(ego.steering_angle, -self.ocp.delta_max, self.ocp.delta_max))])
+
+    def _initial_state(self, inputs: SupervisionInput) -> tuple[np.ndarray, Initialization]:
+        ego, previous, replan = inputs.ego, self._previous, self.params.replan
+        measured = self._measured_state(ego)
+        if previous is None or previous.trajectory is None:
+            return measured, Initialization.VEHICLE_STATE
+        plan = previous.trajectory
+        elapsed = inputs.now - plan.stamp
+        if not 0.0 <= elapsed <= float(plan.t[-1]):
+            return measured, Initialization.VEHICLE_STATE
+        on_plan = self._interpolate_states(previous.solution.states, elapsed)
+        heading = on_plan[IPSI]
+        lateral = -(ego.pose.x - on_plan[IX]) * math.sin(heading) + (ego.pose.y - on_plan[IY]) * math.cos(heading)
+        deviations = (abs(ego.velocity - on_plan[IV]) > replan.velocity, abs(lateral) > replan.lateral,
+                      abs(wrap_angle(ego.pose.heading - heading)) > replan.heading,
+                      abs(ego.steering_angle - on_plan[IDELTA]) > replan.steering,
+                      abs(ego.velocity) < replan.standstill_speed and on_plan[IV] < replan.standstill_speed)
+        if any(deviations):
+            return measured, Initialization.VEHICLE_STATE
+        on_plan[IS] = 0.0
+        # Keep the heading continuous with the measured one (the OCP's heading is not wrapped).
+        on_plan[IPSI] = ego.pose.heading + wrap_angle(heading - ego.pose.heading)
+        return on_plan, Initialization.PREVIOUS_PLAN
+
+    def _interpolate_states(self, states: np.ndarray, t: float) -> np.ndarray:
+        return np.array([np.interp(t, self.times, states[:, i]) for i in range(NX)])
+
+    def _initial_guess(self, inputs: SupervisionInput, x0: np.ndarray):
+        """States and controls ``(N+1, .)`` for the solver, and the dual guess (or Nones)."""
+        previous = self._previous
+        if previous is not None and previous.trajectory is not None:
+            elapsed = inputs.now - previous.stamp
+            controls = np.column_stack([np.interp(self.times + elapsed, self.times, previous.solution.controls[:, i],
+                                                  right=0.0) for i in range(2)])
+            states = self._rollout(x0, controls)
+            shift = int(round(elapsed / self.params.dt))
+            lam = (None, None) if shift != 0 else (previous.solution.lam_w, previous.solution.lam_g)
+            return states, controls, lam
+        return (*self._guess_from_reference(inputs.reference, x0, inputs.now), (None, None))
+
+    def _guess_from_reference(self, reference: Trajectory, x0: np.ndarray, now: float):
+        t = np.clip(now + self.times - reference.stamp, reference.t[0], reference.t[-1])
+        heading = np.unwrap(reference.heading)
+        heading = np.interp(t, reference.t, heading)
+        heading += x0[IPSI] - heading[0] + wrap_angle(heading[0] - x0[IPSI])
+        states = np.column_stack([np.interp(t, reference.t, reference.x), np.interp(t, reference.t, reference.y),
+                                  np.zeros_like(t), np.interp(t, reference.t, reference.velocity),
+                                  np.interp(t, reference.t, reference.acceleration), heading,
+                                  np.arctan(np.interp(t, reference.t, reference.curvature)
+                                            * self.vehicle.dimensions.wheelbase)])
+        states[:, IS] = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(states[:, IX]), np.diff(states[:, IY])))))
+        states[0] = x0
+        controls = np.column_stack((np.interp(t, reference.t, reference.jerk),
+                                    np.interp(t, reference.t, reference.steering_rate)))
+        return states, controls
+
+    def _rollout(self, x0: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """The model integrated from ``x0`` with ``controls`` (same RK4 as the OCP, bounds respected)."""
+        limits = self.vehicle.limits.ocp
+        states = np.empty((len(controls), NX))
+        states[0] = x0
+        dt, wheelbase = self.params.dt, self.vehicle.dimensions.wheelbase
+
+        def rhs(x, u):
+            return np.array([x[IV] * math.cos(x[IPSI]), x[IV] * math.sin(x[IPSI]), x[IV], x[IA], u[0],
+                             x[IV] * math.tan(x[IDELTA]) / wheelbase, u[1]])
+
+        for k in range(len(controls) - 1):
+            x, u = states[k], controls[k]
+            k1 = rhs(x, u)
+            k2 = rhs(x + dt / 2 * k1, u)
+            k3 = rhs(x + dt / 2 * k2, u)
+            k4 = rhs(x + dt * k3, u)
+            nxt = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            nxt[IV] = min(max(nxt[IV], limits.velocity[0]), limits.velocity[1])
+            nxt[IA] = min(max(nxt[IA], limits.acceleration[0]), limits.acceleration[1])
+            nxt[IDELTA] = min(max(nxt[IDELTA], -self.ocp.delta_max), self.ocp.delta_max)
+            states[k + 1] = nxt
+        return states
+
+    def _extend(self, last: np.ndarray) -> np.ndarray:
+        """A guess for x_{N+1}: one more interval at constant speed."""
+        nxt = last.copy()
+        dt = self.params.dt
+        nxt[IX] += last[IV] * dt * math.cos(last[IPSI])
+        nxt[IY] += last[IV] * dt * math.sin(last[IPSI])
+        nxt[IS] += last[IV] * dt
+        return nxt
+
+    # ------------------------------------------------------------------ parameters
+
+    def _parameters(self, reference: Trajectory, corridor: Corridor, objects: ObjectList, states: np.ndarray,
+                    now: float) -> np.ndarray:
+        layout, n_points = self.ocp.layout, len(states)
+        block = np.zeros((n_points, layout.stage_size))
+        matched = match_reference(reference, states[:, :2])
+        heading = states[:, IPSI] - wrap_angle(states[:, IPSI] - matched.heading)  # within pi of the guess
+        block[:, :6] = np.column_stack((matched.x, matched.y, heading, matched.velocity, matched.acceleration,
+                                        matched.lateral_acceleration))
+
+        centres = circle_centres(states, self.ego_offsets)  # (K, n, 2)
+        window = (self._s - 10.0, self._s + 20.0 + float(np.max(states[:, IS]) + 2 * max(self.ego_offsets)))
+        frenet = corridor.frenet(centres.reshape(-1, 2), s_range=window)
+        profile = corridor.at(frenet.s)
+        for name_index, values in enumerate((profile.x, profile.y, profile.heading, profile.curvature,
+                                             profile.left_bound, profile.right_bound)):
+            values = np.asarray(values).reshape(n_points, -1)
+            for i in range(len(self.ego_offsets)):
+                column = layout.corridor_start + i * layout.CORRIDOR + name_index
+                if name_index == 2:  # heading continuous with the guess
+                    values_i = states[:, IPSI] - wrap_angle(states[:, IPSI] - values[:, i])
+                    block[:, column] = values_i
+                else:
+                    block[:, column] = values[:, i]
+        if layout.pairs_per_circle:
+            self._fill_obstacles(block, objects, states, centres, now)
+        return block.ravel()
+
+    def _object_circles(self, objects: ObjectList, states: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """Circle centres ``(K, C, 2)`` and radii ``(C,)`` of the nearest objects ahead over the stages."""
+        obs = self.params.obstacles
+        ego_x, ego_y, ego_psi = states[0, IX], states[0, IY], states[0, IPSI]
+        candidates = []
+        for obj in objects.objects:
+            ahead = (obj.pose.x - ego_x) * math.cos(ego_psi) + (obj.pose.y - ego_y) * math.sin(ego_psi)
+            if ahead < -obs.behind_distance:
+                continue
+            hypotheses = object_pose_hypotheses(obj, objects.stamp, now + self.times, min_probability=obs.min_probability)
+            if not hypotheses:
+                continue
+            poses = np.stack(hypotheses)  # (H, K, 3)
+            gap = np.min(np.hypot(poses[:, :, 0] - states[None, :, IX], poses[:, :, 1] - states[None, :, IY]))
+            if gap <= obs.search_radius:
+                candidates.append((gap, obj, poses))
+        candidates.sort(key=lambda c: c[0])
+        centres, radii = [], []
+        for _, obj, poses in candidates[:obs.max_objects]:
+            local, radius = covering_circles_local(obj.length, obj.width)
+            for pose in poses:
+                cos_h, sin_h = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+                for cx in local[:, 0]:
+                    centres.append(np.column_stack((pose[:, 0] + cx * cos_h, pose[:, 1] + cx * sin_h)))
+                    radii.append(radius)
+        if not centres:
+            return np.zeros((len(states), 0, 2)), np.zeros(0)
+        return np.stack(centres, axis=1), np.asarray(radii)
+
+    def _fill_obstacles(self, block: np.ndarray, objects: ObjectList, states: np.ndarray, centres: np.ndarray,
+                        now: float) -> None:
+        layout, obs = self.ocp.layout, self.params.obstacles
+        park = states[0, :2] + PARK_DISTANCE
+        for i in range(len(self.ego_offsets)):
+            for q in range(layout.pairs_per_circle):
+                col = layout.slot(i, q)
+                block[:, col:col + 2] = park
+                block[:, col + 2] = _PARKED_RADIUS
+        object_centres, radii = self._object_circles(objects, states, now)
+        if radii.size == 0:
+            return
+        cos_psi, sin_psi = np.cos(states[:, IPSI]), np.sin(states[:, IPSI])
+        for i in range(len(self.ego_offsets)):
+            d = object_centres - centres[:, i:i + 1, :]  # (K, C, 2)
+            d_lon = d[:, :, 0] * cos_psi[:, None] + d[:, :, 1] * sin_psi[:, None]
+            d_lat = -d[:, :, 0] * sin_psi[:, None] + d[:, :, 1] * cos_psi[:, None]
+            lon_min = self.ego_radius + radii[None, :] + obs.longitudinal_margin + obs.time_headway * states[:, IV:IV + 1]
+            lat_min = self.ego_radius + radii[None, :] + obs.lateral_margin
+            closeness = (d_lon / lon_min) ** 2 + (d_lat / lat_min) ** 2  # the constraint's own measure
+            order = np.argsort(closeness, axis=1)[:, :layout.pairs_per_circle]
+            for q in range(order.shape[1]):
+                col = layout.slot(i, q)
+                pick = order[:, q]
+                block[:, col] = object_centres[np.arange(len(states)), pick, 0]
+                block[:, col + 1] = object_centres[np.arange(len(states)), pick, 1]
+                block[:, col + 2] = radii[pick]
+
+    # ------------------------------------------------------------------ outputs
+
+    def _trajectory(self, solution: Solution, now: float, initialization: Initialization) -> Trajectory:
+        states, controls = solution.states, solution.controls
+        wheelbase = self.vehicle.dimensions.wheelbase
+        return Trajectory(stamp=now, source=TrajectorySource.SUPERVISED, sequence_number=0,
+                          initialized_from_vehicle_state=initialization is Initialization.VEHICLE_STATE,
+                          t=self.times.copy(), x=states[:, IX], y=states[:, IY], heading=wrap_angle(states[:, IPSI]),
+                          velocity=states[:, IV], acceleration=states[:, IA],
+                          curvature=np.tan(states[:, IDELTA]) / wheelbase, steering_angle=states[:, IDELTA],
+                          s=states[:, IS], jerk=controls[:, 0], steering_rate=controls[:, 1])
+
+    def _corridor_edges(self, corridor: Corridor, states: np.ndarray):
+        span = np.linspace(self._s - 2.0, self._s + float(states[-1, IS]) + 2 * max(self.ego_offsets), 60)
+        profile = corridor.at(span)
+        normal = np.column_stack((-np.sin(profile.heading), np.cos(profile.heading)))
+        centre = np.column_stack((profile.x, profile.y))
+        return centre + normal * profile.left_bound[:, None], centre + normal * profile.right_bound[:, None]
+
+    def _standstill(self, inputs: SupervisionInput, corridor: Corridor) -> SupervisionResult:
+        """Hold the vehicle where it is: zero speed, acceleration and controls, steering kept."""
+        ego, n = inputs.ego, len(self.times)
+        states = np.zeros((n, NX))
+        states[:, IX], states[:, IY], states[:, IPSI] = ego.pose.x, ego.pose.y, ego.pose.heading
+        states[:, IDELTA] = float(np.clip(ego.steering_angle, -self.ocp.delta_max, self.ocp.delta_max))
+        zeros = np.zeros(n)
+        solution = Solution(states=states, controls=np.zeros((n, 2)), corridor_slack=zeros, obstacle_slack=zeros,
+                            w=self.ocp.pack(states, np.zeros((n, 2))), lam_w=np.zeros(self.ocp.n_w),
+                            lam_g=np.zeros(self.ocp.n_g), solver_status="standstill (no solve)", iterations=0,
+                            converged=True, solve_time=0.0)
+        trajectory = self._trajectory(solution, inputs.now, Initialization.VEHICLE_STATE)
+        report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
+                                  objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
+        result = self._verdict(inputs, inputs.reference.sequence_number, solution, trajectory, report,
+                               Initialization.VEHICLE_STATE, 0, 0.0, corridor)
+        self._previous = None  # after a standstill the next plan starts from the measured state
+        return result
+
+    def _failure(self, inputs: SupervisionInput, reference_sequence: int, reason: str,
+                 solver_status: str) -> SupervisionResult:
+        self._previous = None  # after a failure the next plan starts from the measured state
+        report = SupervisionReport(stamp=inputs.now, reference_sequence_number=reference_sequence,
+                                   output_sequence_number=0, success=False, solver_status=solver_status,
+                                   iterations=0, solve_time=0.0, realtime_budget_exceeded=False,
+                                   initialization=Initialization.VEHICLE_STATE, max_violation=_zero_groups(),
+                                   max_slack=_zero_groups(), reason=reason)
+        return SupervisionResult(None, report, None, self.ego_radius, None, None)
