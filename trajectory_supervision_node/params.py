@@ -88,7 +88,7 @@ class ObstacleParams:
                                     description="longitudinal minimum grows by this times the ego speed")
     min_probability: float = parameter(0.1, unit="-", low=0.0, high=1.0,
                                        description="objects and predicted paths less likely than this are ignored")
-    soft: bool = parameter(False, unit="-", description="soften the obstacle constraints with an exact-penalty slack")
+    soft: bool = parameter(True, unit="-", description="soften the obstacle constraints with an exact-penalty slack")
     slack_l1: float = parameter(1000.0, unit="-", low=0.0, high=1e6, description="L1 weight when soft")
     slack_l2: float = parameter(100.0, unit="-", low=0.0, high=1e6, description="L2 weight when soft")
 
@@ -109,7 +109,7 @@ class ReplanThresholds:
 class SolverParams:
     """The NLP solver and its budgets."""
 
-    kind: SolverKind = parameter(SolverKind.fatrop, unit="-", description="fatrop or ipopt")
+    kind: SolverKind = parameter(SolverKind.ipopt, unit="-", description="fatrop or ipopt")
     jit: bool = parameter(False, unit="-", description="compile the problem's functions to C (cached by hash)")
     jit_cache_dir: str = parameter("", unit="-", description="JIT library cache; '' = $XDG_CACHE_HOME/hplan/supervision")
     max_iterations: int = parameter(100, unit="iterations", low=1, high=10000, description="per solve")
