@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from planning_common.interfaces import NODE_PORTS, ros_remap_args
+from planning_common.interfaces import NODE_PORTS, T, remappings
 from planning_sim.scenario import Scenario
 
 
@@ -25,6 +25,21 @@ class NodeLaunch:
     name: str  # ROS node name, also its key in interfaces.NODE_PORTS when it has ports there
     parameters: tuple[tuple[str, str], ...] = ()  # extra -p name:=value
     scenario_parameters: tuple[str, ...] = ()  # "scenario" (its file) and/or "map" (shipped name or path)
+    #: (port name, topic) pairs that override the interface table's wiring of those ports, e.g.
+    #: ``(("~/input/reference", "/planning/fallback"),)`` while the port's usual producer does not exist.
+    remaps: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        ports = {p.name for p in NODE_PORTS.get(self.name, ())}
+        unknown = [name for name, _ in self.remaps if name not in ports]
+        if unknown:
+            raise KeyError(f"node {self.name!r} has no port(s) {unknown} to remap; ports: {sorted(ports)}")
+
+    def remap_rules(self) -> list[str]:
+        """``port:=topic`` for every port of the interface table, with ``remaps`` overriding."""
+        rules = dict(rule.split(":=", 1) for rule in remappings(self.name)) if self.name in NODE_PORTS else {}
+        rules.update(self.remaps)
+        return [f"{name}:={topic}" for name, topic in rules.items()]
 
     @property
     def fully_qualified_name(self) -> str:
@@ -34,7 +49,9 @@ class NodeLaunch:
         """The node's command line; nodes declaring ``map`` or ``scenario`` parameters take them from
         the scenario (a node on the car is given its map the same way)."""
         args = [sys.executable, "-m", self.module]
-        args += ros_remap_args(self.name) if self.name in NODE_PORTS else ["--ros-args"]
+        args += ["--ros-args"]
+        for rule in self.remap_rules():
+            args += ["-r", rule]
         args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", "lockstep:=true"]
         if scenario is not None:
             if "scenario" in self.scenario_parameters:
@@ -67,6 +84,16 @@ STACKS: dict[str, Stack] = {
         "fallback",
         "the deterministic branch alone: safety fallback -> trajectory switch -> Ackermann controller -> CAN",
         (NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
+         NodeLaunch("trajectory_switch_node.node", "trajectory_switch"),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+    ),
+    "supervised-fallback-ref": Stack(
+        "supervised-fallback-ref",
+        "the supervision on the fallback's trajectory as its reference (no learned planner yet): safety fallback "
+        "-> trajectory supervision -> trajectory switch (supervised, else fallback) -> Ackermann controller -> CAN",
+        (NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
+         NodeLaunch("trajectory_supervision_node.node", "trajectory_supervision", scenario_parameters=("map",),
+                    remaps=(("~/input/reference", T.FALLBACK.value),)),
          NodeLaunch("trajectory_switch_node.node", "trajectory_switch"),
          NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
     ),

@@ -150,11 +150,19 @@ class TrajectorySupervisor:
             return self._standstill(inputs, corridor)
 
         x0, initialization = self._initial_state(inputs)
-        guess_states, guess_controls, lam = self._initial_guess(inputs, x0)
+        guess_states, guess_controls, lam, cold = self._initial_guess(inputs, x0)
         parameters = self._parameters(reference, corridor, inputs.objects, guess_states, inputs.now)
         w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
-        solution = self.ocp.solve(x0, parameters, w_guess, *lam)
+        solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold)
         iterations, solve_time = solution.iterations, solution.solve_time
+        if not solution.converged and not cold:
+            # A warm start that fails (the scene changed under it) gets one cold retry from the reference.
+            guess_states, guess_controls = self._guess_from_reference(reference, x0, inputs.now)
+            parameters = self._parameters(reference, corridor, inputs.objects, guess_states, inputs.now)
+            w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
+            solution = self.ocp.solve(x0, parameters, w_guess, cold=True)
+            iterations += solution.iterations
+            solve_time += solution.solve_time
         trajectory = self._trajectory(solution, inputs.now, initialization)
         report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
                                   objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
@@ -305,7 +313,7 @@ class TrajectorySupervisor:
         return np.array([np.interp(t, self.times, states[:, i]) for i in range(NX)])
 
     def _initial_guess(self, inputs: SupervisionInput, x0: np.ndarray):
-        """States and controls ``(N+1, .)`` for the solver, and the dual guess (or Nones)."""
+        """States and controls ``(N+1, .)`` for the solver, the dual guess (or Nones), and whether it is cold."""
         previous = self._previous
         if previous is not None and previous.trajectory is not None:
             elapsed = inputs.now - previous.stamp
@@ -314,8 +322,8 @@ class TrajectorySupervisor:
             states = self._rollout(x0, controls)
             shift = int(round(elapsed / self.params.dt))
             lam = (None, None) if shift != 0 else (previous.solution.lam_w, previous.solution.lam_g)
-            return states, controls, lam
-        return (*self._guess_from_reference(inputs.reference, x0, inputs.now), (None, None))
+            return states, controls, lam, False
+        return (*self._guess_from_reference(inputs.reference, x0, inputs.now), (None, None), True)
 
     def _guess_from_reference(self, reference: Trajectory, x0: np.ndarray, now: float):
         t = np.clip(now + self.times - reference.stamp, reference.t[0], reference.t[-1])

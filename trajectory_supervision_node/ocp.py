@@ -147,7 +147,10 @@ class SupervisionOCP:
         self.nu = 2 + 1 + (1 if self.soft_obstacles else 0)  # j, alpha, corridor slack[, obstacle slack]
         self.delta_max = steering_bound(vehicle)
         self._build()
-        self._solver = self._make_solver()
+        # Two instances of the one solver kind: a warm start sits next to the optimum and wants a
+        # small initial barrier; a cold start from the reference needs the robust defaults.
+        self._solvers = {False: self._make_solver(params.solver.mu_init, params.solver.bound_push),
+                         True: self._make_solver(params.solver.cold_mu_init, params.solver.cold_bound_push)}
 
     # ------------------------------------------------------------------ model
 
@@ -275,17 +278,17 @@ class SupervisionOCP:
         self.n_g = self.lbg.size
         self.obstacle_rows = obstacle_rows
 
-    def _make_solver(self) -> ca.Function:
+    def _make_solver(self, mu_init: float, bound_push: float) -> ca.Function:
         sp = self.params.solver
         common = {"expand": True, "print_time": False, "error_on_fail": False}
         if sp.kind is SolverKind.fatrop:
             opts = dict(common, structure_detection="auto", equality=self.equality, debug=False,
                         fatrop={"print_level": 0, "max_iter": sp.max_iterations, "tol": sp.tolerance,
-                                "mu_init": sp.mu_init, "bound_push": sp.bound_push})
+                                "mu_init": mu_init, "bound_push": bound_push})
             return ca.nlpsol("supervision", "fatrop", self.nlp, opts)
         opts = dict(common, ipopt={"print_level": 0, "sb": "yes", "max_iter": sp.max_iterations,
-                                   "tol": sp.tolerance, "mu_strategy": "adaptive", "mu_init": sp.mu_init,
-                                   "bound_push": sp.bound_push, "bound_frac": sp.bound_push,
+                                   "tol": sp.tolerance, "mu_strategy": "adaptive", "mu_init": mu_init,
+                                   "bound_push": bound_push, "bound_frac": bound_push,
                                    "warm_start_init_point": "yes", "max_wall_time": sp.lockstep_time_cap})
         return ca.nlpsol("supervision", "ipopt", self.nlp, opts)
 
@@ -312,8 +315,9 @@ class SupervisionOCP:
     # ------------------------------------------------------------------ solve
 
     def solve(self, x0: np.ndarray, parameters: np.ndarray, w_guess: np.ndarray,
-              lam_w: np.ndarray | None = None, lam_g: np.ndarray | None = None) -> Solution:
-        """Solve from the fixed initial state ``x0`` (7,) with a primal (and, for Ipopt, dual) guess."""
+              lam_w: np.ndarray | None = None, lam_g: np.ndarray | None = None, *, cold: bool = False) -> Solution:
+        """Solve from the fixed initial state ``x0`` (7,) with a primal (and, for Ipopt, dual) guess;
+        ``cold`` picks the solver settings for a guess that is not a previous solution."""
         lbw, ubw = self.lbw.copy(), self.ubw.copy()
         lbw[:NX] = ubw[:NX] = x0
         guess = np.clip(w_guess, lbw, ubw)
@@ -321,9 +325,10 @@ class SupervisionOCP:
         if self.params.solver.kind is SolverKind.ipopt and lam_w is not None and lam_g is not None:
             args["lam_x0"], args["lam_g0"] = lam_w, lam_g
         started = time.perf_counter()
-        result = self._solver(**args)
+        solver = self._solvers[cold]
+        result = solver(**args)
         solve_time = time.perf_counter() - started
-        stats = self._solver.stats()
+        stats = solver.stats()
         w = np.asarray(result["x"]).ravel()
         states, controls, corridor_slack, obstacle_slack, _ = self.unpack(w)
         return Solution(states=states, controls=controls, corridor_slack=corridor_slack,

@@ -109,7 +109,7 @@ class ReplanThresholds:
 class SolverParams:
     """The NLP solver and its budgets."""
 
-    kind: SolverKind = parameter(SolverKind.ipopt, unit="-", description="fatrop or ipopt")
+    kind: SolverKind = parameter(SolverKind.fatrop, unit="-", description="fatrop or ipopt")
     jit: bool = parameter(False, unit="-", description="compile the problem's functions to C (cached by hash)")
     jit_cache_dir: str = parameter("", unit="-", description="JIT library cache; '' = $XDG_CACHE_HOME/hplan/supervision")
     max_iterations: int = parameter(100, unit="iterations", low=1, high=10000, description="per solve")
@@ -119,8 +119,14 @@ class SolverParams:
                                          description="in lock-step simulation the solve is capped by iterations and "
                                                      "this generous wall time; budget misses are only reported")
     tolerance: float = parameter(1e-6, unit="-", low=1e-12, high=1e-2, description="NLP convergence tolerance")
-    mu_init: float = parameter(1e-2, unit="-", low=1e-12, high=10.0, description="initial barrier parameter")
-    bound_push: float = parameter(1e-4, unit="-", low=1e-12, high=1.0, description="initial push into the bounds")
+    mu_init: float = parameter(1e-4, unit="-", low=1e-12, high=10.0,
+                               description="initial barrier parameter, warm start (from the previous solution)")
+    bound_push: float = parameter(1e-6, unit="-", low=1e-12, high=1.0,
+                                  description="initial push into the bounds, warm start")
+    cold_mu_init: float = parameter(1e-2, unit="-", low=1e-12, high=10.0,
+                                    description="initial barrier parameter, cold start (from the reference)")
+    cold_bound_push: float = parameter(1e-2, unit="-", low=1e-12, high=1.0,
+                                       description="initial push into the bounds, cold start")
     slack_tolerance: float = parameter(1e-4, unit="m", low=0.0, high=1.0,
                                        description="a solution whose slack exceeds this is not a success")
     check_tolerance: float = parameter(1e-4, unit="-", low=0.0, high=1.0,

@@ -194,3 +194,54 @@ def route_from_msg(msg: pm.Route) -> Route:
     return Route(stamp=time_to_seconds(msg.header.stamp), map_id=msg.map_id,
                  lanelet_ids=tuple(int(i) for i in msg.lanelet_ids), goal=pose_from_msg(msg.goal_pose),
                  frame_id=msg.header.frame_id)
+
+
+# ------------------------------------------------------------------ supervision status
+
+
+def supervision_report_to_msg(report) -> pm.SupervisionStatus:
+    """``planning_msgs/SupervisionStatus`` of a ``trajectory_supervision_node.core.SupervisionReport``.
+
+    The per-group dictionaries become the parallel arrays ``constraint_groups`` /
+    ``max_violation`` / ``max_slack`` in ``max_violation``'s key order.
+    """
+    msg = pm.SupervisionStatus()
+    msg.header.frame_id = "map"
+    msg.header.stamp = seconds_to_time(report.stamp)
+    msg.reference_sequence_number = int(report.reference_sequence_number)
+    msg.output_sequence_number = int(report.output_sequence_number)
+    msg.success = bool(report.success)
+    msg.solver_status = str(report.solver_status)
+    msg.iterations = int(report.iterations)
+    msg.solve_time = float(report.solve_time)
+    msg.realtime_budget_exceeded = bool(report.realtime_budget_exceeded)
+    msg.initialization = int(report.initialization)
+    groups = list(report.max_violation)
+    if set(report.max_slack) != set(groups):
+        raise ValueError(f"max_slack groups {sorted(report.max_slack)} differ from max_violation's {sorted(groups)}")
+    msg.constraint_groups = [str(g) for g in groups]
+    msg.max_violation = [float(report.max_violation[g]) for g in groups]
+    msg.max_slack = [float(report.max_slack[g]) for g in groups]
+    msg.reason = str(report.reason)
+    return msg
+
+
+def supervision_report_from_msg(msg: pm.SupervisionStatus):
+    """A ``SupervisionReport``; an unknown initialization enum or unequal array lengths raise ValueError."""
+    # Lazily: the supervision package imports CasADi, which planning_common must not need at import time.
+    from trajectory_supervision_node.core import Initialization, SupervisionReport
+
+    groups, violations, slacks = list(msg.constraint_groups), list(msg.max_violation), list(msg.max_slack)
+    if not len(groups) == len(violations) == len(slacks):
+        raise ValueError(f"constraint_groups, max_violation and max_slack have {len(groups)}, {len(violations)} "
+                         f"and {len(slacks)} entries; they must be parallel")
+    return SupervisionReport(
+        stamp=time_to_seconds(msg.header.stamp), reference_sequence_number=int(msg.reference_sequence_number),
+        output_sequence_number=int(msg.output_sequence_number), success=bool(msg.success),
+        solver_status=msg.solver_status, iterations=int(msg.iterations), solve_time=float(msg.solve_time),
+        realtime_budget_exceeded=bool(msg.realtime_budget_exceeded),
+        initialization=Initialization(msg.initialization),
+        max_violation={g: float(v) for g, v in zip(groups, violations)},
+        max_slack={g: float(s) for g, s in zip(groups, slacks)},
+        reason=msg.reason,
+    )

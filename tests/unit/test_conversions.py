@@ -96,3 +96,55 @@ def test_time_conversion(seconds, sec, nanosec):
 def test_time_conversion_refuses_unrepresentable_times(bad):
     with pytest.raises(ValueError, match="finite and non-negative"):
         cv.seconds_to_time(bad)
+
+
+def _report(**changes):
+    from trajectory_supervision_node.core import Initialization, SupervisionReport
+
+    values = dict(stamp=12.5, reference_sequence_number=41, output_sequence_number=2**40, success=True,
+                  solver_status="Solve_Succeeded", iterations=17, solve_time=0.0123, realtime_budget_exceeded=True,
+                  initialization=Initialization.PREVIOUS_PLAN,
+                  max_violation={"corridor": 1e-7, "obstacles": math.nan, "steering": 0.25},
+                  max_slack={"corridor": 0.003, "obstacles": 0.0, "steering": 0.0}, reason="")
+    values.update(changes)
+    return SupervisionReport(**values)
+
+
+def test_supervision_report_round_trip_keeps_every_field_and_the_group_order():
+    from trajectory_supervision_node.core import Initialization
+
+    original = _report()
+    msg = cv.supervision_report_to_msg(original)
+    assert msg.header.stamp.sec == 12 and msg.header.stamp.nanosec == 500_000_000
+    assert list(msg.constraint_groups) == ["corridor", "obstacles", "steering"]
+    assert list(msg.max_slack) == [0.003, 0.0, 0.0] and msg.max_violation[2] == 0.25
+    assert msg.initialization == msg.INIT_FROM_PREVIOUS_PLAN and msg.output_sequence_number == 2**40
+    back = cv.supervision_report_from_msg(msg)
+    assert back.initialization is Initialization.PREVIOUS_PLAN
+    assert list(back.max_violation) == list(original.max_violation) and math.isnan(back.max_violation["obstacles"])
+    nan_free = {"max_violation": {**original.max_violation, "obstacles": 0.0}}
+    assert cv.supervision_report_from_msg(cv.supervision_report_to_msg(_report(**nan_free))) == _report(**nan_free)
+
+
+def test_failed_supervision_report_round_trips():
+    from trajectory_supervision_node.core import Initialization
+
+    failed = _report(success=False, output_sequence_number=0, solver_status="Maximum_Iterations_Exceeded",
+                     initialization=Initialization.VEHICLE_STATE, reason="reference contains NaN",
+                     max_violation={}, max_slack={})
+    msg = cv.supervision_report_to_msg(failed)
+    assert msg.initialization == msg.INIT_FROM_VEHICLE_STATE and not msg.success and not msg.constraint_groups
+    assert cv.supervision_report_from_msg(msg) == failed
+
+
+def test_supervision_status_with_unusable_fields_is_refused():
+    msg = cv.supervision_report_to_msg(_report())
+    msg.max_slack = [0.0]
+    with pytest.raises(ValueError, match="parallel"):
+        cv.supervision_report_from_msg(msg)
+    msg = cv.supervision_report_to_msg(_report())
+    msg.initialization = 7
+    with pytest.raises(ValueError):
+        cv.supervision_report_from_msg(msg)
+    with pytest.raises(ValueError, match="max_slack groups"):
+        cv.supervision_report_to_msg(_report(max_slack={"corridor": 0.0}))
