@@ -141,6 +141,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hplan_cli.maps_commands",
     "hplan_cli.scenario_commands",
     "hplan_cli.sim_commands",
+    "hplan_cli.supervision_commands",
 )
 
 

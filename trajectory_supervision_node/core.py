@@ -106,6 +106,16 @@ class _RouteCache:
     corridor: Corridor
 
 
+def route_corridor(hdmap: HDMap, route: Route, vehicle: VehicleParams) -> Corridor:
+    """The drivable corridor of a route (lanes beside it where it changes lanes), as the OCP uses it.
+
+    Raises KeyError or ValueError when the route is not drivable on this map.
+    """
+    top = max(hdmap.speed_limit(i) for i in route.lanelet_ids)
+    return hdmap.corridor(route.lanelet_ids,
+                          lane_change_length=max(2.0 * vehicle.dimensions.length, _LANE_CHANGE_TIME * top))
+
+
 def _zero_groups() -> dict[str, float]:
     return {group: 0.0 for group in CONSTRAINT_GROUPS}
 
@@ -256,9 +266,7 @@ class TrajectorySupervisor:
         if route.map_id != self.hdmap.map_id:
             return None, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}"
         try:
-            top = max(self.hdmap.speed_limit(i) for i in route.lanelet_ids)
-            corridor = self.hdmap.corridor(route.lanelet_ids, lane_change_length=max(
-                2.0 * self.vehicle.dimensions.length, _LANE_CHANGE_TIME * top))
+            corridor = route_corridor(self.hdmap, route, self.vehicle)
         except (KeyError, ValueError) as error:
             return None, f"route not drivable: {error}"
         self._route = _RouteCache(route, corridor)

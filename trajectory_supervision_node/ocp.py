@@ -147,10 +147,13 @@ class SupervisionOCP:
         self.nu = 2 + 1 + (1 if self.soft_obstacles else 0)  # j, alpha, corridor slack[, obstacle slack]
         self.delta_max = steering_bound(vehicle)
         self._build()
-        # Two instances of the one solver kind: a warm start sits next to the optimum and wants a
-        # small initial barrier; a cold start from the reference needs the robust defaults.
-        self._solvers = {False: self._make_solver(params.solver.mu_init, params.solver.bound_push),
-                         True: self._make_solver(params.solver.cold_mu_init, params.solver.cold_bound_push)}
+        # Two solver instances: a warm start sits next to the optimum and wants a small initial
+        # barrier (fatrop is fastest there); a cold start from the reference needs robust settings
+        # (Ipopt's filter line search recovers from poor guesses where fatrop gives up).
+        sp = params.solver
+        self._kinds = {False: sp.kind, True: sp.cold_kind}
+        self._solvers = {False: self._make_solver(sp.kind, sp.mu_init, sp.bound_push),
+                         True: self._make_solver(sp.cold_kind, sp.cold_mu_init, sp.cold_bound_push)}
 
     # ------------------------------------------------------------------ model
 
@@ -278,10 +281,10 @@ class SupervisionOCP:
         self.n_g = self.lbg.size
         self.obstacle_rows = obstacle_rows
 
-    def _make_solver(self, mu_init: float, bound_push: float) -> ca.Function:
+    def _make_solver(self, kind: SolverKind, mu_init: float, bound_push: float) -> ca.Function:
         sp = self.params.solver
         common = {"expand": True, "print_time": False, "error_on_fail": False}
-        if sp.kind is SolverKind.fatrop:
+        if kind is SolverKind.fatrop:
             opts = dict(common, structure_detection="auto", equality=self.equality, debug=False,
                         fatrop={"print_level": 0, "max_iter": sp.max_iterations, "tol": sp.tolerance,
                                 "mu_init": mu_init, "bound_push": bound_push})
@@ -322,7 +325,7 @@ class SupervisionOCP:
         lbw[:NX] = ubw[:NX] = x0
         guess = np.clip(w_guess, lbw, ubw)
         args = {"x0": guess, "p": parameters, "lbx": lbw, "ubx": ubw, "lbg": self.lbg, "ubg": self.ubg}
-        if self.params.solver.kind is SolverKind.ipopt and lam_w is not None and lam_g is not None:
+        if self._kinds[cold] is SolverKind.ipopt and lam_w is not None and lam_g is not None:
             args["lam_x0"], args["lam_g0"] = lam_w, lam_g
         started = time.perf_counter()
         solver = self._solvers[cold]

@@ -109,7 +109,11 @@ class ReplanThresholds:
 class SolverParams:
     """The NLP solver and its budgets."""
 
-    kind: SolverKind = parameter(SolverKind.fatrop, unit="-", description="fatrop or ipopt")
+    kind: SolverKind = parameter(SolverKind.fatrop, unit="-",
+                                 description="fatrop or ipopt, for warm starts from the previous solution")
+    cold_kind: SolverKind = parameter(SolverKind.ipopt, unit="-",
+                                      description="fatrop or ipopt, for cold starts from the reference and the "
+                                                  "retry after a failed warm start")
     jit: bool = parameter(False, unit="-", description="compile the problem's functions to C (cached by hash)")
     jit_cache_dir: str = parameter("", unit="-", description="JIT library cache; '' = $XDG_CACHE_HOME/hplan/supervision")
     max_iterations: int = parameter(100, unit="iterations", low=1, high=10000, description="per solve")

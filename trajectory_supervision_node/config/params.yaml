@@ -56,7 +56,8 @@
         steering: 0.1                   # rad, [0, 1]: steering-angle deviation
         standstill_speed: 0.1           # m/s, [0, 2]: below this (measured and planned) the vehicle stands still
       solver:
-        kind: fatrop                    # -: fatrop or ipopt
+        kind: fatrop                    # -: fatrop or ipopt, for warm starts from the previous solution
+        cold_kind: ipopt                # -: fatrop or ipopt, for cold starts from the reference and the retry after a failed warm start
         jit: false                      # -: compile the problem's functions to C (cached by hash)
         jit_cache_dir: ""               # -: JIT library cache; '' = $XDG_CACHE_HOME/hplan/supervision
         max_iterations: 100             # iterations, [1, 10000]: per solve

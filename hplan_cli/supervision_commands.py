@@ -1,0 +1,85 @@
+"""``hplan bench supervision``: solve times of the trajectory supervision's OCP."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+#: Cycles of the fixed sequence with --quick.
+QUICK_CYCLES = 5
+
+
+def _int_list(ctx, param, value: str) -> tuple[int, ...]:
+    try:
+        counts = tuple(int(v) for v in value.split(",") if v.strip())
+    except ValueError:
+        raise click.BadParameter(f"comma-separated whole numbers expected, got {value!r}") from None
+    if not counts or any(c < 0 or c > 30 for c in counts):
+        raise click.BadParameter(f"obstacle counts must be 0..30 (the max_objects range), got {value!r}")
+    return counts
+
+
+def _solver_list(ctx, param, value: str) -> tuple[str, ...]:
+    from trajectory_supervision_node.params import SolverKind
+
+    kinds = tuple(v.strip() for v in value.split(",") if v.strip())
+    known = [k.value for k in SolverKind]
+    bad = [k for k in kinds if k not in known]
+    if not kinds or bad:
+        raise click.BadParameter(f"solvers must be among {', '.join(known)}, got {value!r}")
+    return kinds
+
+
+@click.group()
+def bench() -> None:
+    """Benchmarks that print their figures."""
+
+
+@bench.command("supervision")
+@click.option("--solvers", default="ipopt,fatrop", show_default=True, callback=_solver_list,
+              help="comma-separated solver kinds")
+@click.option("--obstacles", default="0,5,15", show_default=True, callback=_int_list,
+              help="comma-separated obstacle counts (each also sets obstacles.max_objects)")
+@click.option("--cycles", default=100, show_default=True, type=click.IntRange(min=1),
+              help="replanning cycles (0.1 s each) of the fixed sequence")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="write every row (with the per-cycle solve times) to this file")
+@click.option("--quick", is_flag=True, help=f"only {QUICK_CYCLES} cycles (for tests)")
+def bench_supervision(solvers: tuple[str, ...], obstacles: tuple[int, ...], cycles: int, json_path: Path | None,
+                      quick: bool) -> None:
+    """Solve time (median, p95, p99, max), iterations and success rate of the supervision's OCP
+    per solver, obstacle count, cold and warm start, over one fixed replanning sequence on the
+    test track (the safety fallback's references, recorded once)."""
+    import json
+
+    from trajectory_supervision_node.bench import TABLE_HEADER, machine, run_bench, table_row
+
+    if quick:
+        cycles = QUICK_CYCLES
+    m = machine()
+    click.echo(f"machine: {m['cpu_count']} CPUs, {m['platform']}, Python {m['python']}")
+    click.echo(f"sequence: test track from (300, 0) at 10 m/s, {cycles} cycles of 0.1 s, lock-step "
+               f"(the budget is only counted), solvers {', '.join(solvers)}, obstacles "
+               f"{', '.join(map(str, obstacles))}\n")
+    click.echo(TABLE_HEADER)
+    click.echo("|" + "---|" * (TABLE_HEADER.count("|") - 1))
+    report = run_bench(solvers=solvers, obstacles=obstacles, cycles=cycles,
+                       on_row=lambda row: click.echo(table_row(row)))
+    failures = {}
+    for row in report["rows"]:
+        for reason, n in row["failure_reasons"].items():
+            key = (row["solver"], row["obstacles"], row["mode"])
+            failures.setdefault(key, []).append(f"{n}x {reason}")
+    for (solver, count, mode), reasons in failures.items():
+        click.echo(f"failures {solver}/{count}/{mode}: " + "; ".join(reasons))
+    budget = report["rows"][0]["time_budget_ms"] if report["rows"] else float("nan")
+    click.echo(f"over budget: solves longer than the real-time budget ({budget:.0f} ms); times are the solver's "
+               f"wall clock only")
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(report, indent=2) + "\n")
+        click.echo(f"rows: {json_path}")
+
+
+COMMANDS = [bench]
