@@ -36,6 +36,7 @@ from planning_common.scene import EgoState, ObjectList, Route
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams
 from trajectory_supervision_node.checker import CONSTRAINT_GROUPS, check_trajectory
+from trajectory_supervision_node.intent import changed_order, passage_order
 from trajectory_supervision_node.matching import circle_centres, match_reference
 from trajectory_supervision_node.ocp import IA, IDELTA, IPSI, IS, IV, IX, IY, NX, PARK_DISTANCE, Solution, \
     SupervisionOCP
@@ -160,37 +161,41 @@ class TrajectorySupervisor:
             return self._standstill(inputs, corridor)
 
         x0, initialization = self._initial_state(inputs)
-        guess_states, guess_controls, lam, cold = self._initial_guess(inputs, x0)
-        parameters = self._parameters(reference, corridor, inputs.objects, guess_states, inputs.now)
-        w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
-        solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold)
-        iterations, solve_time = solution.iterations, solution.solve_time
-        if not solution.converged and not cold:
-            # A warm start that fails (the scene changed under it) gets one cold retry from the reference.
-            guess_states, guess_controls = self._guess_from_reference(reference, x0, inputs.now)
-            parameters = self._parameters(reference, corridor, inputs.objects, guess_states, inputs.now)
+        objects, now = inputs.objects, inputs.now
+        reference_states, reference_controls = self._guess_from_reference(reference, x0, now)
+        attempts = self._warm_guess(inputs, x0)
+        attempts.append((self._stop_before_blocked(reference_states, objects, now), reference_controls,
+                         (None, None), True))
+        iterations, solve_time = 0, 0.0
+        for guess_states, guess_controls, lam, cold in attempts:
+            # A warm start that fails or changes the order of passage (the scene changed under it)
+            # gets one cold retry from the reference.
+            parameters = self._parameters(reference, corridor, objects, guess_states, now)
             w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
-            solution = self.ocp.solve(x0, parameters, w_guess, cold=True)
+            solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold)
             iterations += solution.iterations
             solve_time += solution.solve_time
-        trajectory = self._trajectory(solution, inputs.now, initialization)
-        report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
-                                  objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
-        if solution.converged and report.violated(self.params.solver.check_tolerance):
-            # The corridor and the object pairs were matched on the guess; re-match them on the
-            # solution and solve once more from it (the iterate may have moved along a tangent).
-            parameters = self._parameters(reference, corridor, inputs.objects, solution.states, inputs.now)
-            solution = self.ocp.solve(x0, parameters, solution.w, solution.lam_w, solution.lam_g)
-            iterations += solution.iterations
-            solve_time += solution.solve_time
-            trajectory = self._trajectory(solution, inputs.now, initialization)
+            trajectory = self._trajectory(solution, now, initialization)
             report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
-                                      objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
+                                      objects=objects, first_point=1, corridor_s_hint=self._s)
+            if solution.converged and report.violated(self.params.solver.check_tolerance):
+                # The corridor and the object pairs were matched on the guess; re-match them on the
+                # solution and solve once more from it (the iterate may have moved along a tangent).
+                parameters = self._parameters(reference, corridor, objects, solution.states, now)
+                solution = self.ocp.solve(x0, parameters, solution.w, solution.lam_w, solution.lam_g, cold=cold)
+                iterations += solution.iterations
+                solve_time += solution.solve_time
+                trajectory = self._trajectory(solution, now, initialization)
+                report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
+                                          objects=objects, first_point=1, corridor_s_hint=self._s)
+            intent = self._changed_intent(reference_states, solution.states, objects, now) if solution.converged else None
+            if solution.converged and intent is None:
+                break
         return self._verdict(inputs, reference_sequence, solution, trajectory, report, initialization,
-                             iterations, solve_time, corridor)
+                             iterations, solve_time, corridor, intent)
 
     def _verdict(self, inputs, reference_sequence, solution, trajectory, report, initialization, iterations,
-                 solve_time, corridor) -> SupervisionResult:
+                 solve_time, corridor, intent: str | None = None) -> SupervisionResult:
         sp = self.params.solver
         budget_exceeded = solve_time > sp.time_budget
         slack = {group: 0.0 for group in CONSTRAINT_GROUPS}
@@ -206,6 +211,8 @@ class TrajectorySupervisor:
         if violated:
             reasons.append("independent check: " + ", ".join(
                 f"{g} {report.max_violation[g]:.3g}" for g in violated))
+        if intent is not None:
+            reasons.append(intent)
         if budget_exceeded and not inputs.lockstep:
             reasons.append(f"solve took {solve_time * 1e3:.1f} ms, budget {sp.time_budget * 1e3:.1f} ms")
         success = not reasons
@@ -320,18 +327,20 @@ class TrajectorySupervisor:
     def _interpolate_states(self, states: np.ndarray, t: float) -> np.ndarray:
         return np.array([np.interp(t, self.times, states[:, i]) for i in range(NX)])
 
-    def _initial_guess(self, inputs: SupervisionInput, x0: np.ndarray):
-        """States and controls ``(N+1, .)`` for the solver, the dual guess (or Nones), and whether it is cold."""
+    def _warm_guess(self, inputs: SupervisionInput, x0: np.ndarray) -> list:
+        """The previous solution shifted by the elapsed time and rolled out from ``x0``, as a one-element
+        list of (states, controls, duals, cold=False); empty after a failure or without one."""
         previous = self._previous
-        if previous is not None and previous.trajectory is not None:
-            elapsed = inputs.now - previous.stamp
-            controls = np.column_stack([np.interp(self.times + elapsed, self.times, previous.solution.controls[:, i],
-                                                  right=0.0) for i in range(2)])
-            states = self._rollout(x0, controls)
-            shift = int(round(elapsed / self.params.dt))
-            lam = (None, None) if shift != 0 else (previous.solution.lam_w, previous.solution.lam_g)
-            return states, controls, lam, False
-        return (*self._guess_from_reference(inputs.reference, x0, inputs.now), (None, None), True)
+        if previous is None or previous.trajectory is None:
+            return []
+        elapsed = inputs.now - previous.stamp
+        controls = np.column_stack([np.interp(self.times + elapsed, self.times, previous.solution.controls[:, i],
+                                              right=0.0) for i in range(2)])
+        states = self._rollout(x0, controls)
+        # Duals only carry over when no stage shifted (Ipopt; fatrop takes a primal guess only).
+        shift = int(round(elapsed / self.params.dt))
+        lam = (None, None) if shift != 0 else (previous.solution.lam_w, previous.solution.lam_g)
+        return [(states, controls, lam, False)]
 
     def _guess_from_reference(self, reference: Trajectory, x0: np.ndarray, now: float):
         t = np.clip(now + self.times - reference.stamp, reference.t[0], reference.t[-1])
@@ -408,11 +417,12 @@ class TrajectorySupervisor:
                 else:
                     block[:, column] = values[:, i]
         if layout.pairs_per_circle:
-            self._fill_obstacles(block, objects, states, centres, now)
+            self._fill_obstacles(block, objects, states, now)
         return block.ravel()
 
-    def _object_circles(self, objects: ObjectList, states: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
-        """Circle centres ``(K, C, 2)`` and radii ``(C,)`` of the nearest objects ahead over the stages."""
+    def _objects_ahead(self, objects: ObjectList, states: np.ndarray, now: float) -> list[np.ndarray]:
+        """Pose hypotheses ``(H, K, 3)`` of the nearest objects ahead (at most ``max_objects``) that
+        come within the search radius of the planned positions ``states``, nearest first."""
         obs = self.params.obstacles
         ego_x, ego_y, ego_psi = states[0, IX], states[0, IY], states[0, IPSI]
         candidates = []
@@ -424,12 +434,16 @@ class TrajectorySupervisor:
             if not hypotheses:
                 continue
             poses = np.stack(hypotheses)  # (H, K, 3)
-            gap = np.min(np.hypot(poses[:, :, 0] - states[None, :, IX], poses[:, :, 1] - states[None, :, IY]))
+            gap = float(np.min(np.hypot(poses[:, :, 0] - states[None, :, IX], poses[:, :, 1] - states[None, :, IY])))
             if gap <= obs.search_radius:
-                candidates.append((gap, obj, poses))
-        candidates.sort(key=lambda c: c[0])
+                candidates.append((gap, obj.id, obj, poses))
+        candidates.sort(key=lambda c: (c[0], c[1]))
+        return [(obj, poses) for _, _, obj, poses in candidates[:obs.max_objects]]
+
+    def _object_circles(self, objects: ObjectList, states: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """Circle centres ``(K, C, 2)`` and radii ``(C,)`` of the nearest objects ahead over the stages."""
         centres, radii = [], []
-        for _, obj, poses in candidates[:obs.max_objects]:
+        for obj, poses in self._objects_ahead(objects, states, now):
             local, radius = covering_circles_local(obj.length, obj.width)
             for pose in poses:
                 cos_h, sin_h = np.cos(pose[:, 2]), np.sin(pose[:, 2])
@@ -440,9 +454,21 @@ class TrajectorySupervisor:
             return np.zeros((len(states), 0, 2)), np.zeros(0)
         return np.stack(centres, axis=1), np.asarray(radii)
 
-    def _fill_obstacles(self, block: np.ndarray, objects: ObjectList, states: np.ndarray, centres: np.ndarray,
-                        now: float) -> None:
-        layout, obs = self.ocp.layout, self.params.obstacles
+    def _closeness(self, states: np.ndarray, object_centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """The obstacle constraint's own measure ``(K, n_ego, C)``: below 1 the pair is too close."""
+        obs = self.params.obstacles
+        centres = circle_centres(states, self.ego_offsets)  # (K, n, 2)
+        cos_psi, sin_psi = np.cos(states[:, IPSI])[:, None, None], np.sin(states[:, IPSI])[:, None, None]
+        d = object_centres[:, None, :, :] - centres[:, :, None, :]  # (K, n, C, 2)
+        d_lon = d[..., 0] * cos_psi + d[..., 1] * sin_psi
+        d_lat = -d[..., 0] * sin_psi + d[..., 1] * cos_psi
+        lon_min = (self.ego_radius + radii[None, None, :] + obs.longitudinal_margin
+                   + obs.time_headway * states[:, IV][:, None, None])
+        lat_min = self.ego_radius + radii[None, None, :] + obs.lateral_margin
+        return (d_lon / lon_min) ** 2 + (d_lat / lat_min) ** 2
+
+    def _fill_obstacles(self, block: np.ndarray, objects: ObjectList, states: np.ndarray, now: float) -> None:
+        layout = self.ocp.layout
         park = states[0, :2] + PARK_DISTANCE
         for i in range(len(self.ego_offsets)):
             for q in range(layout.pairs_per_circle):
@@ -452,21 +478,64 @@ class TrajectorySupervisor:
         object_centres, radii = self._object_circles(objects, states, now)
         if radii.size == 0:
             return
-        cos_psi, sin_psi = np.cos(states[:, IPSI]), np.sin(states[:, IPSI])
+        closeness = self._closeness(states, object_centres, radii)
+        stages = np.arange(len(states))
         for i in range(len(self.ego_offsets)):
-            d = object_centres - centres[:, i:i + 1, :]  # (K, C, 2)
-            d_lon = d[:, :, 0] * cos_psi[:, None] + d[:, :, 1] * sin_psi[:, None]
-            d_lat = -d[:, :, 0] * sin_psi[:, None] + d[:, :, 1] * cos_psi[:, None]
-            lon_min = self.ego_radius + radii[None, :] + obs.longitudinal_margin + obs.time_headway * states[:, IV:IV + 1]
-            lat_min = self.ego_radius + radii[None, :] + obs.lateral_margin
-            closeness = (d_lon / lon_min) ** 2 + (d_lat / lat_min) ** 2  # the constraint's own measure
-            order = np.argsort(closeness, axis=1)[:, :layout.pairs_per_circle]
+            order = np.argsort(closeness[:, i, :], axis=1)[:, :layout.pairs_per_circle]
             for q in range(order.shape[1]):
-                col = layout.slot(i, q)
-                pick = order[:, q]
-                block[:, col] = object_centres[np.arange(len(states)), pick, 0]
-                block[:, col + 1] = object_centres[np.arange(len(states)), pick, 1]
+                col, pick = layout.slot(i, q), order[:, q]
+                block[:, col] = object_centres[stages, pick, 0]
+                block[:, col + 1] = object_centres[stages, pick, 1]
                 block[:, col + 2] = radii[pick]
+
+    def _stop_before_blocked(self, states: np.ndarray, objects: ObjectList, now: float) -> np.ndarray:
+        """A reference guess that runs into an object becomes a guess that brakes to a stop before it.
+
+        Started inside an obstacle, the interior-point iterate tends to leave the lane sideways
+        instead of braking (measured: corridor slack of several metres, no convergence); a guess
+        that already stops is next to the solution the constraints leave.
+        """
+        object_centres, radii = self._object_circles(objects, states, now)
+        if radii.size == 0:
+            return states
+        blocked = np.nonzero(np.min(self._closeness(states, object_centres, radii), axis=(1, 2)) < 1.0)[0]
+        if blocked.size == 0 or blocked[0] == 0:
+            return states
+        s_path = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(states[:, IX]), np.diff(states[:, IY])))))
+        obs, v0 = self.params.obstacles, max(float(states[0, IV]), 0.0)
+        s_stop = max(0.0, s_path[blocked[0]] - obs.longitudinal_margin)
+        limits = self.vehicle.limits.ocp
+        deceleration = min(max(v0 * v0 / (2.0 * max(s_stop, 1e-3)), 0.5), -limits.acceleration[0])
+        t_stop = v0 / deceleration
+        t = np.minimum(self.times, t_stop)
+        s_new = np.minimum(v0 * t - 0.5 * deceleration * t * t, s_stop)
+        guess = states.copy()
+        for index in (IX, IY, IPSI):
+            guess[:, index] = np.interp(s_new, s_path, states[:, index])
+        guess[:, IS] = s_new
+        guess[:, IV] = np.where(self.times < t_stop, v0 - deceleration * self.times, 0.0)
+        guess[:, IA] = np.where(self.times < t_stop, -deceleration, 0.0)
+        guess[0] = states[0]
+        return guess
+
+    def _changed_intent(self, reference_states: np.ndarray, output_states: np.ndarray, objects: ObjectList,
+                        now: float) -> str | None:
+        """Which object the output passes in another order than the reference; None if none."""
+        obs = self.params.obstacles
+        seen = {}
+        for states in (reference_states, output_states):
+            for obj, poses in self._objects_ahead(objects, states, now):
+                seen.setdefault(obj.id, (obj, poses))
+        for obj, poses in seen.values():
+            _, radius = covering_circles_local(obj.length, obj.width)
+            distance = self.ego_radius + radius + obs.lateral_margin
+            for hypothesis in poses:
+                expected = passage_order(reference_states[:, :2], self.times, hypothesis[:, :2], self.times, distance)
+                planned = passage_order(output_states[:, :2], self.times, hypothesis[:, :2], self.times, distance)
+                if changed_order(expected, planned):
+                    return (f"order of passage with object {obj.id} changed from the reference's "
+                            f"{expected.name.lower()} to {planned.name.lower()}")
+        return None
 
     # ------------------------------------------------------------------ outputs
 

@@ -34,7 +34,6 @@ def _run(report_figure, name: str, **options) -> dict:
     return summary
 
 
-@pytest.mark.long
 def test_stops_behind_a_stopped_vehicle(report_figure):
     summary = _run(report_figure, "stopped_vehicle")
     assert summary["success"], summary["failures"]
