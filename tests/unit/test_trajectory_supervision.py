@@ -36,7 +36,8 @@ PARAMS = load_supervision_params()
 TOL = 1e-4  # the core's check and slack tolerance
 N_OUT = PARAMS.steps + 1
 
-KINDS = [SolverKind.ipopt, pytest.param(SolverKind.fatrop, marks=pytest.mark.long)]
+#: The shipped setting (fatrop warm starts, Ipopt cold starts) everyday; Ipopt alone, for parity, in the slow tier.
+KINDS = [SolverKind.fatrop, pytest.param(SolverKind.ipopt, marks=pytest.mark.long)]
 
 
 # --------------------------------------------------------------------------- fixtures and helpers
@@ -59,12 +60,14 @@ def curve_route(track):
 
 @pytest.fixture(scope="module")
 def supervisors(track):
-    """One supervisor per solver kind, built on first use."""
+    """One supervisor per solver kind, built on first use: ``fatrop`` is the shipped setting (fatrop for
+    warm starts, Ipopt for cold starts and retries), ``ipopt`` uses Ipopt for both."""
     built: dict[SolverKind, TrajectorySupervisor] = {}
 
-    def get(kind: SolverKind = SolverKind.ipopt) -> TrajectorySupervisor:
+    def get(kind: SolverKind = PARAMS.solver.kind) -> TrajectorySupervisor:
         if kind not in built:
-            params = dataclasses.replace(PARAMS, solver=dataclasses.replace(PARAMS.solver, kind=kind))
+            cold = PARAMS.solver.cold_kind if kind is PARAMS.solver.kind else kind
+            params = dataclasses.replace(PARAMS, solver=dataclasses.replace(PARAMS.solver, kind=kind, cold_kind=cold))
             built[kind] = TrajectorySupervisor(track, params, VEHICLE)
         return built[kind]
 
@@ -512,8 +515,9 @@ def perturbed_solve(sup, ref, ego, route, objects, rng, spread=0.1):
     return solution, trajectory, report
 
 
-_FLIPS = ("core misbehaviour: with speed guesses scaled by 0.6..1.4 the OCP converges to the other optimum "
-          "(measured 4/20 go -> yield and 2/20 yield -> go, seed 1) or does not converge")
+_FLIPS = ("the bare OCP (no intent check) has two optima: from speed guesses scaled by 0.6..1.4 it lands in "
+          "the other one (measured 4/20 go -> yield, 2/20 yield -> go); the core's intent check re-solves or "
+          "fails, see test_core_output_keeps_the_reference_intent_from_20_perturbed_warm_starts")
 
 
 @pytest.mark.long
