@@ -81,7 +81,7 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
         raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
 
 
-def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "fallback", echo) -> dict:
+def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "supervised-fallback-ref", echo) -> dict:
     """Drive a scenario with a stack, recorded; print what happened."""
     from planning_common.isolation import isolate_environment
     from planning_sim.node import write_summary
