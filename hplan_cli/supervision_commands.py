@@ -21,10 +21,10 @@ def _int_list(ctx, param, value: str) -> tuple[int, ...]:
 
 
 def _solver_list(ctx, param, value: str) -> tuple[str, ...]:
-    from trajectory_supervision_node.params import SolverKind
+    from trajectory_supervision_node.bench import SOLVER_SETTINGS
 
     kinds = tuple(v.strip() for v in value.split(",") if v.strip())
-    known = [k.value for k in SolverKind]
+    known = list(SOLVER_SETTINGS)
     bad = [k for k in kinds if k not in known]
     if not kinds or bad:
         raise click.BadParameter(f"solvers must be among {', '.join(known)}, got {value!r}")
@@ -37,17 +37,21 @@ def bench() -> None:
 
 
 @bench.command("supervision")
-@click.option("--solvers", default="ipopt,fatrop", show_default=True, callback=_solver_list,
-              help="comma-separated solver kinds")
+@click.option("--solvers", default="fatrop+ipopt,fatrop,ipopt", show_default=True, callback=_solver_list,
+              help="comma-separated solver settings: fatrop+ipopt (the shipped one: fatrop for warm starts, "
+                   "Ipopt for cold starts and retries), fatrop, ipopt (one solver for every solve)")
 @click.option("--obstacles", default="0,5,15", show_default=True, callback=_int_list,
               help="comma-separated obstacle counts (each also sets obstacles.max_objects)")
-@click.option("--cycles", default=100, show_default=True, type=click.IntRange(min=1),
+@click.option("--cycles", default=250, show_default=True, type=click.IntRange(min=1),
               help="replanning cycles (0.1 s each) of the fixed sequence")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="write every row (with the per-cycle solve times) to this file")
 @click.option("--quick", is_flag=True, help=f"only {QUICK_CYCLES} cycles (for tests)")
+@click.option("--jit/--no-jit", "jit", default=None,
+              help="compiled (cached) NLP functions, or the SX virtual machine; default: solver.jit of the "
+                   "parameters. A cold cache compiles each problem first (minutes; counted in build s)")
 def bench_supervision(solvers: tuple[str, ...], obstacles: tuple[int, ...], cycles: int, json_path: Path | None,
-                      quick: bool) -> None:
+                      quick: bool, jit: bool | None) -> None:
     """Solve time (median, p95, p99, max), iterations and success rate of the supervision's OCP
     per solver, obstacle count, cold and warm start, over one fixed replanning sequence on the
     test track (the safety fallback's references, recorded once)."""
@@ -61,10 +65,10 @@ def bench_supervision(solvers: tuple[str, ...], obstacles: tuple[int, ...], cycl
     click.echo(f"machine: {m['cpu_count']} CPUs, {m['platform']}, Python {m['python']}")
     click.echo(f"sequence: test track from (300, 0) at 10 m/s, {cycles} cycles of 0.1 s, lock-step "
                f"(the budget is only counted), solvers {', '.join(solvers)}, obstacles "
-               f"{', '.join(map(str, obstacles))}\n")
+               f"{', '.join(map(str, obstacles))}, JIT {'parameters' if jit is None else ('on' if jit else 'off')}\n")
     click.echo(TABLE_HEADER)
     click.echo("|" + "---|" * (TABLE_HEADER.count("|") - 1))
-    report = run_bench(solvers=solvers, obstacles=obstacles, cycles=cycles,
+    report = run_bench(solvers=solvers, obstacles=obstacles, cycles=cycles, jit=jit,
                        on_row=lambda row: click.echo(table_row(row)))
     failures = {}
     for row in report["rows"]:

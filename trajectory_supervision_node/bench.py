@@ -155,7 +155,7 @@ def run_configuration(track: HDMap, params: SupervisionParams, vehicle: VehicleP
     its = np.asarray(iterations)
     n = len(times)
     return {
-        "solver": params.solver.kind.value, "obstacles": sequence.obstacles,
+        "solver": solver_label(params), "jit": params.solver.jit, "obstacles": sequence.obstacles,
         "max_objects": params.obstacles.max_objects, "mode": mode, "cycles": n,
         "build_time_s": build_time,
         "solve_ms_median": _percentile(t_ms, 50), "solve_ms_p95": _percentile(t_ms, 95),
@@ -175,16 +175,35 @@ def machine() -> dict:
             "python": platform.python_version()}
 
 
-def run_bench(*, solvers=("ipopt", "fatrop"), obstacles=(0, 5, 15), cycles: int = 100, modes=MODES,
+#: Solver settings the bench compares: the shipped one (fatrop warm, Ipopt cold and retry) and each
+#: solver alone for every solve.
+SOLVER_SETTINGS: dict[str, tuple[SolverKind, SolverKind]] = {
+    "fatrop+ipopt": (SolverKind.fatrop, SolverKind.ipopt),
+    "fatrop": (SolverKind.fatrop, SolverKind.fatrop),
+    "ipopt": (SolverKind.ipopt, SolverKind.ipopt),
+}
+
+
+def solver_label(params: SupervisionParams) -> str:
+    """``fatrop`` / ``ipopt`` when one solver does every solve, else ``WARM+COLD``."""
+    warm, cold = params.solver.kind.value, params.solver.cold_kind.value
+    return warm if warm == cold else f"{warm}+{cold}"
+
+
+def run_bench(*, solvers=tuple(SOLVER_SETTINGS), obstacles=(0, 5, 15), cycles: int = 250, modes=MODES,
               params: SupervisionParams | None = None, vehicle: VehicleParams | None = None,
-              on_row=None) -> dict:
+              on_row=None, jit: bool | None = None) -> dict:
     """Every (solver, obstacle count, mode) configuration over the fixed sequence.
 
-    ``params`` defaults to the shipped supervision parameters; per configuration only
-    ``solver.kind`` and ``obstacles.max_objects`` (= the obstacle count, so the problem has a slot
-    for each object) change. ``on_row`` is called with each row as it completes.
+    ``solvers`` are keys of ``SOLVER_SETTINGS``. ``params`` defaults to the shipped supervision
+    parameters; per configuration only ``solver.kind``, ``solver.cold_kind`` and ``obstacles.max_objects`` (= the obstacle count, so the problem has a slot
+    for each object) change. ``jit`` (if not None) sets ``solver.jit``: compiled NLP functions,
+    cached (the first build of each problem compiles; its ``build_time_s`` includes that).
+    ``on_row`` is called with each row as it completes.
     """
     base = params or load_supervision_params()
+    if jit is not None:
+        base = dataclasses.replace(base, solver=dataclasses.replace(base.solver, jit=jit))
     vehicle = vehicle or load_vehicle()
     track = HDMap.load_shipped("test_track")
     rows, sequences = [], {}
@@ -192,7 +211,8 @@ def run_bench(*, solvers=("ipopt", "fatrop"), obstacles=(0, 5, 15), cycles: int 
         sequences[count] = record_sequence(track, cycles, count, vehicle)
     for kind in solvers:
         for count in obstacles:
-            p = dataclasses.replace(base, solver=dataclasses.replace(base.solver, kind=SolverKind(kind)),
+            warm, cold = SOLVER_SETTINGS[kind]
+            p = dataclasses.replace(base, solver=dataclasses.replace(base.solver, kind=warm, cold_kind=cold),
                                     obstacles=dataclasses.replace(base.obstacles, max_objects=count))
             for mode in modes:
                 row = run_configuration(track, p, vehicle, sequences[count], mode)

@@ -152,6 +152,7 @@ class SupervisionOCP:
         # (Ipopt's filter line search recovers from poor guesses where fatrop gives up).
         sp = params.solver
         self._kinds = {False: sp.kind, True: sp.cold_kind}
+        self.jit_builds = self._prepare_jit() if sp.jit else ()
         self._solvers = {False: self._make_solver(sp.kind, sp.mu_init, sp.bound_push),
                          True: self._make_solver(sp.cold_kind, sp.cold_mu_init, sp.cold_bound_push)}
 
@@ -282,18 +283,37 @@ class SupervisionOCP:
         self.obstacle_rows = obstacle_rows
 
     def _make_solver(self, kind: SolverKind, mu_init: float, bound_push: float) -> ca.Function:
+        plugin, opts = self._solver_options(kind, mu_init, bound_push)
+        if not self.params.solver.jit:
+            return ca.nlpsol("supervision", plugin, self.nlp, opts)
+        from trajectory_supervision_node.jit import cache_dir, compiled_nlpsol
+
+        solver, _ = compiled_nlpsol("supervision", plugin, self.nlp, opts, cache_dir(self.params.solver.jit_cache_dir))
+        return solver
+
+    def _prepare_jit(self):
+        """Compiled functions (trajectory_supervision_node.jit), cached by a hash of the problem: the
+        libraries of both solver instances, the missing ones compiled in parallel."""
+        from trajectory_supervision_node.jit import cache_dir, prepare_libraries
+
+        sp = self.params.solver
+        return prepare_libraries(self.nlp, [self._solver_options(sp.kind, sp.mu_init, sp.bound_push),
+                                            self._solver_options(sp.cold_kind, sp.cold_mu_init, sp.cold_bound_push)],
+                                 cache_dir(sp.jit_cache_dir))
+
+    def _solver_options(self, kind: SolverKind, mu_init: float, bound_push: float) -> tuple[str, dict]:
+        """The nlpsol plugin and options of one solver instance."""
         sp = self.params.solver
         common = {"expand": True, "print_time": False, "error_on_fail": False}
         if kind is SolverKind.fatrop:
-            opts = dict(common, structure_detection="auto", equality=self.equality, debug=False,
-                        fatrop={"print_level": 0, "max_iter": sp.max_iterations, "tol": sp.tolerance,
-                                "mu_init": mu_init, "bound_push": bound_push})
-            return ca.nlpsol("supervision", "fatrop", self.nlp, opts)
-        opts = dict(common, ipopt={"print_level": 0, "sb": "yes", "max_iter": sp.max_iterations,
-                                   "tol": sp.tolerance, "mu_strategy": "adaptive", "mu_init": mu_init,
-                                   "bound_push": bound_push, "bound_frac": bound_push,
-                                   "warm_start_init_point": "yes", "max_wall_time": sp.lockstep_time_cap})
-        return ca.nlpsol("supervision", "ipopt", self.nlp, opts)
+            return "fatrop", dict(common, structure_detection="auto", equality=self.equality, debug=False,
+                                  fatrop={"print_level": 0, "max_iter": sp.max_iterations, "tol": sp.tolerance,
+                                          "mu_init": mu_init, "bound_push": bound_push})
+        return "ipopt", dict(common, ipopt={"print_level": 0, "sb": "yes", "max_iter": sp.max_iterations,
+                                            "tol": sp.tolerance, "mu_strategy": "adaptive", "mu_init": mu_init,
+                                            "bound_push": bound_push, "bound_frac": bound_push,
+                                            "warm_start_init_point": "yes",
+                                            "max_wall_time": sp.lockstep_time_cap})
 
     # ------------------------------------------------------------------ layout helpers
 
@@ -337,6 +357,14 @@ class SupervisionOCP:
         return Solution(states=states, controls=controls, corridor_slack=corridor_slack,
                         obstacle_slack=obstacle_slack, w=w, lam_w=np.asarray(result["lam_x"]).ravel(),
                         lam_g=np.asarray(result["lam_g"]).ravel(),
-                        solver_status=str(stats.get("return_status", "unknown")),
+                        solver_status=_status_text(self._kinds[cold], stats),
                         iterations=int(stats.get("iter_count", -1)), converged=bool(stats.get("success", False)),
                         solve_time=solve_time)
+
+
+def _status_text(kind: SolverKind, stats: dict) -> str:
+    """The solver's own return status; fatrop's numeric flag gets CasADi's unified status beside it."""
+    status = stats.get("return_status", "unknown")
+    if isinstance(status, str):
+        return status
+    return f"{kind.value} return status {status} ({stats.get('unified_return_status', 'unknown')})"
