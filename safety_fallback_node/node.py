@@ -21,7 +21,6 @@ replaced, the ego state needed for any trajectory), publishes the trajectory on
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -43,13 +42,6 @@ _LEVELS = {FallbackState.FOLLOW_ROUTE: DiagnosticStatus.OK, FallbackState.STANDS
            FallbackState.SAFE_STOP: DiagnosticStatus.WARN, FallbackState.NO_PUBLISH: DiagnosticStatus.ERROR}
 
 
-def load_map(name_or_path: str) -> HDMap:
-    """A shipped map by name, or a Lanelet2 file by path (``.osm``)."""
-    if name_or_path.endswith(".osm"):
-        return HDMap.load(Path(name_or_path))
-    return HDMap.load_shipped(name_or_path)
-
-
 class SafetyFallbackNode:
     """Caches the inputs and runs one planner cycle per timer tick (see the module docstring)."""
 
@@ -64,7 +56,7 @@ class SafetyFallbackNode:
         if not 0.0 < period <= 1.0:
             raise SystemExit(f"safety_fallback: period = {period} s is outside (0, 1]")
         lockstep = node.declare_parameter("lockstep", False).value
-        self.planner = FallbackPlanner(load_map(map_name), load_fallback_params(params_file), load_vehicle(vehicle_file))
+        self.planner = FallbackPlanner(HDMap.load_named(map_name), load_fallback_params(params_file), load_vehicle(vehicle_file))
 
         self._latest: dict[str, object] = {"ego": None, "objects": None, "lights": None, "route": None}
         for port, key in (("~/input/ego_state", "ego"), ("~/input/objects", "objects"),

@@ -27,7 +27,6 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -66,13 +65,6 @@ class Rejected:
     error: str
 
 
-def load_map(name_or_path: str) -> HDMap:
-    """A shipped map by name, or a Lanelet2 file by path (``.osm``)."""
-    if name_or_path.endswith(".osm"):
-        return HDMap.load(Path(name_or_path))
-    return HDMap.load_shipped(name_or_path)
-
-
 class TrajectorySupervisionNode:
     """Caches the converted inputs and runs one supervision cycle per timer tick (see the module docstring)."""
 
@@ -92,7 +84,7 @@ class TrajectorySupervisionNode:
             vehicle = load_vehicle(vehicle_file)
         except ParameterError as error:
             raise StartupError(str(error)) from None
-        self.supervisor = TrajectorySupervisor(load_map(map_name), params, vehicle)
+        self.supervisor = TrajectorySupervisor(HDMap.load_named(map_name), params, vehicle)
 
         self.latest: dict[str, object] = {key: None for key, _ in INPUTS.values()}
         for port_name, (key, convert) in INPUTS.items():

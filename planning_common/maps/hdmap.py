@@ -140,6 +140,14 @@ class HDMap:
         """One of the maps this project ships (see ``SHIPPED_MAPS``); its map id is ``name``."""
         return cls.load(shipped_map_path(name), DEFAULT_ORIGIN, name)
 
+    @classmethod
+    def load_named(cls, name_or_path: str) -> HDMap:
+        """A shipped map by name, or a Lanelet2 file by path (``.osm``) -- what a node's ``map``
+        parameter holds."""
+        if name_or_path.endswith(".osm"):
+            return cls.load(Path(name_or_path))
+        return cls.load_shipped(name_or_path)
+
     def __repr__(self) -> str:
         return (f"HDMap({self.map_id!r}, {len(self.lanelet_map.laneletLayer)} lanelets, "
                 f"{len(self._rules)} regulatory elements)")

@@ -22,7 +22,7 @@ from planning_common.maps import HDMap
 from planning_common.scene import EgoState, ObjectClass, ObjectList, Pose2D, TrackedObject
 from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySource
 from planning_common.vehicle import load_vehicle
-from trajectory_supervision_node.checker import CONSTRAINT_GROUPS, check_trajectory
+from trajectory_supervision_node.checker import check_trajectory
 from trajectory_supervision_node.core import Initialization, SupervisionInput, TrajectorySupervisor
 from trajectory_supervision_node.ocp import IV, IX
 from trajectory_supervision_node.params import SolverKind, load_supervision_params
