@@ -25,7 +25,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from planning_common.ros.runner import run_node
+from planning_common.ros.runner import StartupError, declare_planner_parameters, run_node
 from planning_common.interfaces import T
 from planning_common.maps import HDMap
 from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, route_from_msg,
@@ -47,16 +47,12 @@ class SafetyFallbackNode:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        map_name = node.declare_parameter("map", "").value
-        if not map_name:
-            raise SystemExit("safety_fallback: the parameter 'map' (a shipped map name or an .osm file) is required")
-        params_file = node.declare_parameter("params_file", "").value or None
-        vehicle_file = node.declare_parameter("vehicle_file", "").value or None
-        period = node.declare_parameter("period", 0.1).value
-        if not 0.0 < period <= 1.0:
-            raise SystemExit(f"safety_fallback: period = {period} s is outside (0, 1]")
-        lockstep = node.declare_parameter("lockstep", False).value
-        self.planner = FallbackPlanner(HDMap.load_named(map_name), load_fallback_params(params_file), load_vehicle(vehicle_file))
+        settings = declare_planner_parameters(node)
+        try:
+            params, vehicle = load_fallback_params(settings.params_file), load_vehicle(settings.vehicle_file)
+        except ValueError as error:  # ParameterError and the vehicle file's nesting check
+            raise StartupError(str(error)) from None
+        self.planner = FallbackPlanner(HDMap.load_named(settings.map_name), params, vehicle)
 
         self._latest: dict[str, object] = {"ego": None, "objects": None, "lights": None, "route": None}
         for port, key in (("~/input/ego_state", "ego"), ("~/input/objects", "objects"),
@@ -64,9 +60,9 @@ class SafetyFallbackNode:
             create_port_subscription(node, NODE_KEY, port, lambda msg, key=key: self._latest.__setitem__(key, msg))
         self.trajectory_publisher = create_port_publisher(node, NODE_KEY, "~/output/trajectory")
         self.diagnostics_publisher = create_topic_publisher(node, T.DIAGNOSTICS)
-        self.timer = node.create_timer(period, self.cycle)
+        self.timer = node.create_timer(settings.period, self.cycle)
         # Last: the announcement lists the subscriptions made above.
-        self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+        self.lockstep = LockstepAnnouncer(node, self.timer) if settings.lockstep else None
         self.last_output: FallbackOutput | None = None
 
     def _inputs(self, now: float) -> FallbackInput:

@@ -38,8 +38,7 @@ from planning_common.ros.conversions import (ego_state_from_msg, object_list_fro
                                              supervision_report_to_msg, trajectory_from_msg, trajectory_to_msg)
 from planning_common.ros.lockstep import LockstepAnnouncer
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
-from planning_common.ros.runner import StartupError, run_node
-from planning_common.params import ParameterError
+from planning_common.ros.runner import StartupError, declare_planner_parameters, run_node
 from planning_common.vehicle import load_vehicle
 from trajectory_supervision_node.checker import CONSTRAINT_GROUPS
 from trajectory_supervision_node.core import (Initialization, SupervisionInput, SupervisionReport, SupervisionResult,
@@ -70,21 +69,14 @@ class TrajectorySupervisionNode:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        map_name = node.declare_parameter("map", "").value
-        if not map_name:
-            raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required")
-        params_file = node.declare_parameter("params_file", "").value or None
-        vehicle_file = node.declare_parameter("vehicle_file", "").value or None
-        period = node.declare_parameter("period", 0.1).value
-        if not 0.0 < period <= 1.0:
-            raise StartupError(f"period = {period} s is outside (0, 1]")
-        self.lockstep_mode = bool(node.declare_parameter("lockstep", False).value)
+        settings = declare_planner_parameters(node)
+        self.lockstep_mode = settings.lockstep
         try:
-            params = load_supervision_params(params_file)
-            vehicle = load_vehicle(vehicle_file)
-        except ParameterError as error:
+            params = load_supervision_params(settings.params_file)
+            vehicle = load_vehicle(settings.vehicle_file)
+        except ValueError as error:  # ParameterError and the vehicle file's nesting check
             raise StartupError(str(error)) from None
-        self.supervisor = TrajectorySupervisor(HDMap.load_named(map_name), params, vehicle)
+        self.supervisor = TrajectorySupervisor(HDMap.load_named(settings.map_name), params, vehicle)
 
         self.latest: dict[str, object] = {key: None for key, _ in INPUTS.values()}
         for port_name, (key, convert) in INPUTS.items():
@@ -94,7 +86,7 @@ class TrajectorySupervisionNode:
         self.status_publisher = create_port_publisher(node, NODE_KEY, "~/output/status")
         self.markers_publisher = create_port_publisher(node, NODE_KEY, "~/output/markers")
         self.diagnostics_publisher = create_topic_publisher(node, T.DIAGNOSTICS)
-        self.timer = node.create_timer(period, self.cycle)
+        self.timer = node.create_timer(settings.period, self.cycle)
         self.last_result: SupervisionResult | None = None
         # Last: the announcement lists the subscriptions made above.
         self.lockstep = LockstepAnnouncer(node, self.timer) if self.lockstep_mode else None

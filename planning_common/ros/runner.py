@@ -10,6 +10,7 @@ process exits with status 2 -- not with a traceback.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import rclpy
@@ -19,6 +20,32 @@ from rclpy.node import Node
 
 class StartupError(Exception):
     """A node cannot start (bad parameters, missing files); the message says why."""
+
+
+@dataclass(frozen=True)
+class PlannerNodeSettings:
+    """The ROS parameters every map-based planning node declares."""
+
+    map_name: str  # a shipped map name or a Lanelet2 .osm path
+    params_file: str | None  # None: the package's shipped file
+    vehicle_file: str | None  # None: the shipped vehicle file
+    period: float  # s, (0, 1]: the cycle, on the node clock
+    lockstep: bool  # answer the simulator's lock-step protocol after every cycle
+
+
+def declare_planner_parameters(node: Node) -> PlannerNodeSettings:
+    """Declare and check ``map`` (required), ``params_file``, ``vehicle_file``, ``period`` and ``lockstep``;
+    StartupError names a bad one."""
+    map_name = node.declare_parameter("map", "").value
+    if not map_name:
+        raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required")
+    params_file = node.declare_parameter("params_file", "").value or None
+    vehicle_file = node.declare_parameter("vehicle_file", "").value or None
+    period = node.declare_parameter("period", 0.1).value
+    if not 0.0 < period <= 1.0:
+        raise StartupError(f"period = {period} s is outside (0, 1]")
+    return PlannerNodeSettings(map_name, params_file, vehicle_file, period,
+                               bool(node.declare_parameter("lockstep", False).value))
 
 
 def run_node(name: str, build: Callable[[Node], Any], argv: list[str] | None = None, *,

@@ -5,7 +5,10 @@ cycle and no trajectory; an unconvertible message is reported, not fatal."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -175,3 +178,14 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
     assert ros.spin_until(lambda: step() or (len(acks) >= 3 and bool(statuses)), timeout=5.0, step=0.02)
     assert acks[-1].next_due.sec >= 1000 and statuses[-1].header.stamp.sec >= 1000  # on the simulated clock
     assert not statuses[-1].success and "no reference" in statuses[-1].reason
+
+
+@pytest.mark.parametrize("overrides, named", [({}, "'map'"), ({"map": "test_track", "period": 2.0}, "period"),
+                                              ({"map": "test_track", "params_file": "/nonexistent.yaml"},
+                                               "/nonexistent.yaml")])
+def test_bad_node_parameters_stop_the_start_with_the_reason(ros, overrides, named):
+    from planning_common.ros.runner import StartupError
+
+    node = ros.node("trajectory_supervision", parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    with pytest.raises(StartupError, match=re.escape(named)):
+        TrajectorySupervisionNode(node)
