@@ -198,7 +198,7 @@ class TrajectorySupervisor:
                  solve_time, corridor, intent: str | None = None) -> SupervisionResult:
         sp = self.params.solver
         budget_exceeded = solve_time > sp.time_budget
-        slack = {group: 0.0 for group in CONSTRAINT_GROUPS}
+        slack = _zero_groups()
         slack["corridor"] = float(np.max(solution.corridor_slack[1:], initial=0.0))
         slack["obstacles"] = float(np.max(solution.obstacle_slack[1:], initial=0.0))
         reasons = []
@@ -406,16 +406,13 @@ class TrajectorySupervisor:
         window = (self._s - 10.0, self._s + 20.0 + float(np.max(states[:, IS]) + 2 * max(self.ego_offsets)))
         frenet = corridor.frenet(centres.reshape(-1, 2), s_range=window)
         profile = corridor.at(frenet.s)
-        for name_index, values in enumerate((profile.x, profile.y, profile.heading, profile.curvature,
-                                             profile.left_bound, profile.right_bound)):
-            values = np.asarray(values).reshape(n_points, -1)
-            for i in range(len(self.ego_offsets)):
-                column = layout.corridor_start + i * layout.CORRIDOR + name_index
-                if name_index == 2:  # heading continuous with the guess
-                    values_i = states[:, IPSI] - wrap_angle(states[:, IPSI] - values[:, i])
-                    block[:, column] = values_i
-                else:
-                    block[:, column] = values[:, i]
+        guess_heading = np.repeat(states[:, IPSI], len(self.ego_offsets))
+        # Beyond the corridor's ends its line continues straight (at() holds the end point).
+        curvature = np.where((frenet.s < 0.0) | (frenet.s > corridor.length), 0.0, profile.curvature)
+        columns = np.column_stack((profile.x, profile.y, guess_heading - wrap_angle(guess_heading - profile.heading),
+                                   curvature, profile.left_bound, profile.right_bound))  # (K * n, 6)
+        start = layout.corridor_start
+        block[:, start:start + layout.CORRIDOR * len(self.ego_offsets)] = columns.reshape(n_points, -1)
         if layout.pairs_per_circle:
             self._fill_obstacles(block, objects, states, now)
         return block.ravel()
