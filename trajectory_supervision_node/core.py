@@ -136,6 +136,9 @@ class TrajectorySupervisor:
         self._route: _RouteCache | None = None
         self._s: float | None = None  # m, last ego arc length on the corridor
         self._sequence = 0
+        # The object list (held, so compared by identity) and time the cached hypotheses are for.
+        self._hypotheses_key: tuple[ObjectList, float] | None = None
+        self._hypotheses_value: list = []
 
     # ------------------------------------------------------------------ the cycle
 
@@ -417,20 +420,29 @@ class TrajectorySupervisor:
             self._fill_obstacles(block, objects, states, now)
         return block.ravel()
 
-    def _objects_ahead(self, objects: ObjectList, states: np.ndarray, now: float) -> list[np.ndarray]:
-        """Pose hypotheses ``(H, K, 3)`` of the nearest objects ahead (at most ``max_objects``) that
-        come within the search radius of the planned positions ``states``, nearest first."""
+    def _hypotheses(self, objects: ObjectList, now: float) -> list:
+        """Every object's pose hypotheses ``(H, K, 3)`` at the stage times, once per object list and time."""
+        if self._hypotheses_key is None or self._hypotheses_key[0] is not objects or self._hypotheses_key[1] != now:
+            obs = self.params.obstacles
+            found = []
+            for obj in objects.objects:
+                hypotheses = object_pose_hypotheses(obj, objects.stamp, now + self.times,
+                                                    min_probability=obs.min_probability)
+                if hypotheses:
+                    found.append((obj, np.stack(hypotheses)))
+            self._hypotheses_key, self._hypotheses_value = (objects, now), found
+        return self._hypotheses_value
+
+    def _objects_ahead(self, objects: ObjectList, states: np.ndarray, now: float) -> list:
+        """``(object, poses (H, K, 3))`` of the nearest objects ahead (at most ``max_objects``) that come
+        within the search radius of the planned positions ``states``, nearest first."""
         obs = self.params.obstacles
         ego_x, ego_y, ego_psi = states[0, IX], states[0, IY], states[0, IPSI]
         candidates = []
-        for obj in objects.objects:
+        for obj, poses in self._hypotheses(objects, now):
             ahead = (obj.pose.x - ego_x) * math.cos(ego_psi) + (obj.pose.y - ego_y) * math.sin(ego_psi)
             if ahead < -obs.behind_distance:
                 continue
-            hypotheses = object_pose_hypotheses(obj, objects.stamp, now + self.times, min_probability=obs.min_probability)
-            if not hypotheses:
-                continue
-            poses = np.stack(hypotheses)  # (H, K, 3)
             gap = float(np.min(np.hypot(poses[:, :, 0] - states[None, :, IX], poses[:, :, 1] - states[None, :, IY])))
             if gap <= obs.search_radius:
                 candidates.append((gap, obj.id, obj, poses))
