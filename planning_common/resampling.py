@@ -72,6 +72,17 @@ def state_at(traj: Trajectory, t: float, *, extrapolate: bool) -> dict[str, floa
     return {name: float(value) for name, value in zip(POINT_FIELDS, row)}
 
 
+def states_at(traj: Trajectory, times) -> np.ndarray:
+    """Every point field (columns in ``POINT_FIELDS`` order, ``(M, 11)``) at ``times`` (s, relative to
+    the stamp), each held at the first or last point outside ``[t[0], t[-1]]`` as ``state_at`` with
+    ``extrapolate=True`` does. Same errors as ``state_at``."""
+    points = _validated_points(traj)
+    query = np.asarray(times, dtype=np.float64).ravel()
+    if not np.all(np.isfinite(query)):
+        raise ValueError("query times must be finite")
+    return _at_times(points, np.clip(query, points[0, _T], points[-1, _T]))
+
+
 def resample_time(traj: Trajectory, dt: float, horizon: float) -> Trajectory:
     """The trajectory at ``t[0] + k * dt`` (s) for every ``k * dt <= horizon``.
 

@@ -142,7 +142,7 @@ def run_configuration(track: HDMap, params: SupervisionParams, vehicle: VehicleP
     times, iterations, successes, over_budget, reasons = [], [], 0, 0, {}
     for cycle in sequence.cycles:
         if mode == "cold":
-            supervisor._previous = None  # what a failure does: the next solve starts from the reference
+            supervisor.forget()  # as after a failure: the next solve starts from the reference
         report = supervisor.step(SupervisionInput(cycle.now, cycle.reference, cycle.ego, cycle.objects,
                                                   sequence.route, lockstep=True)).report
         times.append(report.solve_time)

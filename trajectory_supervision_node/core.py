@@ -33,7 +33,8 @@ from planning_common.maps import Corridor, HDMap
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.geometry import covering_circles_local, wrap_angle
 from planning_common.scene import EgoState, ObjectList, Route
-from planning_common.trajectory import Trajectory, TrajectorySource
+from planning_common.resampling import states_at
+from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams
 from trajectory_supervision_node.checker import CONSTRAINT_GROUPS, check_trajectory
 from trajectory_supervision_node.intent import changed_order, passage_order
@@ -94,11 +95,10 @@ class SupervisionResult:
 
 @dataclass
 class _Previous:
-    """What the next cycle starts from."""
+    """The last published output, which the next cycle starts from (none after a failure)."""
 
     solution: Solution
     stamp: float  # s, time of the solution's first point
-    trajectory: Trajectory | None  # the published output (None after a failure)
 
 
 @dataclass
@@ -139,6 +139,12 @@ class TrajectorySupervisor:
         # The object list (held, so compared by identity) and time the cached hypotheses are for.
         self._hypotheses_key: tuple[ObjectList, float] | None = None
         self._hypotheses_value: list = []
+
+    def forget(self) -> None:
+        """Drop the warm start and the last corridor position: the next step starts as the first one
+        (from the measured state, guessed from the reference, the corridor searched whole)."""
+        self._previous = None
+        self._s = None
 
     # ------------------------------------------------------------------ the cycle
 
@@ -222,7 +228,8 @@ class TrajectorySupervisor:
         if success:
             self._sequence += 1
             trajectory = dataclasses.replace(trajectory, sequence_number=self._sequence)
-        self._previous = _Previous(solution, inputs.now, trajectory if success else None)
+        # After a failure the next plan starts from the measured state.
+        self._previous = _Previous(solution, inputs.now) if success else None
         status = SupervisionReport(
             stamp=inputs.now, reference_sequence_number=reference_sequence,
             output_sequence_number=self._sequence if success else 0, success=success,
@@ -307,11 +314,10 @@ class TrajectorySupervisor:
     def _initial_state(self, inputs: SupervisionInput) -> tuple[np.ndarray, Initialization]:
         ego, previous, replan = inputs.ego, self._previous, self.params.replan
         measured = self._measured_state(ego)
-        if previous is None or previous.trajectory is None:
+        if previous is None:
             return measured, Initialization.VEHICLE_STATE
-        plan = previous.trajectory
-        elapsed = inputs.now - plan.stamp
-        if not 0.0 <= elapsed <= float(plan.t[-1]):
+        elapsed = inputs.now - previous.stamp
+        if not 0.0 <= elapsed <= float(self.times[-1]):
             return measured, Initialization.VEHICLE_STATE
         on_plan = self._interpolate_states(previous.solution.states, elapsed)
         heading = on_plan[IPSI]
@@ -334,7 +340,7 @@ class TrajectorySupervisor:
         """The previous solution shifted by the elapsed time and rolled out from ``x0``, as a one-element
         list of (states, controls, duals, cold=False); empty after a failure or without one."""
         previous = self._previous
-        if previous is None or previous.trajectory is None:
+        if previous is None:
             return []
         elapsed = inputs.now - previous.stamp
         controls = np.column_stack([np.interp(self.times + elapsed, self.times, previous.solution.controls[:, i],
@@ -346,20 +352,17 @@ class TrajectorySupervisor:
         return [(states, controls, lam, False)]
 
     def _guess_from_reference(self, reference: Trajectory, x0: np.ndarray, now: float):
-        t = np.clip(now + self.times - reference.stamp, reference.t[0], reference.t[-1])
-        heading = np.unwrap(reference.heading)
-        heading = np.interp(t, reference.t, heading)
-        heading += x0[IPSI] - heading[0] + wrap_angle(heading[0] - x0[IPSI])
-        states = np.column_stack([np.interp(t, reference.t, reference.x), np.interp(t, reference.t, reference.y),
-                                  np.zeros_like(t), np.interp(t, reference.t, reference.velocity),
-                                  np.interp(t, reference.t, reference.acceleration), heading,
-                                  np.arctan(np.interp(t, reference.t, reference.curvature)
-                                            * self.vehicle.dimensions.wheelbase)])
-        states[:, IS] = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(states[:, IX]), np.diff(states[:, IY])))))
+        """The reference at the stage times (held at its ends) as states and controls, starting at ``x0``."""
+        rows = states_at(reference, now + self.times - reference.stamp)
+        column = {name: rows[:, i] for i, name in enumerate(POINT_FIELDS)}
+        heading = np.unwrap(column["heading"])
+        heading += x0[IPSI] - heading[0] + wrap_angle(heading[0] - x0[IPSI])  # continuous from x0's heading
+        x, y = column["x"], column["y"]
+        states = np.column_stack([x, y, np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y))))),
+                                  column["velocity"], column["acceleration"], heading,
+                                  np.arctan(column["curvature"] * self.vehicle.dimensions.wheelbase)])
         states[0] = x0
-        controls = np.column_stack((np.interp(t, reference.t, reference.jerk),
-                                    np.interp(t, reference.t, reference.steering_rate)))
-        return states, controls
+        return states, np.column_stack((column["jerk"], column["steering_rate"]))
 
     def _rollout(self, x0: np.ndarray, controls: np.ndarray) -> np.ndarray:
         """The model integrated from ``x0`` with ``controls`` (same RK4 as the OCP, bounds respected)."""

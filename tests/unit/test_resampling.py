@@ -11,6 +11,7 @@ from planning_common.resampling import (
     resample_arc_length,
     resample_time,
     state_at,
+    states_at,
     straight_line_trajectory,
 )
 from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySource
@@ -65,6 +66,17 @@ def test_state_at_reproduces_linear_fields():
 def test_state_at_end_points_are_exact():
     assert state_at(LINEAR, 0.0, extrapolate=False)["x"] == LINEAR.x[0]
     assert state_at(LINEAR, 3.0, extrapolate=False)["x"] == LINEAR.x[-1]
+
+
+def test_states_at_equals_state_at_at_every_time_and_holds_the_ends():
+    times = np.array([-1.0, 0.0, 0.4, 1.75, 2.9, 3.0, 7.0])
+    rows = states_at(LINEAR, times)
+    assert rows.shape == (len(times), len(POINT_FIELDS))
+    for row, t in zip(rows, times):
+        expected = state_at(LINEAR, float(t), extrapolate=True)
+        np.testing.assert_allclose(row, [expected[name] for name in POINT_FIELDS], atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        states_at(LINEAR, [0.5, np.nan])
 
 
 @pytest.mark.parametrize("t, expected", [(0.25, PI - 0.05), (0.5, PI), (0.75, -PI + 0.05)])

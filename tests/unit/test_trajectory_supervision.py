@@ -76,8 +76,7 @@ def supervisors(track):
 
 def fresh(sup: TrajectorySupervisor) -> TrajectorySupervisor:
     """Forget the warm start (previous plan) and the last corridor position, as a new supervisor would."""
-    sup._previous = None
-    sup._s = None
+    sup.forget()
     return sup
 
 
@@ -487,15 +486,22 @@ def ego_first(t, x) -> bool:
     return bool(reached.size) and float(t[reached[0]]) < object_time
 
 
-def perturbed_solve(sup, ref, ego, route, objects, rng, spread=0.1):
-    """One solve of the core's OCP from a perturbed initial guess, through the core's own helpers."""
+def first_cycle_guess(sup, ref, ego, route, objects):
+    """A fresh supervisor's first cycle up to its guess: (inputs, route corridor cache, x0, states, controls)
+    -- what a first (cold) call starts from, through the core's own helpers."""
     fresh(sup)
     inputs = SupervisionInput(now=0.0, reference=ref, ego=ego, objects=ObjectList(0.0, tuple(objects)), route=route,
                               lockstep=True)
     cache, problem = sup._corridor_for(route)
     assert problem is None and sup._locate(cache.corridor, ego) is None
     x0, _ = sup._initial_state(inputs)
-    states, controls = sup._guess_from_reference(ref, x0, 0.0)  # what a first call (cold) starts from
+    states, controls = sup._guess_from_reference(ref, x0, 0.0)
+    return inputs, cache, x0, states, controls
+
+
+def perturbed_solve(sup, ref, ego, route, objects, rng, spread=0.1):
+    """One solve of the core's OCP from a perturbed initial guess, through the core's own helpers."""
+    inputs, cache, x0, states, controls = first_cycle_guess(sup, ref, ego, route, objects)
     # speed profile scaled by 1 +- spread plus 0.3 m/s noise, positions re-integrated along the (straight)
     # guess, jerk noise
     factor = rng.uniform(1.0 - spread, 1.0 + spread)
@@ -550,13 +556,7 @@ def perturbed_previous_plan(sup, ref, ego, route, objects, rng, spread):
     from trajectory_supervision_node.core import _Previous
     from trajectory_supervision_node.ocp import Solution
 
-    fresh(sup)
-    inputs = SupervisionInput(now=0.0, reference=ref, ego=ego, objects=ObjectList(0.0, tuple(objects)), route=route,
-                              lockstep=True)
-    cache, problem = sup._corridor_for(route)
-    assert problem is None and sup._locate(cache.corridor, ego) is None
-    x0, _ = sup._initial_state(inputs)
-    states, controls = sup._guess_from_reference(ref, x0, 0.0)
+    _, _, x0, states, controls = first_cycle_guess(sup, ref, ego, route, objects)
     controls = controls.copy()
     target = rng.uniform(1.0 - spread, 1.0 + spread) * EGO_V
     controls[:, 0] = np.clip((target - EGO_V) / 2.0 + rng.normal(0.0, 0.5, len(controls)), *LIMITS.jerk)
@@ -565,7 +565,7 @@ def perturbed_previous_plan(sup, ref, ego, route, objects, rng, spread):
     solution = Solution(states=states, controls=controls, corridor_slack=zeros, obstacle_slack=zeros,
                         w=sup.ocp.pack(states, controls), lam_w=np.zeros(sup.ocp.n_w), lam_g=np.zeros(sup.ocp.n_g),
                         solver_status="injected", iterations=0, converged=True, solve_time=0.0)
-    sup._previous = _Previous(solution, 0.0, sup._trajectory(solution, 0.0, Initialization.VEHICLE_STATE))
+    sup._previous = _Previous(solution, 0.0)
 
 
 @pytest.mark.long
