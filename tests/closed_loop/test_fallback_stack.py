@@ -12,28 +12,15 @@ from planning_sim.scenario import Fault, load_shipped_scenario
 from planning_sim.stacks import stack
 
 
-def _run(report_figure, name: str, **changes) -> dict:
-    scenario = dataclasses.replace(load_shipped_scenario(name), **changes)
-    summary = run_scenario(scenario, stack=stack("fallback"))
-    metrics = summary["metrics"]
-    report_figure(f"fallback stack, {name}: success {summary['success']} ({summary['failures']}), collisions {metrics['collisions']}, "
-          f"progress {metrics['progress']:.1f} m, time to goal {metrics['time_to_goal']}, lateral RMS "
-          f"{summary['lateral_error_rms']:.3f} m, max speed {summary['max_speed'] * 3.6:.1f} km/h, "
-          f"fallback share {summary['fallback_share']}, missed deadlines {len(summary['missed_deadlines'])}")
-    assert summary["node_deaths"] == {}, "a node process died"
-    assert summary["missed_deadlines"] == []
-    return summary
-
-
-def test_stops_behind_a_stopped_vehicle(report_figure):
-    summary = _run(report_figure, "stopped_vehicle")
+def test_stops_behind_a_stopped_vehicle(drive):
+    summary = drive("fallback", "stopped_vehicle")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
 
 
 @pytest.mark.long
-def test_test_track_lap_tracks_the_centerline_at_speed(report_figure):
-    summary = _run(report_figure, "test_track_lap")
+def test_test_track_lap_tracks_the_centerline_at_speed(drive):
+    summary = drive("fallback", "test_track_lap")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
     assert summary["lateral_error_rms"] < 0.3
@@ -43,16 +30,16 @@ def test_test_track_lap_tracks_the_centerline_at_speed(report_figure):
 @pytest.mark.long
 @pytest.mark.parametrize("name", ["urban_lane_following", "red_light_stop_and_go", "follow_slower_lead",
                                   "yield_at_junction"])
-def test_reaches_the_success_criteria(name, report_figure):
-    summary = _run(report_figure, name)
+def test_reaches_the_success_criteria(name, drive):
+    summary = drive("fallback", name)
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0 and summary["metrics"]["red_light_violations"] == 0
 
 
 @pytest.mark.long
 @pytest.mark.parametrize("name", ["test_track_demo", "cut_in", "unprotected_left_turn", "pedestrian_crosswalk"])
-def test_other_scenarios_end_without_collision(name, report_figure):
-    assert _run(report_figure, name)["metrics"]["collisions"] == 0
+def test_other_scenarios_end_without_collision(name, drive):
+    assert drive("fallback", name)["metrics"]["collisions"] == 0
 
 
 FAULT_AT = 3.0

@@ -7,57 +7,35 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planning_sim.run import run_scenario
-from planning_sim.scenario import load_shipped_scenario
-from planning_sim.stacks import stack
-
 STACK = "supervised-fallback-ref"
 #: The supervised trajectory must be the one selected in at least this share of switch cycles.
 MIN_SUPERVISED_SHARE = 0.9
 
 
-def supervised_share(summary: dict) -> float:
-    decisions = summary["switch_decisions"]
-    return decisions.get("SUPERVISED", 0) / max(1, sum(decisions.values()))
-
-
-def _run(report_figure, name: str, **options) -> dict:
-    summary = run_scenario(load_shipped_scenario(name), stack=stack(STACK), **options)
-    metrics = summary["metrics"]
-    report_figure(f"{STACK} stack, {name}: success {summary['success']} ({summary['failures']}), collisions "
-                  f"{metrics['collisions']}, time to goal {metrics['time_to_goal']}, lateral RMS "
-                  f"{summary['lateral_error_rms']:.3f} m, max speed {summary['max_speed'] * 3.6:.1f} km/h, "
-                  f"supervised selected {supervised_share(summary):.1%} ({summary['switch_decisions']}), "
-                  f"wall {summary['wall_time_s']:.0f} s")
-    assert summary["node_deaths"] == {}, "a node process died"
-    assert summary["missed_deadlines"] == []
-    return summary
-
-
-def test_stops_behind_a_stopped_vehicle(report_figure):
-    summary = _run(report_figure, "stopped_vehicle")
+def test_stops_behind_a_stopped_vehicle(drive):
+    summary = drive(STACK, "stopped_vehicle")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
-    assert supervised_share(summary) >= MIN_SUPERVISED_SHARE
+    assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
 
 
 @pytest.mark.long
-def test_test_track_lap(report_figure):
-    summary = _run(report_figure, "test_track_lap")
+def test_test_track_lap(drive):
+    summary = drive(STACK, "test_track_lap")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
-    assert supervised_share(summary) >= MIN_SUPERVISED_SHARE
+    assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
 
 
 @pytest.mark.long
-def test_test_track_demo_outputs_pass_the_independent_check(report_figure, tmp_path):
+def test_test_track_demo_outputs_pass_the_independent_check(drive, report_figure, tmp_path):
     """The demo drive completes, and over its first 500 supervision cycles at least 95 % of the solves
     succeed and every successful output, read back from the recording, satisfies every constraint
     group within 1e-4 by the independent checker."""
-    summary = _run(report_figure, "test_track_demo", record=tmp_path / "bag")
+    summary = drive(STACK, "test_track_demo", record=tmp_path / "bag")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
-    assert supervised_share(summary) >= MIN_SUPERVISED_SHARE
+    assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
     cycles, successes, worst = check_recorded_outputs(summary["recording"], cycles=500)
     report_figure(f"{STACK}, test_track_demo: {successes}/{cycles} solves succeeded; worst re-checked "
                   f"violation of a successful output {max(worst.values()):.2e} ({max(worst, key=worst.get)})")
