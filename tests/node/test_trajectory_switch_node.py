@@ -110,6 +110,11 @@ def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
     # Both candidates gone: the switch publishes nothing (never an old plan re-stamped) and raises ERROR.
     publisher.cancel()
     assert ros.spin_until(lambda: heard[T.SWITCH_DECISION][-1].reason_code == Reason.BOTH_INVALID, timeout=3.0)
+    # Decisions and selections travel on separate topics, so a selection of the cycle before may still
+    # arrive after the first BOTH_INVALID decision: count from a later BOTH_INVALID cycle on.
+    first_invalid = len(heard[T.SWITCH_DECISION])
+    assert ros.spin_until(lambda: len(heard[T.SWITCH_DECISION]) >= first_invalid + 2, timeout=3.0)
+    assert all(d.reason_code == Reason.BOTH_INVALID for d in heard[T.SWITCH_DECISION][first_invalid - 1:])
     selected_before = len(heard[T.SELECTED])
     ros.spin_for(0.35)
     assert len(heard[T.SELECTED]) == selected_before
