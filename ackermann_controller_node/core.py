@@ -31,9 +31,29 @@ ends). Each PID keeps its integrator in output units, so a change of gain does
 not bump the output, and winds it back (reset or back-calculation) when a
 limit cuts its output.
 
+Stopping at a place (a trajectory that comes to rest and stays at rest to its
+end plans a *standstill point*): a stop is a place, not a time, so while a
+standstill is planned the longitudinal targets are read at the ego's own arc
+length along the trajectory (plus ``v * lookahead``) instead of at a time: an
+ego that lags its plan in time still arrives at the point instead of stopping
+short. Within ``stopping.distance`` of the point the speed PID gives way to a
+stopping law: from the state predicted ``stopping.delay`` ahead (the actuator
+lag), the deceleration that -- reached at the controller's jerk limit, building
+up or releasing the braking -- comes to rest exactly at the point, up to
+``stopping.max_deceleration`` (also once the point is passed). Where even
+``stopping.approach_deceleration`` would stop short, the ego is short and slow
+(the plan ran ahead of it and already rests there): the speed PID brings it up
+to the approach profile ``sqrt(2 approach_deceleration d)`` first.
+At standstill (speed <= ``stopping.stopped_velocity``) within
+``stopping.restart_distance`` of the point the brake is held at
+``stopping.hold_deceleration`` until the plan moves its standstill point
+farther ahead or drops it (Autoware's longitudinal controller has the same
+STOPPING and STOPPED states).
+
 Rejected inputs (:class:`StopReason`) give a controlled stop: deceleration
-``max(-k v, -a_max)`` (default k = 0.5 1/s, a_max = 3 m/s^2), jerk-limited,
-steering held, and every PID reset so a later resume starts clean.
+``clip(k v, a_min, a_max)`` (default k = 0.5 1/s, a_min = 1, a_max = 3 m/s^2),
+jerk-limited, down to standstill and then the held brake, steering held, and
+every PID reset so a later resume starts clean.
 
 Frames and units: ``map`` frame, rear-axle reference point, SI units, angles
 in rad and positive to the left.
@@ -49,6 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from planning_common.geometry import wrap_angle
+from planning_common.braking import stopping_distance
 from planning_common.params import load_parameters, parameter
 from planning_common.resampling import state_at
 from planning_common.scene import EgoState
@@ -158,8 +179,37 @@ class InputLimits:
 
 @dataclass(frozen=True)
 class ControlledStopParams:
-    velocity_gain: float = parameter(0.5, unit="1/s", low=0.0, high=10.0, description="k in a = max(-k v, -a_max)")
-    max_deceleration: float = parameter(3.0, unit="m/s^2", low=0.1, high=10.0, description="a_max in a = max(-k v, -a_max)")
+    velocity_gain: float = parameter(0.5, unit="1/s", low=0.0, high=10.0, description="k in a = -clip(k v, a_min, a_max)")
+    min_deceleration: float = parameter(1.0, unit="m/s^2", low=0.1, high=10.0,
+                                        description="a_min: the stop never brakes softer, so it reaches standstill")
+    max_deceleration: float = parameter(3.0, unit="m/s^2", low=0.1, high=10.0, description="a_max in a = -clip(k v, a_min, a_max)")
+
+    def __post_init__(self) -> None:
+        if self.min_deceleration > self.max_deceleration:
+            raise ValueError(f"min_deceleration {self.min_deceleration} exceeds max_deceleration {self.max_deceleration}")
+
+
+@dataclass(frozen=True)
+class StoppingParams:
+    """Coming to rest at the trajectory's standstill point and staying there (see the module docstring)."""
+
+    standstill_velocity: float = parameter(0.01, unit="m/s", low=0.0, high=0.5,
+                                           description="a trajectory at or below this speed to its end plans a standstill")
+    distance: float = parameter(3.0, unit="m", low=0.0, high=20.0,
+                                description="the stopping law acts within this distance of the standstill point")
+    delay: float = parameter(0.2, unit="s", low=0.0, high=1.0,
+                             description="actuator delay the stopping law predicts the state over")
+    max_deceleration: float = parameter(3.0, unit="m/s^2", low=0.1, high=10.0,
+                                        description="hardest braking of the stopping law, and past the point")
+    stopped_velocity: float = parameter(0.05, unit="m/s", low=0.0, high=0.5,
+                                        description="at or below this speed near the point the brake is held")
+    restart_distance: float = parameter(0.1, unit="m", low=0.0, high=5.0,
+                                        description="the hold is released when the standstill point moves farther ahead")
+    hold_deceleration: float = parameter(1.5, unit="m/s^2", low=0.1, high=10.0,
+                                         description="brake held at standstill (also after a controlled stop)")
+    approach_deceleration: float = parameter(0.5, unit="m/s^2", low=0.05, high=5.0,
+                                             description="short of the point with the plan at rest: close the gap "
+                                                         "no faster than this deceleration can stop from")
 
 
 @dataclass(frozen=True)
@@ -168,6 +218,7 @@ class ControllerParams:
     lateral: LateralParams
     inputs: InputLimits
     controlled_stop: ControlledStopParams
+    stopping: StoppingParams
     anti_windup: AntiWindupParams
 
 
@@ -241,6 +292,39 @@ class ControllerOutput:
     heading_error: float = 0.0  # rad, target (with correction) minus ego heading
     velocity_error: float = 0.0  # m/s, target minus ego velocity
     limited: tuple[str, ...] = ()  # names of the limits that cut this command
+    stop_distance: float | None = None  # m along the trajectory to its standstill point (< 0: passed); None: none
+    holding: bool = False  # the brake is held at standstill
+
+
+@dataclass(frozen=True)
+class PlannedStop:
+    """Where a trajectory comes to rest, seen from the ego, and its targets at the ego's place."""
+
+    distance: float  # m along the trajectory from the ego's rear axle to the standstill point; < 0 once passed
+    velocity: float  # m/s, the trajectory's speed at the ego's arc length plus v * lookahead
+    acceleration: float  # m/s^2, likewise
+
+
+def planned_stop(trajectory: Trajectory, ego: EgoState, standstill_velocity: float,
+                 lookahead: float) -> PlannedStop | None:
+    """The standstill that ``trajectory`` plans (it is at or below ``standstill_velocity`` from some
+    point to its end), located from ``ego``; None when it does not come to rest."""
+    rest = trajectory.rest_path(standstill_velocity, (ego.pose.x, ego.pose.y))
+    if rest is None:
+        return None
+    relative, distance = rest
+    count = len(relative)
+    velocity, acceleration = trajectory.velocity[:count], trajectory.acceleration[:count]
+    if relative[-1] - relative[0] <= 1e-6:  # at rest from its first point
+        return PlannedStop(distance, 0.0, 0.0)
+    ahead = max(ego.velocity, 0.0) * lookahead  # from the ego's place on the path
+    if ahead < relative[0]:
+        # Behind the first point (the plan runs ahead of the vehicle): the speed the plan had here,
+        # continuing its first acceleration backwards, v^2 = v0^2 + 2 a0 s.
+        v_target = math.sqrt(max(velocity[0] ** 2 + 2.0 * acceleration[0] * (ahead - relative[0]), 0.0))
+    else:
+        v_target = float(np.interp(ahead, relative, velocity))
+    return PlannedStop(distance, v_target, float(np.interp(ahead, relative, acceleration)))
 
 
 # ------------------------------------------------------------------ PID
@@ -317,6 +401,7 @@ class AckermannController:
         self._curvature: float | None = None
         self._curvature_rate = 0.0
         self._velocity_estimate: float | None = None
+        self._holding = False  # the brake is held at a standstill point
 
     @property
     def pids(self) -> tuple[Pid, Pid, Pid]:
@@ -346,13 +431,24 @@ class AckermannController:
         elapsed = inputs.now - trajectory.stamp
         lon = state_at(trajectory, elapsed + self.params.longitudinal.lookahead, extrapolate=True)
         lat = state_at(trajectory, elapsed + self.params.lateral.lookahead, extrapolate=True)
-        acceleration, jerk, velocity_error, lon_limited = self._longitudinal(lon, ego, dt)
+        stop = planned_stop(trajectory, ego, self.params.stopping.standstill_velocity,
+                            self.params.longitudinal.lookahead)
+        if stop is not None:
+            velocity = stop.velocity
+            if stop.distance <= self.params.stopping.distance:
+                # Short of the point with the plan already at rest there (it ran ahead of the vehicle):
+                # close the gap at no more than the speed that stops at approach_deceleration.
+                velocity = max(velocity, math.sqrt(2.0 * self.params.stopping.approach_deceleration
+                                                   * max(stop.distance, 0.0)))
+            lon = dict(lon, velocity=velocity, acceleration=stop.acceleration)
+        acceleration, jerk, velocity_error, lon_limited = self._longitudinal(lon, ego, dt, stop)
         steering, rate, lateral_error, heading_error, lat_limited = self._lateral(lat, lon["velocity"], ego, dt)
         return ControllerOutput(
             steering_angle=steering, steering_rate=rate, acceleration=acceleration, jerk=jerk,
             target_velocity=lon["velocity"], mode=ControlMode.ACTIVE, reason=StopReason.NONE,
             lateral_error=lateral_error, heading_error=heading_error, velocity_error=velocity_error,
-            limited=lon_limited + lat_limited)
+            limited=lon_limited + lat_limited, stop_distance=None if stop is None else stop.distance,
+            holding=self._holding)
 
     # -------------------------------------------------------------- validation
 
@@ -423,10 +519,16 @@ class AckermannController:
             self._velocity_estimate = 0.0 if estimate * previous <= 0.0 else estimate
         if self._velocity_estimate is None:
             desired = -stop.max_deceleration  # speed never known: assume the vehicle may be moving
+        elif self._velocity_estimate <= self.params.stopping.stopped_velocity:
+            desired = -self.params.stopping.hold_deceleration  # at rest: hold it there
         else:
-            desired = max(-stop.velocity_gain * self._velocity_estimate, -stop.max_deceleration)
+            # Never softer than a_min: a deceleration proportional to the speed alone decays
+            # exponentially and would never reach standstill.
+            desired = -min(max(stop.velocity_gain * self._velocity_estimate, stop.min_deceleration),
+                           stop.max_deceleration)
         acceleration, jerk, limited = self._limit_acceleration(desired, dt)
         self.reset()
+        self._holding = False  # a resume judges its standstill afresh
         self._curvature_rate = 0.0  # steering held: a resume starts from rest
         return ControllerOutput(
             steering_angle=self._steering(), steering_rate=0.0, acceleration=acceleration, jerk=jerk,
@@ -434,14 +536,54 @@ class AckermannController:
 
     # -------------------------------------------------------------- longitudinal
 
-    def _longitudinal(self, target: dict, ego: EgoState, dt: float):
-        params = self.params.longitudinal
+    def _longitudinal(self, target: dict, ego: EgoState, dt: float, stop: PlannedStop | None):
+        params, stopping = self.params.longitudinal, self.params.stopping
         error = target["velocity"] - ego.velocity
+        near = stop is not None and stop.distance <= stopping.restart_distance
+        self._holding = near and (self._holding or ego.velocity <= stopping.stopped_velocity)
+        if self._holding:
+            self._speed_pid.reset()  # a departure starts from a clean integrator
+            acceleration, jerk, limited = self._limit_acceleration(-stopping.hold_deceleration, dt)
+            return acceleration, jerk, error, limited
+        law = self._stopping_law(stop.distance, ego) if stop is not None and stop.distance <= stopping.distance else None
+        if law is not None:
+            # The last metre is a distance, not a speed, to control: the law replaces the speed PID
+            # (which keeps its state, as in a jerk- or acceleration-limited cycle).
+            acceleration, jerk, limited = self._limit_acceleration(law, dt)
+            return acceleration, jerk, error, limited
         feedback = self._speed_pid.update(error, dt, ego.velocity)
         desired = feedback + params.feed_forward_gain * target["acceleration"]
         acceleration, jerk, limited = self._limit_acceleration(desired, dt)
         self._speed_pid.settle(feedback + (acceleration - desired), dt)
         return acceleration, jerk, error, limited
+
+    def _stopping_law(self, distance: float, ego: EgoState) -> float | None:
+        """The acceleration (m/s^2, <= 0) that stops the ego ``distance`` (m) ahead along the path: from the
+        state predicted over the actuator delay at the current acceleration, the deceleration that, reached
+        at the controller's jerk limit (building up or releasing the braking), comes to rest exactly there;
+        the hardest when even that does not. None where the ego is short and slow: even braking at only
+        ``approach_deceleration`` it would stop short (the speed PID then brings it up to the approach
+        profile)."""
+        p = self.params.stopping
+        v, a = max(ego.velocity, 0.0), ego.acceleration
+        if v <= 0.0:
+            return -p.max_deceleration if distance < 0.0 else None
+        jerk = min(abs(j) for j in self._limits.jerk)
+        if v + a * p.delay <= 0.0:
+            delay = v / -a  # at rest within the delay already
+        else:
+            delay = p.delay
+        v_p = v + a * delay
+        d_p = distance - (v * delay + 0.5 * a * delay * delay)
+        if d_p <= 0.0 or stopping_distance(v_p, a, p.max_deceleration, jerk) > d_p:
+            return -p.max_deceleration
+        low, high = p.approach_deceleration, p.max_deceleration
+        if stopping_distance(v_p, a, low, jerk) < d_p:
+            return None
+        for _ in range(30):  # the stopping distance falls as the deceleration grows: bisect
+            middle = 0.5 * (low + high)
+            low, high = (middle, high) if stopping_distance(v_p, a, middle, jerk) > d_p else (low, middle)
+        return -0.5 * (low + high)
 
     # -------------------------------------------------------------- lateral
 
@@ -539,6 +681,6 @@ class AckermannController:
 __all__ = [
     "AckermannController", "AntiWindupMode", "AntiWindupParams", "ControlMode", "ControlledStopParams",
     "ControllerFile", "ControllerInputs", "ControllerOutput", "ControllerParams", "GainSchedule", "InputLimits",
-    "LateralParams", "LongitudinalParams", "NodeParams", "Pid", "PidParams", "SpeedTable", "StopReason",
-    "default_params_file", "load_controller_file",
+    "LateralParams", "LongitudinalParams", "NodeParams", "Pid", "PidParams", "PlannedStop", "SpeedTable",
+    "StopReason", "StoppingParams", "default_params_file", "load_controller_file", "planned_stop",
 ]

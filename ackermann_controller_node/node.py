@@ -107,7 +107,12 @@ class ControllerNode:
             self.node.get_logger().warning(f"unusable trajectory dropped: {error}", throttle_duration_sec=1.0)
 
     def _on_ego(self, msg) -> None:
-        self._ego = ego_state_from_msg(msg)
+        try:
+            self._ego = ego_state_from_msg(msg)
+        except ValueError as error:
+            # Dropping it makes the core stop on a stale ego state; a callback that raised would end the node.
+            self._ego = None
+            self.node.get_logger().warning(f"unusable ego state dropped: {error}", throttle_duration_sec=1.0)
 
     # -------------------------------------------------------------- cycle
 

@@ -49,7 +49,8 @@ def angle_difference(a, b):
 def yaw_to_quaternion(yaw):
     """A rotation by ``yaw`` (rad) about z as a unit quaternion ``(x, y, z, w)``."""
     half = np.asarray(yaw, dtype=np.float64) / 2.0
-    z, w = np.sin(half), np.cos(half)
+    with np.errstate(invalid="ignore"):  # a non-finite yaw gives a NaN quaternion, as it should
+        z, w = np.sin(half), np.cos(half)
     if z.ndim == 0:
         return 0.0, 0.0, float(z), float(w)
     return np.zeros_like(z), np.zeros_like(z), z, w

@@ -150,6 +150,7 @@ NODE_PORTS: dict[str, tuple[Port, ...]] = {
     "trajectory_switch": _ports(
         ("~/input/supervised", T.SUPERVISED), ("~/input/supervision_status", T.SUPERVISION_STATUS),
         ("~/input/fallback", T.FALLBACK), ("~/input/ego_state", T.EGO_STATE), ("~/input/objects", T.OBJECTS),
+        ("~/input/traffic_lights", T.TRAFFIC_LIGHTS), ("~/input/route", T.ROUTE),
         ("~/output/trajectory", T.SELECTED), ("~/output/decision", T.SWITCH_DECISION),
     ),
     "ackermann_controller": _ports(

@@ -101,6 +101,33 @@ class Trajectory:
         """Time from the first to the last point (s); 0 for fewer than two points."""
         return float(self.t[-1] - self.t[0]) if len(self) > 1 else 0.0
 
+    def final_rest_index(self, standstill_velocity: float) -> int | None:
+        """The first point from which the speed stays at or below ``standstill_velocity`` (m/s) to the
+        end -- where the trajectory plans to come to rest and stay -- or None when its last point moves."""
+        moving = np.flatnonzero(self.velocity > standstill_velocity)
+        first = int(moving[-1]) + 1 if len(moving) else 0
+        return first if first < len(self) else None
+
+    def rest_path(self, standstill_velocity: float, point) -> tuple[np.ndarray, float] | None:
+        """Where the trajectory comes to rest, seen from ``point`` (m, (x, y)): the arc lengths (m) of its
+        points up to the first point of the final rest, measured from ``point``'s projection onto that
+        path (so the last entry is the distance still to go, < 0 once passed); None when it does not
+        come to rest. A trajectory at rest from its first point gives that point's distance along its
+        heading."""
+        from planning_common.geometry import cumulative_arc_length, project_point
+
+        last = self.final_rest_index(standstill_velocity)
+        if last is None:
+            return None
+        points = np.column_stack((self.x[:last + 1], self.y[:last + 1]))
+        arc = cumulative_arc_length(points)
+        if arc[-1] <= 1e-6:
+            heading = float(self.heading[last])
+            ahead = (points[-1, 0] - point[0]) * np.cos(heading) + (points[-1, 1] - point[1]) * np.sin(heading)
+            return np.full(last + 1, float(ahead)), float(ahead)
+        relative = arc - project_point(point, points).s
+        return relative, float(relative[-1])
+
     def points(self) -> np.ndarray:
         """All point fields as an (N, 11) array, columns in ``POINT_FIELDS`` order."""
         return np.column_stack([getattr(self, name) for name in POINT_FIELDS]) if len(self) else np.zeros((0, len(POINT_FIELDS)))

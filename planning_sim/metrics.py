@@ -39,6 +39,11 @@ progress
 red-light violations
     Counted from the caller's per-step flag; ``crossed_stop_line`` is the
     geometric test for it.
+standstills (``StandstillLog``)
+    Each time the ego comes to rest after driving: the stopping error (ego minus
+    the rest point of the final approach's plan, along that plan's heading; > 0
+    overran it), the front bumper's gap to the nearest stop line of a light on the
+    route, how long it was held without moving and how far it crept before it departed.
 
 ``summary()`` is JSON-serialisable: plain floats, ints, bools, strings and
 lists; every undefined value (no agents seen, no sample for a jerk, goal not
@@ -47,6 +52,7 @@ reached, never closing) is None, never NaN or infinity.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -196,6 +202,92 @@ class _Signal:
 
     def peak(self) -> float | None:
         return self.max_abs if self.count else None
+
+
+@dataclass(frozen=True)
+class Standstill:
+    """One time the ego came to rest after driving."""
+
+    time: float  # s, the first update at rest
+    x: float  # m, rear axle
+    y: float
+    planned_error: float | None  # m along the plan's heading, ego minus plan (> 0: overran); None: no plan rested
+    stop_line_gap: float | None  # m, front bumper before the nearest route stop line of a light (< 0: past it)
+    stop_line: int | None  # that light's regulatory element id
+    held: float = 0.0  # s at rest without moving, from the first update at rest
+    creep: float = 0.0  # m from the rest position to a later rest before the next departure (speed > moving_speed)
+
+
+class StandstillLog:
+    """Where the ego came to rest against where its plan said (the stopping error), and how it held.
+
+    The plan is the last selected trajectory that was made while the ego still moved (its first point
+    faster than ``plan_speed``), if it comes to rest (``Trajectory.rest_path``): what the controller was
+    last asked to do before the wheels stopped, not the plans made once it stands, which rest wherever
+    it already is. (A plan that moved its rest point between cycles is the planner's doing; the stop-line
+    gap and the red-light count judge the planner.) A plan older than ``max_plan_age`` at the standstill
+    (the controller's trajectory age limit and a cycle: the switch selected nothing since, and the
+    controller stopped on its own) is no plan: that standstill is counted as unplanned. A standstill starts at the first update at or below ``standstill_speed`` after the
+    ego drove faster than ``moving_speed``; ``held`` is how long it then stayed at rest, ``creep`` how far it
+    moved and came to rest again before the speed exceeded ``moving_speed`` (a departure).
+    """
+
+    def __init__(self, plan_speed: float = 0.01, moving_speed: float = 0.5, standstill_speed: float = 0.01,
+                 max_plan_age: float = 0.35) -> None:
+        self.plan_speed, self.moving_speed, self.standstill_speed = plan_speed, moving_speed, standstill_speed
+        self.max_plan_age = max_plan_age
+        self.standstills: list[Standstill] = []
+        self._rest: tuple[float, float, float, float] | None = None  # (x, y, heading, stamp) of the plan's rest point
+        self._moving = False
+        self._held: Standstill | None = None  # the standstill not yet departed from
+        self._still = False  # it has not moved since it came to rest
+
+    def plan(self, trajectory) -> None:
+        """A trajectory was selected (``planning_common.trajectory.Trajectory``)."""
+        if len(trajectory) == 0 or not trajectory.is_finite() or trajectory.velocity[0] < self.plan_speed:
+            return
+        index = trajectory.final_rest_index(self.standstill_speed)
+        self._rest = None if index is None else (float(trajectory.x[index]), float(trajectory.y[index]),
+                                                 float(trajectory.heading[index]), float(trajectory.stamp))
+
+    def update(self, time: float, ego: EgoState, stop_line: tuple[int, float] | None = None) -> None:
+        """One step; ``stop_line`` is (light id, front bumper gap m) of the nearest route light line."""
+        speed = ego.velocity
+        if self._held is not None:
+            if speed > self.moving_speed:
+                self._held, self._still = None, False
+            else:
+                held = self._held
+                self._still = self._still and speed <= self.standstill_speed
+                # Came to rest again without departing: how far it crept (a departure's first metres do not count).
+                moved = math.hypot(ego.pose.x - held.x, ego.pose.y - held.y) if speed <= self.standstill_speed else 0.0
+                self.standstills[-1] = self._held = dataclasses.replace(
+                    held, held=time - held.time if self._still else held.held, creep=max(held.creep, moved))
+                return
+        if speed > self.moving_speed:
+            self._moving = True
+            return
+        if not (self._moving and speed <= self.standstill_speed):
+            return
+        self._moving = False
+        error = None
+        if self._rest is not None and time - self._rest[3] <= self.max_plan_age:
+            x, y, heading, _ = self._rest
+            error = (ego.pose.x - x) * math.cos(heading) + (ego.pose.y - y) * math.sin(heading)
+        self._held = Standstill(time, ego.pose.x, ego.pose.y, error, None if stop_line is None else stop_line[1],
+                                None if stop_line is None else stop_line[0])
+        self._still = True
+        self.standstills.append(self._held)
+        self._rest = None
+
+    def summary(self) -> dict:
+        errors = [abs(s.planned_error) for s in self.standstills if s.planned_error is not None]
+        return {
+            "standstills": [dataclasses.asdict(s) for s in self.standstills],
+            "max_abs_stopping_error": max(errors) if errors else None,
+            "unplanned_standstills": sum(s.planned_error is None for s in self.standstills),
+            "max_creep_at_standstill": max((s.creep for s in self.standstills), default=None),
+        }
 
 
 class RunMetrics:
@@ -350,6 +442,6 @@ class RunMetrics:
 
 
 __all__ = [
-    "AgentBox", "CollisionEvent", "Evaluation", "FailedCriterion", "MetricsParams", "RunMetrics",
-    "SuccessCriteria", "crossed_stop_line",
+    "AgentBox", "CollisionEvent", "Evaluation", "FailedCriterion", "MetricsParams", "RunMetrics", "Standstill",
+    "StandstillLog", "SuccessCriteria", "crossed_stop_line",
 ]

@@ -38,7 +38,7 @@ from rosgraph_msgs.msg import Clock
 from planning_common.interfaces import T
 from planning_common.params import parameter
 from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, route_to_msg, seconds_to_time,
-                                             time_to_nanoseconds, traffic_lights_to_msg)
+                                             time_to_nanoseconds, traffic_lights_to_msg, trajectory_from_msg)
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
 from planning_common.trajectory import TrajectorySource
@@ -73,12 +73,20 @@ class SimulatorParams:
 
 
 class _Actuators:
-    """The latest accepted CAN request per actuator, with its (simulated) arrival time."""
+    """The latest accepted CAN request per actuator, with its (simulated) arrival time.
 
-    def __init__(self) -> None:
+    Before the first command the actuators hold the scenario's initial state, as if it had been
+    commanded at t = 0 (the run starts from a vehicle in motion, handed over), so the usual
+    command timeout applies from the start: a stack that sends nothing within it gets the
+    driver-less brake. Without this the plant braked at once in the first step, before any
+    node was due, and every run began with a 14 m/s^3 jerk no planner had asked for.
+    """
+
+    def __init__(self, initial_acceleration: float, initial_steering: float) -> None:
         self.steering: SteeringCommand | None = None
         self.acceleration: AccelerationCommand | None = None
         self.steering_at = self.acceleration_at = -math.inf
+        self._initial = (initial_acceleration, initial_steering)
 
     def accept(self, frame: Any, now: float) -> None:
         if isinstance(frame, SteeringCommand):
@@ -93,6 +101,9 @@ class _Actuators:
 
         accel = self.acceleration.acceleration if active(self.acceleration, self.acceleration_at) else None
         steer = self.steering.steering_angle if active(self.steering, self.steering_at) else None
+        if now <= timeout:  # the handover at t = 0 (see the class docstring)
+            accel = self._initial[0] if self.acceleration is None else accel
+            steer = self._initial[1] if self.steering is None else steer
         return accel, steer
 
 
@@ -113,13 +124,16 @@ class Simulator:
         # Which source the stack's switch selected, per decision (absent from stacks without a switch).
         self.selected_sources: dict[int, int] = {}
         create_topic_subscription(self.node, T.SWITCH_DECISION, self._on_decision)
+        # The selected plan, for the stopping error of every standstill (metrics.StandstillLog).
+        create_topic_subscription(self.node, T.SELECTED, self._on_selected)
         self.book = LockstepBook(params.participants) if params.lockstep else None
         if self.book is not None:
             create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)
         self.bus = open_bus(params.can_interface, params.can_channel or None, receive_ids=COMMAND_IDS)
         self.checker = FrameChecker(COMMAND_IDS)
         self.encoder = FrameEncoder()
-        self.actuators = _Actuators()
+        start = world.ego_state()
+        self.actuators = _Actuators(start.acceleration, start.steering_angle)
         self.bus_errors: list[str] = []
         self._delayed: deque[tuple[int, T, Any]] = deque()  # (release time ns, topic, message)
         self._route_sent: Route | None = None
@@ -129,6 +143,12 @@ class Simulator:
     def _on_ack(self, message: Any) -> None:
         self.book.on_ack(message.node_name, time_to_nanoseconds(message.header.stamp),
                          time_to_nanoseconds(message.next_due), message.input_topics)
+
+    def _on_selected(self, message: Any) -> None:
+        try:
+            self.world.observe_selected(trajectory_from_msg(message))
+        except ValueError:
+            pass  # an unusable plan promises no rest point; the controller rejects it too
 
     def _on_decision(self, decision: Any) -> None:
         self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1

@@ -84,7 +84,7 @@ STACKS: dict[str, Stack] = {
         "fallback",
         "the deterministic branch alone: safety fallback -> trajectory switch -> Ackermann controller -> CAN",
         (NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
-         NodeLaunch("trajectory_switch_node.node", "trajectory_switch"),
+         NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
          NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
     ),
     "supervised-fallback-ref": Stack(
@@ -94,7 +94,7 @@ STACKS: dict[str, Stack] = {
         (NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
          NodeLaunch("trajectory_supervision_node.node", "trajectory_supervision", scenario_parameters=("map",),
                     remaps=(("~/input/reference", T.FALLBACK.value),)),
-         NodeLaunch("trajectory_switch_node.node", "trajectory_switch"),
+         NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
          NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
     ),
 }

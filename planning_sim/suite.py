@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, Iterable
 
+import numpy as np
+
 from planning_sim.run import run_scenario
 from planning_sim.scenario import load_shipped_scenario, shipped_scenarios
 from planning_sim.stacks import Stack
@@ -24,6 +26,12 @@ def result_row(summary: dict) -> dict:
         "max_abs_long_accel": metrics["max_abs_longitudinal_acceleration"],
         "max_abs_lat_accel": metrics["max_abs_lateral_acceleration"],
         "max_abs_jerk": metrics["max_abs_longitudinal_jerk"],
+        "standstills": len(metrics["standstills"]),
+        "max_abs_stopping_error_m": metrics["max_abs_stopping_error"],
+        "unplanned_standstills": metrics["unplanned_standstills"],
+        "min_stop_line_gap_m": min((s["stop_line_gap"] for s in metrics["standstills"]
+                                    if s["stop_line_gap"] is not None), default=None),
+        "max_creep_at_standstill_m": metrics["max_creep_at_standstill"],
         "fallback_share": summary["fallback_share"],
         "lateral_error_rms_m": summary["lateral_error_rms"],
         "failures": summary["failures"],
@@ -33,9 +41,23 @@ def result_row(summary: dict) -> dict:
     }
 
 
+def stopping_figures(rows: Iterable[dict]) -> dict:
+    """The stopping error (m, where the ego came to rest minus where its plan said, along the plan) over
+    every standstill of the suite: count, median, p99 and max of its magnitude, and the standstills
+    without a plan to compare with."""
+    standstills = [s for row in rows for s in row["summary"]["metrics"]["standstills"]]
+    errors = np.abs([s["planned_error"] for s in standstills if s["planned_error"] is not None])
+    figures = {"standstills": len(standstills), "compared": int(errors.size),
+               "unplanned": len(standstills) - int(errors.size)}
+    if errors.size:
+        figures.update(median=float(np.median(errors)), p99=float(np.percentile(errors, 99)), max=float(errors.max()))
+    return figures
+
+
 def run_suite(stack: Stack, *, scenarios: Iterable[str] | None = None, log_dir: Path | None = None,
               on_result: Callable[[dict], None] | None = None) -> dict:
-    """``{"stack": name, "results": [row, ...]}`` for the given (default: every shipped) scenario."""
+    """``{"stack": name, "results": [row, ...], "stopping_error": {...}}`` for the given (default: every
+    shipped) scenario."""
     results = []
     for name in scenarios or shipped_scenarios():
         summary = run_scenario(load_shipped_scenario(name), stack=stack,
@@ -44,4 +66,4 @@ def run_suite(stack: Stack, *, scenarios: Iterable[str] | None = None, log_dir: 
         results.append(row)
         if on_result is not None:
             on_result(row)
-    return {"stack": stack.name, "results": results}
+    return {"stack": stack.name, "results": results, "stopping_error": stopping_figures(results)}

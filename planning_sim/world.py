@@ -54,7 +54,7 @@ from planning_common.scene import EgoState, ObjectClass, ObjectList, Route, Traf
 from planning_common.vehicle import VehicleParams, load_vehicle
 from planning_sim.agents import EGO_ID, ArrivalBook, Body, PathFrame, TrafficView, build_agent
 from planning_sim.lights import NS_PER_S, STOP_STATES, LightSchedule, seconds_to_ns
-from planning_sim.metrics import AgentBox, RunMetrics, crossed_stop_line
+from planning_sim.metrics import AgentBox, RunMetrics, StandstillLog, crossed_stop_line
 from planning_sim.scenario import Fault, Scenario, load_map, load_shipped_scenario
 from planning_sim.vehicle_model import PlantState, VehicleModel, VehicleModelParams
 
@@ -116,6 +116,7 @@ class World:
         self._plant = VehicleModel(replace(self.params.plant, initial_state=start), self.vehicle)
         self._dims = self.vehicle.dimensions
         self.metrics = RunMetrics(self._dims)
+        self.standstills = StandstillLog()
         self.time_ns = 0
         self._duration_ns = seconds_to_ns(scenario.duration)
         self._command: tuple[float | None, float | None] = (None, None)
@@ -146,6 +147,11 @@ class World:
             if value is not None and not math.isfinite(value):
                 raise ValueError(f"{name} request must be finite or None, got {value}")
         self._command = (acceleration, steering_angle)
+
+    def observe_selected(self, trajectory) -> None:
+        """The stack selected ``trajectory`` (``planning_common.trajectory.Trajectory``): the plan its
+        standstills are measured against (``metrics.StandstillLog``)."""
+        self.standstills.plan(trajectory)
 
     # ------------------------------------------------------------ stepping
 
@@ -192,6 +198,11 @@ class World:
         agents = [AgentBox(b.id, b.object_class, b.box, b.velocity) for b in self.bodies()]
         self.metrics.update(ego, agents, progress=self._s, crossed_red_light=crossed_red_light, goal_reached=at_goal,
                             time=self.time)
+        front = self._s + self._dims.rear_axle_to_front_bumper
+        nearest = min(self._route_lights, key=lambda light: abs(light.s - front), default=None)
+        line = None if nearest is None or abs(nearest.s - front) > _STOP_LINE_RANGE else (
+            nearest.regulatory_element_id, nearest.s - front)
+        self.standstills.update(self.time, ego, line)
 
     # ------------------------------------------------------------ outputs
 
@@ -263,7 +274,7 @@ class World:
             "finished": self.finish_reason(),
             "success": evaluation.success,
             "failures": [str(failure) for failure in evaluation.failures],
-            "metrics": self.metrics.summary(),
+            "metrics": {**self.metrics.summary(), **self.standstills.summary()},
             "max_speed": self._max_speed,
             "final_speed": self._plant.state.velocity,
             "lateral_error_rms": math.sqrt(self._lateral_squares / self._lateral_samples) if self._lateral_samples else None,

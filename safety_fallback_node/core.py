@@ -50,9 +50,10 @@ import numpy as np
 
 from planning_common.geometry import cumulative_arc_length, polyline_curvature, polyline_heading, project_point, \
     wrap_angle
-from planning_common.maps import Corridor, HDMap, StopKind, StopPoint
+from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
+    StopPoint
 from planning_common.params import load_parameters, parameter
-from planning_common.scene import EgoState, LightState, ObjectList, Route, TrackedObject, TrafficLightStates
+from planning_common.scene import EgoState, ObjectList, Route, TrackedObject, TrafficLightStates
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams, load_vehicle
 
@@ -65,7 +66,6 @@ _EXTRAPOLATION_STEP = 0.5
 
 #: Light states that let the route through; every other state (red, red-yellow,
 #: yellow, unknown, off) is treated as red, as the issue asks.
-_GO_STATES = frozenset({LightState.GREEN})
 
 
 def default_params_file() -> Path:
@@ -143,9 +143,8 @@ class FallbackParams:
     tracking_time: float = parameter(0.5, unit="s", low=0.1, high=5.0,
                                      description="time constant of the output's correction towards the profile")
     max_deceleration: float = parameter(4.0, unit="m/s^2", low=1.0, high=4.5,
-                                        description="hardest planned braking; a light closer than its stopping "
-                                                    "distance is driven through")
-    stop_line_margin: float = parameter(0.25, unit="m", low=0.0, high=0.5,
+                                        description="hardest planned braking")
+    stop_line_margin: float = parameter(0.15, unit="m", low=0.0, high=0.5,
                                         description="front bumper stops this far before a stop line")
     lane_change_time: float = parameter(6.0, unit="s", low=1.0, high=15.0,
                                         description="lane-change blend length per m/s of route speed")
@@ -157,6 +156,7 @@ class FallbackParams:
     objects: ObjectRules = field(default_factory=ObjectRules)
     right_of_way: RightOfWayRules = field(default_factory=RightOfWayRules)
     safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
+    stop_lines: StopLineRuleParams = field(default_factory=StopLineRuleParams)
 
 
 @dataclass(frozen=True)
@@ -389,6 +389,7 @@ class FallbackPlanner:
         self._speed_cap = self.params.speed_cap  # m/s, lowered by an object stop, rising after its release
         self._cap_release: tuple[float, float] | None = None  # (time s, speed m/s) of the last release
         self._all_way: dict[int, float] = {}  # element id -> time (s) the ego stood at its line
+        self._stop_lines = StopLineRule(self.params.stop_lines)  # which non-green lines the ego committed to
         self._all_way_released: set[int] = set()
 
     # ------------------------------------------------------------------- cycle
@@ -575,15 +576,18 @@ class FallbackPlanner:
         return _Stop(s0 + distance, _braking_deceleration(v0, distance, p.comfort_deceleration, p.max_deceleration),
                      reason)
 
-    def _stop_at_line(self, line_s: float, s0: float, v0: float, reason: str) -> _Stop | None:
-        """The stop that puts the front bumper ``stop_line_margin`` before a line at ``line_s``
-        (m), or None when the line is passed or cannot be reached at rest even at max deceleration."""
+    def _stop_at_line(self, line_s: float, s0: float, v0: float, reason: str, *, must_stop: bool = False) -> _Stop | None:
+        """The stop that puts the front bumper ``stop_line_margin`` before a line at ``line_s`` (m),
+        or as close after it as braking at max deceleration allows. Without ``must_stop`` (yield
+        lines, all-way stops) None when the line is passed or cannot be reached at rest; with it (a
+        light the ego may not pass, see ``planning_common.maps.stop_lines``) always a stop -- a
+        vehicle over its line stays there."""
         p = self.params
         to_line = line_s - (s0 + self._front)  # m, front bumper to the line
         hardest = v0 * v0 / (2.0 * p.max_deceleration)
-        if to_line < 0.0 or hardest > to_line:
+        if not must_stop and (to_line < 0.0 or hardest > to_line):
             return None
-        distance = max(to_line - p.stop_line_margin, hardest)  # never past the line
+        distance = max(to_line - p.stop_line_margin, hardest)
         return _Stop(s0 + distance, _braking_deceleration(v0, distance, p.comfort_deceleration, p.max_deceleration),
                      reason)
 
@@ -591,20 +595,26 @@ class FallbackPlanner:
         """Stops for the regulatory elements ahead: lights not green, yield lines with conflicting
         traffic, all-way stops until the ego has stood at the line and the junction is clear."""
         stops = []
-        for point in corridor.stops_between(s0, s_end):
+        points = corridor.stops_between(s0, s_end)
+        lines = {point: LineObservation((point.regulatory_element_id, point.lanelet_id), point.s - (s0 + self._front),
+                                        v0, inputs.lights.state_of(point.regulatory_element_id), inputs.ego.acceleration)
+                 for point in points if point.kind == StopKind.TRAFFIC_LIGHT}
+        self._stop_lines.observe(lines.values())
+        for point in points:
             element = point.regulatory_element_id
             if point.kind == StopKind.TRAFFIC_LIGHT:
-                state = inputs.lights.state_of(element)
-                if state in _GO_STATES:
+                line = lines[point]
+                if self._stop_lines.may_pass(line):
                     continue
-                reason = f"traffic light {element} is {state.name}"
-            else:
-                traffic = self._junction_traffic(inputs, corridor, point, s0)
-                if point.kind == StopKind.YIELD and traffic is None:
-                    continue
-                if point.kind == StopKind.ALL_WAY_STOP and self._all_way_may_go(inputs, point, s0, v0, traffic):
-                    continue
-                reason = f"{point.kind.value} {element}" + (f", object {traffic} near" if traffic is not None else "")
+                stops.append(self._stop_at_line(point.s, s0, v0, f"traffic light {element} is {line.state.name}",
+                                                must_stop=True))
+                continue
+            traffic = self._junction_traffic(inputs, corridor, point, s0)
+            if point.kind == StopKind.YIELD and traffic is None:
+                continue
+            if point.kind == StopKind.ALL_WAY_STOP and self._all_way_may_go(inputs, point, s0, v0, traffic):
+                continue
+            reason = f"{point.kind.value} {element}" + (f", object {traffic} near" if traffic is not None else "")
             stop = self._stop_at_line(point.s, s0, v0, reason)
             if stop is not None:
                 stops.append(stop)

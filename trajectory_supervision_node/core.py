@@ -8,7 +8,7 @@ Each cycle (:meth:`TrajectorySupervisor.step`):
 2. a standstill reference with the vehicle standing still gives a standstill trajectory;
 3. choose the initial state (bi-level stabilisation): the state on the previously
    published trajectory at ``now``, unless the vehicle deviates from it beyond a
-   threshold (speed, lateral, heading, steering), stands still, or the last cycle
+   threshold (speed, longitudinal, lateral, heading, steering), stands still, or the last cycle
    failed -- then the measured state;
 4. build the initial guess (the previous solution shifted by the elapsed time and rolled
    out from the initial state, else the reference itself), match the reference, the
@@ -171,6 +171,9 @@ class TrajectorySupervisor:
 
         x0, initialization = self._initial_state(inputs)
         objects, now = inputs.objects, inputs.now
+        # Where the reference comes to rest, the output must rest too, never beyond it.
+        rest = reference.rest_path(self.params.standstill_reference_speed, (x0[IX], x0[IY]))
+        s_max = math.inf if rest is None else rest[1]
         reference_states, reference_controls = self._guess_from_reference(reference, x0, now)
         attempts = self._warm_guess(inputs, x0)
         attempts.append((self._stop_before_blocked(reference_states, objects, now), reference_controls,
@@ -181,7 +184,7 @@ class TrajectorySupervisor:
             # gets one cold retry from the reference.
             parameters = self._parameters(reference, corridor, objects, guess_states, now)
             w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
-            solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold)
+            solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold, s_max=s_max)
             iterations += solution.iterations
             solve_time += solution.solve_time
             trajectory = self._trajectory(solution, now, initialization)
@@ -191,7 +194,8 @@ class TrajectorySupervisor:
                 # The corridor and the object pairs were matched on the guess; re-match them on the
                 # solution and solve once more from it (the iterate may have moved along a tangent).
                 parameters = self._parameters(reference, corridor, objects, solution.states, now)
-                solution = self.ocp.solve(x0, parameters, solution.w, solution.lam_w, solution.lam_g, cold=cold)
+                solution = self.ocp.solve(x0, parameters, solution.w, solution.lam_w, solution.lam_g, cold=cold,
+                                          s_max=s_max)
                 iterations += solution.iterations
                 solve_time += solution.solve_time
                 trajectory = self._trajectory(solution, now, initialization)
@@ -222,6 +226,9 @@ class TrajectorySupervisor:
                 f"{g} {report.max_violation[g]:.3g}" for g in violated))
         if intent is not None:
             reasons.append(intent)
+        overrun = self._rest_overrun(inputs.reference, trajectory)
+        if overrun > sp.check_tolerance:
+            reasons.append(f"ends {overrun:.3g} m past the reference's standstill point")
         if budget_exceeded and not inputs.lockstep:
             reasons.append(f"solve took {solve_time * 1e3:.1f} ms, budget {sp.time_budget * 1e3:.1f} ms")
         success = not reasons
@@ -240,6 +247,13 @@ class TrajectorySupervisor:
         left, right = self._corridor_edges(corridor, solution.states) if success else (None, None)
         return SupervisionResult(trajectory if success else None, status, circles if success else None,
                                  self.ego_radius, left, right)
+
+    def _rest_overrun(self, reference: Trajectory, output: Trajectory) -> float:
+        """How far (m) the output's last point lies past the point where the reference comes to rest,
+        measured on the reference's path (independent of the OCP's own distance state); 0 when the
+        reference does not come to rest or the output stays behind it."""
+        rest = reference.rest_path(self.params.standstill_reference_speed, (output.x[-1], output.y[-1]))
+        return 0.0 if rest is None else max(-rest[1], 0.0)
 
     # ------------------------------------------------------------------ inputs
 
@@ -321,8 +335,11 @@ class TrajectorySupervisor:
             return measured, Initialization.VEHICLE_STATE
         on_plan = self._interpolate_states(previous.solution.states, elapsed)
         heading = on_plan[IPSI]
-        lateral = -(ego.pose.x - on_plan[IX]) * math.sin(heading) + (ego.pose.y - on_plan[IY]) * math.cos(heading)
+        dx, dy = ego.pose.x - on_plan[IX], ego.pose.y - on_plan[IY]
+        lateral = -dx * math.sin(heading) + dy * math.cos(heading)
+        longitudinal = dx * math.cos(heading) + dy * math.sin(heading)
         deviations = (abs(ego.velocity - on_plan[IV]) > replan.velocity, abs(lateral) > replan.lateral,
+                      abs(longitudinal) > replan.longitudinal,
                       abs(wrap_angle(ego.pose.heading - heading)) > replan.heading,
                       abs(ego.steering_angle - on_plan[IDELTA]) > replan.steering,
                       abs(ego.velocity) < replan.standstill_speed and on_plan[IV] < replan.standstill_speed)
@@ -554,10 +571,15 @@ class TrajectorySupervisor:
     def _trajectory(self, solution: Solution, now: float, initialization: Initialization) -> Trajectory:
         states, controls = solution.states, solution.controls
         wheelbase = self.vehicle.dimensions.wheelbase
+        # A speed below 0 by no more than the check tolerance is the solver's tolerance at an active bound
+        # (a plan resting where the reference does), not reversing: published as 0, since the validator's
+        # bound is exact. A larger one stays, and the independent check fails it.
+        velocity = states[:, IV]
+        velocity = np.where((velocity < 0.0) & (velocity >= -self.params.solver.check_tolerance), 0.0, velocity)
         return Trajectory(stamp=now, source=TrajectorySource.SUPERVISED, sequence_number=0,
                           initialized_from_vehicle_state=initialization is Initialization.VEHICLE_STATE,
                           t=self.times.copy(), x=states[:, IX], y=states[:, IY], heading=wrap_angle(states[:, IPSI]),
-                          velocity=states[:, IV], acceleration=states[:, IA],
+                          velocity=velocity, acceleration=states[:, IA],
                           curvature=np.tan(states[:, IDELTA]) / wheelbase, steering_angle=states[:, IDELTA],
                           s=states[:, IS], jerk=controls[:, 0], steering_rate=controls[:, 1])
 

@@ -338,10 +338,14 @@ class SupervisionOCP:
     # ------------------------------------------------------------------ solve
 
     def solve(self, x0: np.ndarray, parameters: np.ndarray, w_guess: np.ndarray,
-              lam_w: np.ndarray | None = None, lam_g: np.ndarray | None = None, *, cold: bool = False) -> Solution:
+              lam_w: np.ndarray | None = None, lam_g: np.ndarray | None = None, *, cold: bool = False,
+              s_max: float = math.inf) -> Solution:
         """Solve from the fixed initial state ``x0`` (7,) with a primal (and, for Ipopt, dual) guess;
-        ``cold`` picks the solver settings for a guess that is not a previous solution."""
+        ``cold`` picks the solver settings for a guess that is not a previous solution; ``s_max``
+        (m) bounds the distance driven at every later node (the reference's standstill point)."""
         lbw, ubw = self.lbw.copy(), self.ubw.copy()
+        ubw[IS::self.stage_width][:self.steps + 1] = s_max  # a bound per solve: nothing is rebuilt
+        ubw[(self.steps + 1) * self.stage_width + IS] = s_max
         lbw[:NX] = ubw[:NX] = x0
         guess = np.clip(w_guess, lbw, ubw)
         args = {"x0": guess, "p": parameters, "lbx": lbw, "ubx": ubw, "lbg": self.lbg, "ubg": self.ubg}

@@ -98,6 +98,8 @@ class ReplanThresholds:
     """Deviations of the measured state from the previous plan that force a replan from the vehicle."""
 
     velocity: float = parameter(2.0, unit="m/s", low=0.0, high=20.0, description="speed deviation")
+    longitudinal: float = parameter(0.5, unit="m", low=0.0, high=10.0,
+                                    description="longitudinal deviation (the vehicle behind or ahead of the plan)")
     lateral: float = parameter(0.25, unit="m", low=0.0, high=5.0, description="lateral deviation")
     heading: float = parameter(0.15, unit="rad", low=0.0, high=3.2, description="heading deviation")
     steering: float = parameter(0.1, unit="rad", low=0.0, high=1.0, description="steering-angle deviation")

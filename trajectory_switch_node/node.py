@@ -6,8 +6,9 @@ invalid, a ``planning_msgs/SwitchDecision``, and a ``/diagnostics`` status
 with the cycle's processing time. Every received input also goes into the
 data-collection event buffer (see :mod:`trajectory_switch_node.events`).
 
-Run: ``python -m trajectory_switch_node.node --ros-args -r ... -p params_file:=FILE
--p use_sim_time:=true -p lockstep:=true`` (``hplan`` wires the ports with
+Run: ``python -m trajectory_switch_node.node --ros-args -r ... -p map:=NAME -p params_file:=FILE
+-p use_sim_time:=true -p lockstep:=true``; ``map`` (a shipped map name or an ``.osm`` file, required)
+is where the validator finds the stop lines of the latched route (``hplan`` wires the ports with
 ``planning_common.interfaces.ros_remap_args("trajectory_switch")``).
 """
 
@@ -21,10 +22,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from planning_msgs.msg import SwitchDecision
 from rclpy.node import Node
 
-from planning_common.ros.runner import run_node
+from planning_common.maps import HDMap, RouteStopLines
+from planning_common.ros.runner import StartupError, run_node
 from planning_common.interfaces import NODE_PORTS, TOPICS, T
-from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, seconds_to_time,
-                                             time_to_seconds, trajectory_from_msg)
+from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, route_from_msg,
+                                             seconds_to_time, time_to_seconds, traffic_lights_from_msg,
+                                             trajectory_from_msg)
 from planning_common.ros.lockstep import LockstepAnnouncer
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
 from planning_common.vehicle import load_vehicle
@@ -41,6 +44,8 @@ INPUTS = {
     "~/input/fallback": "fallback",
     "~/input/ego_state": "ego_state",
     "~/input/objects": "objects",
+    "~/input/traffic_lights": "traffic_lights",
+    "~/input/route": "route",
 }
 
 
@@ -51,8 +56,16 @@ class TrajectorySwitchNode:
         self.node = node
         params_file = node.declare_parameter("params_file", "").value
         lockstep = node.declare_parameter("lockstep", False).value
+        map_name = node.declare_parameter("map", "").value
+        if not map_name:
+            raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required: "
+                               "the validator checks the route's stop lines on it")
+        self.hdmap = HDMap.load_named(map_name)
         self.params = params if params is not None else load_node_parameters(params_file or None)
         vehicle = load_vehicle(self.params.vehicle_file or None)
+        self._front = vehicle.dimensions.rear_axle_to_front_bumper
+        self._stop_lines: RouteStopLines | None = None  # for the latest route
+        self._converted: dict[str, tuple[object, object, str]] = {}  # key -> (message, converted, problem)
         validator = TrajectoryValidator(self.params.validator, vehicle.limits.validator, vehicle.dimensions)
         self.switch = TrajectorySwitch(self.params.switch, validator, build_rules(self.params.rules))
         self.events = EventRecorder(self.params.events)
@@ -104,17 +117,47 @@ class TrajectorySwitchNode:
         """The latest messages as core types; a message that cannot be converted counts as missing."""
         converters = {"supervised": trajectory_from_msg, "fallback": trajectory_from_msg,
                       "ego_state": ego_state_from_msg, "objects": object_list_from_msg,
-                      "supervision_status": _verdict_from_msg}
+                      "supervision_status": _verdict_from_msg, "traffic_lights": traffic_lights_from_msg,
+                      "route": route_from_msg}
         values, problems = {}, []
         for key, convert in converters.items():
             msg = self.latest[key]
+            cached = self._converted.get(key)
+            if cached is not None and cached[0] is msg:  # unchanged since the last cycle (the latched route)
+                values[key] = cached[1]
+                if cached[2]:
+                    problems.append(cached[2])
+                continue
+            problem = ""
             try:
                 values[key] = convert(msg) if msg is not None else None
-            except ValueError as error:  # e.g. an unknown source enum or a zero quaternion
+            except ValueError as error:  # e.g. an unknown source enum
                 values[key] = None
-                problems.append(f"{key} unusable: {error}")
+                problem = f"{key} unusable: {error}"
+                problems.append(problem)
+            self._converted[key] = (msg, values[key], problem)
+        stop_lines, problem = self._route_stop_lines(values["route"])
+        if problem:
+            problems.append(problem)
         return SwitchInputs(now=now, supervised=values["supervised"], status=values["supervision_status"],
-                            fallback=values["fallback"], ego=values["ego_state"], objects=values["objects"]), problems
+                            fallback=values["fallback"], ego=values["ego_state"], objects=values["objects"],
+                            lights=values["traffic_lights"], stop_lines=stop_lines), problems
+
+    def _route_stop_lines(self, route) -> tuple[RouteStopLines | None, str]:
+        """The route's stop lines on this node's map, built once per route; (None, why) when unusable."""
+        if route is None or not route.is_valid():
+            self._stop_lines = None
+            return None, ""
+        if self._stop_lines is not None and self._stop_lines.route == route:
+            return self._stop_lines, ""
+        if route.map_id != self.hdmap.map_id:
+            return None, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}: stop lines unchecked"
+        try:
+            self._stop_lines = RouteStopLines(self.hdmap, route, self._front)
+        except (KeyError, ValueError) as error:
+            self._stop_lines = None
+            return None, f"route not drivable on the map ({error}): stop lines unchecked"
+        return self._stop_lines, ""
 
     def _decision_msg(self, decision: Decision, now: float) -> SwitchDecision:
         msg = SwitchDecision()

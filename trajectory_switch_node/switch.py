@@ -26,7 +26,8 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from planning_common.params import parameter
-from planning_common.scene import EgoState, ObjectList
+from planning_common.maps.stop_lines import RouteStopLines
+from planning_common.scene import EgoState, ObjectList, TrafficLightStates
 from planning_common.trajectory import Trajectory, TrajectorySource
 from trajectory_switch_node.validator import TrajectoryValidator, ValidationContext, ValidationResult
 
@@ -75,6 +76,8 @@ class SwitchInputs:
     fallback: Trajectory | None = None
     ego: EgoState | None = None
     objects: ObjectList | None = None
+    lights: TrafficLightStates | None = None
+    stop_lines: RouteStopLines | None = None  # the latched route's light stop lines on the switch's map
 
 
 # --------------------------------------------------------------------------- rules
@@ -229,7 +232,8 @@ class TrajectorySwitch:
 
     def _decide(self, inputs: SwitchInputs) -> Decision:
         self.seen_input = self.seen_input or inputs.supervised is not None or inputs.fallback is not None
-        context = ValidationContext(now=inputs.now, ego=inputs.ego, objects=inputs.objects, previous=self.previous)
+        context = ValidationContext(now=inputs.now, ego=inputs.ego, objects=inputs.objects, previous=self.previous,
+                                    lights=inputs.lights, stop_lines=inputs.stop_lines)
         supervised_result = (self.validator.validate(inputs.supervised, context)
                              if inputs.supervised is not None else None)
         reason_code, reason = self._judge_supervised(inputs, supervised_result)

@@ -26,7 +26,9 @@ import numpy as np
 from planning_common.geometry import angle_difference, boxes_overlap, to_local, vehicle_box, OrientedBox
 from planning_common.params import parameter
 from planning_common.resampling import state_at
-from planning_common.scene import EgoState, ObjectList, Pose2D, TrackedObject
+from planning_common.braking import stopping_distance
+from planning_common.maps.stop_lines import RouteStopLines, StopLineRule, StopLineRuleParams
+from planning_common.scene import EgoState, ObjectList, Pose2D, TrackedObject, TrafficLightStates
 from planning_common.trajectory import Trajectory
 from planning_common.vehicle import Dimensions, Limits
 
@@ -131,6 +133,23 @@ class CollisionCheck:
 
 
 @dataclass(frozen=True)
+class StopLineCheck:
+    """The stop lines of lights that are not green (``planning_common.maps.stop_lines``): a candidate may
+    carry the front bumper past such a line by at most ``max_overshoot`` beyond the farther of the line and
+    where the rule's hardest braking would stop it, unless the ego committed to the line."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_overshoot: float = parameter(0.05, unit="m", low=0.0, high=5.0,
+                                     description="front bumper past that point at most this far")
+    max_light_age: float = parameter(1.0, unit="s", low=0.01, high=10.0,
+                                     description="older traffic lights cannot confirm a line may be passed")
+    # Slightly more lenient than the planner's rule (4 m/s^2 at 2 m/s^3): the validator must accept every
+    # commitment the planner makes, also from an ego state a few milliseconds apart.
+    rule: StopLineRuleParams = field(default_factory=lambda: StopLineRuleParams(max_deceleration=3.8))
+
+
+@dataclass(frozen=True)
 class ValidatorParams:
     finite: FlagsOnly = field(default_factory=FlagsOnly)
     min_points: MinPointsCheck = field(default_factory=MinPointsCheck)
@@ -144,6 +163,7 @@ class ValidatorParams:
     age: AgeCheck = field(default_factory=AgeCheck)
     shift: ShiftCheck = field(default_factory=ShiftCheck)
     collision: CollisionCheck = field(default_factory=CollisionCheck)
+    stop_line: StopLineCheck = field(default_factory=StopLineCheck)
 
 
 # --------------------------------------------------------------------------- results
@@ -191,6 +211,8 @@ class ValidationContext:
     ego: EgoState | None = None
     objects: ObjectList | None = None
     previous: Trajectory | None = None  # the trajectory selected last cycle
+    lights: TrafficLightStates | None = None
+    stop_lines: RouteStopLines | None = None  # the route's light stop lines; None: no route (nothing to check)
 
 
 # --------------------------------------------------------------------------- checks
@@ -259,7 +281,12 @@ class TrajectoryValidator:
             ("age", self._check_age),
             ("shift", self._check_shift),
             ("collision", self._check_collision),
+            ("stop_line", self._check_stop_line),
         )
+        # The validator's own memory of which non-green lines the ego committed to, fed once per
+        # cycle (per context time) from the ego state and lights it is given.
+        self._stop_lines = StopLineRule(params.stop_line.rule)
+        self._observed: tuple[float, float, list] | None = None  # (context time, ego front s, observations)
 
     def validate(self, trajectory: Trajectory, context: ValidationContext) -> ValidationResult:
         results = [self._run(name, check, trajectory, context) for name, check in self._structural]
@@ -385,6 +412,34 @@ class TrajectoryValidator:
                     return f"collision with object {obj.id} at t = {t:.2f} s"
         return ""
 
+    def _check_stop_line(self, traj: Trajectory, context: ValidationContext) -> str:
+        view, lights, ego = context.stop_lines, context.lights, context.ego
+        if view is None or not view.lines:
+            return ""  # no route, or no light on it: no line to pass
+        p = self.params.stop_line
+        if lights is None or not context.now - lights.stamp <= p.max_light_age:
+            return "no recent traffic lights to check the route's stop lines against"
+        if ego is None or not ego.is_finite():
+            return "no valid ego state to locate the stop lines from"
+        if self._observed is None or self._observed[0] != context.now:
+            front, lines = view.observe(ego.pose.x, ego.pose.y, ego.pose.heading, ego.velocity, ego.acceleration,
+                                        lights)
+            self._stop_lines.observe(lines)
+            self._observed = (context.now, front, lines)
+        _, front, lines = self._observed
+        reach = float(np.max(view.front_s(traj.x, traj.y, traj.heading)))
+        # Braking as hard as the rule allows cannot do better than this; a plan that does is not rejected.
+        braking = stopping_distance(ego.velocity, ego.acceleration, p.rule.max_deceleration, p.rule.jerk)
+        for line in lines:
+            if self._stop_lines.may_pass(line):
+                continue
+            line_s = front + line.front_distance
+            past = reach - max(line_s, front + braking)
+            if past > p.max_overshoot:
+                return (f"front bumper {reach - line_s:.3g} m past the stop line of light {line.key[0]} "
+                        f"({line.state.name}), {past:.3g} m beyond the hardest stop, limit {p.max_overshoot:.3g}")
+        return ""
+
 
 def object_box_at(obj: TrackedObject, time: float) -> OrientedBox:
     """The object's box ``time`` s after its ObjectList stamp.
@@ -409,6 +464,6 @@ def object_box_at(obj: TrackedObject, time: float) -> OrientedBox:
 
 __all__ = [
     "AgeCheck", "CheckResult", "CollisionCheck", "EgoDeviationCheck", "FlagsOnly", "LateralCheck",
-    "MinPointsCheck", "MonotoneTimeCheck", "PointSpacingCheck", "ShiftCheck", "TrajectoryValidator",
+    "MinPointsCheck", "MonotoneTimeCheck", "PointSpacingCheck", "ShiftCheck", "StopLineCheck", "TrajectoryValidator",
     "ValidationContext", "ValidationResult", "ValidatorParams", "object_box_at",
 ]

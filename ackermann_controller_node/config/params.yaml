@@ -18,9 +18,19 @@
       inputs:
         max_trajectory_age: 0.3    # s [0, 2], older trajectory -> controlled stop
         max_ego_age: 0.2           # s [0, 2], older ego state -> controlled stop
-      controlled_stop:             # a = max(-velocity_gain * v, -max_deceleration), jerk-limited
-        velocity_gain: 0.5         # 1/s [0, 10]
+      controlled_stop:             # a = -clip(velocity_gain * v, min_deceleration, max_deceleration), jerk-limited,
+        velocity_gain: 0.5         # 1/s [0, 10]        then the stopping hold at standstill
+        min_deceleration: 1.0      # m/s^2 [0.1, 10], never softer: the stop reaches standstill
         max_deceleration: 3.0      # m/s^2 [0.1, 10]
+      stopping:                    # coming to rest at the trajectory's standstill point, and staying there
+        standstill_velocity: 0.01  # m/s [0, 0.5], a trajectory at or below this to its end plans a standstill
+        distance: 3.0              # m [0, 20], the stopping law acts within this distance of the point
+        delay: 0.2                 # s [0, 1], actuator delay the stopping law predicts over
+        max_deceleration: 3.0      # m/s^2 [0.1, 10], hardest braking of the law, and past the point
+        stopped_velocity: 0.05     # m/s [0, 0.5], at or below this near the point the brake is held
+        restart_distance: 0.1      # m [0, 5], the hold ends when the point moves farther ahead (or goes)
+        hold_deceleration: 1.5     # m/s^2 [0.1, 10], brake held at standstill
+        approach_deceleration: 0.5 # m/s^2 [0.05, 5], short of the point with the plan at rest: close the gap
       anti_windup:
         mode: BACK_CALCULATION     # RESET or BACK_CALCULATION
         back_calculation_gain: 5.0 # 1/s [0, 100]

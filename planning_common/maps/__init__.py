@@ -29,6 +29,7 @@ from planning_common.maps.hdmap import (
     shipped_map_path,
     shipped_maps_dir,
 )
+from planning_common.maps.stop_lines import LineObservation, RouteStopLines, StopLineRule, StopLineRuleParams
 from planning_common.maps.regulatory import AllWayStopRule, RegulatoryRule, RightOfWayRule, TrafficLightRule
 from planning_common.maps.routing import (
     LaneletMatch,
@@ -42,6 +43,7 @@ from planning_common.maps.routing import (
 __all__ = [
     "DEFAULT_ORIGIN", "SHIPPED_MAPS", "AllWayStopRule", "Corridor", "CorridorProfile", "FrenetPoints", "HDMap",
     "Lane", "LaneBoundary", "LaneChange", "LaneletMatch", "MapLoadError", "OffMapError", "RegulatoryRule",
-    "RightOfWayRule", "RouteError", "RoutePlan", "StopKind", "StopPoint", "TrafficLightRule",
+    "LineObservation", "RightOfWayRule", "RouteError", "RoutePlan", "RouteStopLines", "StopKind", "StopLineRule", "StopLineRuleParams",
+    "StopPoint", "TrafficLightRule",
     "UnreachableGoalError", "orient_path", "shipped_map_path", "shipped_maps_dir",
 ]

@@ -55,8 +55,14 @@ def pose_to_msg(pose: Pose2D, z: float = 0.0) -> Pose:
 
 
 def pose_from_msg(msg: Pose) -> Pose2D:
+    """Total: a quaternion without an orientation (zero, NaN or infinite) gives a NaN heading, so that
+    the core receiving it decides (a controller stops, a planner rejects it), not the conversion."""
     q = msg.orientation
-    return Pose2D(msg.position.x, msg.position.y, float(quaternion_to_yaw(q.x, q.y, q.z, q.w)))
+    try:
+        heading = float(quaternion_to_yaw(q.x, q.y, q.z, q.w))
+    except ValueError:
+        heading = math.nan
+    return Pose2D(msg.position.x, msg.position.y, heading)
 
 
 # ------------------------------------------------------------------ trajectory

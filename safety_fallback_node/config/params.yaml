@@ -16,8 +16,12 @@
       comfort_deceleration: 1.0   # m/s^2, [0.3, 3]: lights, limits, stops
       max_jerk: 2.0               # m/s^3, [0.5, 3]: inside the validator's [-4, 3]
       tracking_time: 0.5          # s, [0.1, 5]: output correction towards the profile
-      max_deceleration: 4.0       # m/s^2, [1, 4.5]: a light closer than its stopping distance is driven through
-      stop_line_margin: 0.25      # m, [0, 0.5]: front bumper stops this far before a stop line
+      max_deceleration: 4.0       # m/s^2, [1, 4.5]: hardest planned braking
+      # Front bumper stops this far before a stop line. Set from the measured stopping error, not the other
+      # way round: its p99 over the shipped suite with both stacks (`hplan suite` prints it; 0.003 m in
+      # simulation, see the README) + the 0.1 m clearance the stack promises + a 0.05 m buffer.
+      # A vehicle team replaces the simulated p99 by the one measured on its car.
+      stop_line_margin: 0.15      # m, [0, 0.5]
       lane_change_time: 6.0       # s, [1, 15]: blend length per m/s, at least 2 vehicle lengths
       max_lateral_offset: 4.0     # m, [0.5, 20]: ego farther from the reference is off the route
       input_timeout: 1.0          # s, [0.05, 10]: objects / lights older than this are stale
@@ -41,3 +45,8 @@
       safe_stop:
         deceleration: 2.0         # m/s^2, [0.5, 4.5]
         jerk: 2.0                 # m/s^3, [0.5, 4]
+      stop_lines:                 # lights not green: planning_common/maps/stop_lines.py
+        max_deceleration: 4.0     # m/s^2, [0.5, 10]: judges whether the ego can still stop before a line
+        jerk: 2.0                 # m/s^3, [0.1, 50]: how fast that braking builds up (max_jerk above)
+        overrun_allowance: 1.0    # m, [0, 5]: a stop ending at most this far past the line is still a stop
+        committed_speed: 0.1      # m/s, [0, 5]: crossing a line on green above this commits the ego to it

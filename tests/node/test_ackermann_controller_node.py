@@ -128,3 +128,19 @@ def test_bad_parameter_file_exits_non_zero_with_the_reason(tmp_path):
                             cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=30)
     assert result.returncode != 0
     assert "node.rate" in result.stderr and "[50.0, 100.0]" in result.stderr
+
+
+@pytest.mark.parametrize("orientation", [(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, float("nan"), 1.0)], ids=["zero", "nan"])
+def test_an_ego_state_without_orientation_stops_the_vehicle_and_the_node_lives_on(rig, orientation):
+    """A NaN heading or a zero quaternion used to raise in the conversion and end the node; now it reaches
+    the core, which commands its controlled stop for a non-finite ego state."""
+    def bad_ego():
+        msg = ego_state_to_msg(EgoState(rig.now(), Pose2D(0.0, 0.3, 0.0), 4.0, 0.0, 0.0, 0.0))
+        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = orientation
+        rig._ego.publish(msg)
+    rig.peer.create_timer(0.01, bad_ego)  # outnumbers the good ego states of the rig
+    assert rig.spin_until(lambda: rig.controller.last_output is not None
+                          and rig.controller.last_output.reason.value == "ego_not_finite")
+    before = len(rig.commands)
+    assert rig.spin_until(lambda: len(rig.commands) >= before + 10)  # still cycling
+    assert any(c.mode == ActuatorCommand.MODE_CONTROLLED_STOP for c in rig.commands[before:])

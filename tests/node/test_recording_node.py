@@ -237,9 +237,13 @@ def test_hplan_record_always_leaves_a_complete_bag(ros, tmp_path, stop):
     publisher = create_topic_publisher(source, T.EGO_STATE)
     source.create_timer(0.02, lambda: publisher.publish(_sample(T.EGO_STATE, 1)))
     args = ["record", str(tmp_path / "bag"), "--topic", T.EGO_STATE.value]
-    process = _hplan(*args, *(["--duration", "1.5"] if stop is None else []))
+    # --duration counts from the recorder's start, not from its match with the source: after other
+    # tests' processes left the domain, discovery took over 1.5 s here, and the recorder came and went
+    # unseen. 5 s leaves room for that; the bag must still hold at least 10 samples.
+    process = _hplan(*args, *(["--duration", "5"] if stop is None else []))
     try:
-        assert ros.spin_until(lambda: publisher.get_subscription_count() > 0, 20.0), "hplan record did not subscribe"
+        assert ros.spin_until(lambda: publisher.get_subscription_count() > 0 or process.poll() is not None,
+                              20.0), "hplan record did not subscribe"
         ros.spin_for(0.5)
         if stop is not None:
             process.send_signal(stop)
@@ -264,9 +268,10 @@ def test_hplan_replay_publishes_a_bag(ros, tmp_path):
     bag_path = _ego_bag(tmp_path / "bag", range(0, 200, 20))
     got = []
     create_topic_subscription(ros.node("listener"), T.EGO_STATE, got.append)
-    process = _hplan("replay", str(bag_path), "--rate", "0")
+    # Discovery can take longer than the default 2 s --wait after other tests' processes left the domain.
+    process = _hplan("replay", str(bag_path), "--rate", "0", "--wait", "20")
     try:
-        assert ros.spin_until(lambda: process.poll() is not None and len(got) == 10, 30.0)
+        assert ros.spin_until(lambda: process.poll() is not None and len(got) == 10, 40.0)
     finally:
         if process.poll() is None:
             process.kill()

@@ -143,3 +143,20 @@ def test_frames_with_a_bad_crc_or_a_repeated_counter_are_rejected_and_counted(ro
     assert rejected["crc_error"] == 1 and rejected["repeated_counter"] == 1
     assert summary["can"]["accepted_frames"] == 1 + 2 * 39
     assert simulator.world.ego_state().velocity > start_speed + 0.5  # the accepted requests drove the plant
+
+
+def test_the_initial_actuator_state_holds_for_one_command_timeout_then_the_silent_vehicle_brakes(ros, channel):
+    scenario = dataclasses.replace(load_shipped_scenario("red_light_stop_and_go"), duration=0.5)
+    simulator = _simulator(ros, scenario, channel)
+    accelerations = []
+    try:
+        assert scenario.ego.velocity > 0.0  # a run that starts in motion: the vehicle was being driven
+        _run(ros, simulator, 0.5, between_steps=lambda now: accelerations.append(
+            (round(now, 2), simulator.world.ego_state().acceleration)))
+    finally:
+        simulator.close()
+    timeout = simulator.params.command_timeout
+    # No node sent anything. Up to the command timeout the plant keeps the handed-over state (no
+    # braking jerk before any node was due); after it, the driver-less brake takes over.
+    assert all(a == 0.0 for t, a in accelerations if t <= timeout + 0.02)
+    assert accelerations[-1][1] < -1.0

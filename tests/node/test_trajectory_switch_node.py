@@ -76,7 +76,8 @@ def switch_statuses(diagnostics: list) -> list:
 
 
 def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
-    switch_node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"))
+    switch_node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"),
+                           parameter_overrides=[Parameter("map", value="test_track")])
     switch = TrajectorySwitchNode(switch_node, node_params(tmp_path))
     tester = ros.node("tester")
     heard = listen(tester, T.SELECTED, T.SWITCH_DECISION, T.DIAGNOSTICS)
@@ -92,8 +93,12 @@ def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
     assert ros.spin_until(lambda: heard[T.SELECTED][-1].source == TrajectorySource.SUPERVISED, timeout=1.0)
     decision = heard[T.SWITCH_DECISION][-1]
     assert decision.selected_source == TrajectorySource.SUPERVISED and decision.selected_sequence_number == SEQ
-    assert list(decision.input_names) == ["supervised", "supervision_status", "fallback", "ego_state", "objects"]
-    assert all(0.0 <= age < 0.2 for age in decision.input_ages)
+    assert list(decision.input_names) == ["supervised", "supervision_status", "fallback", "ego_state", "objects",
+                                          "traffic_lights", "route"]
+    ages = dict(zip(decision.input_names, decision.input_ages))
+    assert all(0.0 <= ages[name] < 0.2 for name in ("supervised", "supervision_status", "fallback", "ego_state",
+                                                    "objects"))
+    assert ages["traffic_lights"] == ages["route"] == float("inf")  # never sent here: no stop line to check
 
     inputs.send.discard(T.SUPERVISED)  # the supervised plan goes stale
     assert ros.spin_until(lambda: heard[T.SWITCH_DECISION][-1].reason_code == Reason.SUPERVISED_STALE, timeout=3.0)
@@ -126,7 +131,8 @@ def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
 def test_runs_on_sim_time_in_lockstep(ros, tmp_path):
     switch_node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"),
                            parameter_overrides=[Parameter("use_sim_time", value=True),
-                                                Parameter("lockstep", value=True)])
+                                                Parameter("lockstep", value=True),
+                                                Parameter("map", value="test_track")])
     TrajectorySwitchNode(switch_node, node_params(tmp_path))
     tester = ros.node("tester")
     heard = listen(tester, T.SWITCH_DECISION, T.SELECTED)

@@ -332,8 +332,9 @@ def test_every_rejection_commands_the_controlled_stop(reason):
         out = c.step(ControllerInputs(now, *REJECTIONS[reason](now)), DT)
         if reason in DEAD_RECKONED:
             speed = max(speed + previous * DT, 0.0)
-        # a = max(-0.5 v, -3), reached at no more than 4 m/s^3.
-        expected = float(np.clip(max(-0.5 * speed, -3.0), previous - 4.0 * DT, previous + 4.0 * DT))
+        # a = -clip(0.5 v, 1, 3) while moving, the 1.5 m/s^2 hold at rest, reached at no more than 4 m/s^3.
+        desired = -1.5 if speed <= 0.05 else -min(max(0.5 * speed, 1.0), 3.0)
+        expected = float(np.clip(desired, previous - 4.0 * DT, previous + 4.0 * DT))
         assert out.mode is ControlMode.CONTROLLED_STOP and out.reason is reason
         assert out.acceleration == pytest.approx(expected, abs=1e-12)
         assert out.steering_angle == good.steering_angle and out.steering_rate == 0.0
@@ -343,13 +344,15 @@ def test_every_rejection_commands_the_controlled_stop(reason):
         assert out.acceleration == pytest.approx(-3.0)  # max(-0.5 * 10, -3): capped at 3 m/s^2
 
 
-def test_controlled_stop_deceleration_is_proportional_to_a_low_speed():
+@pytest.mark.parametrize("speed, expected", [(4.0, -2.0), (1.0, -1.0), (0.04, -1.5)])
+def test_controlled_stop_deceleration_is_proportional_to_the_speed_between_its_bounds(speed, expected):
     c = controller()
     for k in range(100):
         now = k * DT
-        out = c.step(ControllerInputs(now, trajectory(v0=2.0, stamp=now - 0.5), ego(stamp=now, v=2.0)), DT)
+        out = c.step(ControllerInputs(now, trajectory(v0=speed, stamp=now - 0.5), ego(stamp=now, v=speed)), DT)
     assert out.reason is StopReason.TRAJECTORY_STALE
-    assert out.acceleration == pytest.approx(-1.0)  # -0.5 1/s * 2 m/s
+    # -0.5 1/s * 4 m/s; at 1 m/s the 1 m/s^2 floor (not 0.5: the stop must reach standstill); at rest the hold.
+    assert out.acceleration == pytest.approx(expected)
 
 
 def test_missing_ego_dead_reckons_the_speed_to_standstill():
@@ -358,8 +361,8 @@ def test_missing_ego_dead_reckons_the_speed_to_standstill():
     for k in range(1, 500):
         out = c.step(ControllerInputs(k * DT, trajectory(v0=4.0, stamp=k * DT), None), DT)
     assert out.reason is StopReason.NO_EGO_STATE
-    # a = -0.5 v decays the estimate exponentially: after 10 s, 4 m/s * exp(-5) is left.
-    assert -0.05 < out.acceleration <= 0.0
+    # a = -clip(0.5 v, 1, 3) brings the estimate to 0 within about 3 s, then the brake is held.
+    assert out.acceleration == pytest.approx(-1.5)
 
 
 @pytest.mark.parametrize("age, mode", [(0.29, ControlMode.ACTIVE), (0.31, ControlMode.CONTROLLED_STOP)])
@@ -381,3 +384,103 @@ def test_step_is_deterministic():
         return [c.step(ControllerInputs(k * DT, trajectory(stamp=k * DT, steering=0.05),
                                         ego(stamp=k * DT, y=0.4, v=9.0)), DT) for k in range(50)]
     assert run() == run()
+
+
+# ------------------------------------------------------------------ stopping at the planned standstill point
+
+from planning_sim.vehicle_model import PlantState, VehicleModel, VehicleModelParams  # noqa: E402
+
+BRAKING = 2.0  # m/s^2, the planned deceleration
+PLAN_JERK = 2.0  # m/s^3, its onset
+
+
+def braking_plan(v0: float, stamp: float, x0: float = 0.0, a0: float = 0.0, *, horizon: float = 8.0) -> "Trajectory":
+    """From (x0, v0, a0) braking at BRAKING (reached at PLAN_JERK) to rest, 0.1 s steps over ``horizon``."""
+    step = 0.1
+    steps = round(horizon / step)
+    accel = np.maximum(a0 - PLAN_JERK * step * np.arange(steps), -BRAKING)
+    return from_kinematic_rollout(x0, 0.0, 0.0, v0, accel, np.zeros(steps), step, L, stamp, TrajectorySource.FALLBACK)
+
+
+def drive_to_standstill(c: AckermannController, plan_at, v0: float, seconds: float):
+    """The controller at 50 Hz on the simulator's plant (lagged actuators) with ``plan_at(now, plant)`` giving
+    the trajectory each 0.1 s; returns the plant states after every cycle."""
+    plant = VehicleModel(VehicleModelParams(initial_state=PlantState(velocity=v0)), VEHICLE)
+    states, traj = [], None
+    for k in range(round(seconds / DT)):
+        now = k * DT
+        if k % 5 == 0:
+            traj = plan_at(now, plant.state)
+        out = c.step(ControllerInputs(now, traj, plant.ego_state(now)), DT)
+        states.append((plant.step(out.acceleration, out.steering_angle, DT), out))
+    return states
+
+
+def replanned_from_the_ego(stop_x: float):
+    """A planner that replans from the measured state each cycle to rest at the fixed ``stop_x`` (as the fallback
+    does for a stop line): the braking that ends exactly there, from the vehicle's speed and acceleration."""
+    def plan_at(now, state):
+        distance = max(stop_x - state.x, 1e-3)
+        b = min(state.velocity ** 2 / (2.0 * distance), 4.0)
+        steps = 80
+        accel = np.full(steps, -b)
+        # The last part of a step that would go past the point: from_kinematic_rollout stops at v = 0.
+        return from_kinematic_rollout(state.x, 0.0, 0.0, state.velocity, accel, np.zeros(steps), 0.1, L, now,
+                                      TrajectorySource.FALLBACK)
+    return plan_at
+
+
+def planned_once(v0: float):
+    """One plan made at t = 0 and republished every cycle from its state at that time (as supervision's warm
+    start from its previous plan does): a vehicle that lags the plan in time must still stop at its point."""
+    plan = braking_plan(v0, 0.0)
+
+    def plan_at(now, state):
+        on_plan = state_at(plan, now, extrapolate=True)
+        return braking_plan(on_plan["velocity"], now, on_plan["x"], on_plan["acceleration"])
+    return plan, plan_at
+
+
+@pytest.mark.parametrize("v0", [2.0, 5.0, 10.0])
+def test_stops_within_a_tenth_of_a_metre_of_a_plan_made_once(v0):
+    plan, plan_at = planned_once(v0)
+    stop_x = float(plan.x[-1])
+    states = drive_to_standstill(controller(), plan_at, v0, seconds=float(plan.t[np.argmax(plan.velocity <= 0.0)]) + 4.0)
+    final, out = states[-1]
+    assert final.velocity == 0.0 and out.holding
+    assert abs(final.x - stop_x) <= 0.1, f"stopped at {final.x:.3f} m, planned {stop_x:.3f} m"
+    # It stays at rest: the last 2 s are all at 0.0 m/s with the brake held.
+    assert all(s.velocity == 0.0 and o.acceleration < 0.0 for s, o in states[-100:])
+
+
+@pytest.mark.parametrize("v0", [2.0, 5.0, 10.0])
+def test_stops_within_a_tenth_of_a_metre_of_a_point_replanned_each_cycle(v0):
+    stop_x = v0 * v0 / (2.0 * BRAKING) + v0 * 0.5  # needs about BRAKING, after half a second of cruising
+    states = drive_to_standstill(controller(), replanned_from_the_ego(stop_x), v0, seconds=v0 / BRAKING + 6.0)
+    final, out = states[-1]
+    assert final.velocity == 0.0 and out.holding
+    assert abs(final.x - stop_x) <= 0.1, f"stopped at {final.x:.3f} m, planned {stop_x:.3f} m"
+    assert all(s.velocity == 0.0 for s, _ in states[-100:])
+
+
+def test_the_hold_is_released_when_the_plan_departs():
+    c = controller()
+    for k in range(20):
+        out = c.step(ControllerInputs(k * DT, braking_plan(0.0, k * DT),
+                                      ego(stamp=k * DT, v=0.0)), DT)
+    assert out.holding and out.acceleration == pytest.approx(-1.5)
+    depart = trajectory(v0=0.0, accel=1.0, stamp=20 * DT)
+    moving = [c.step(ControllerInputs((20 + k) * DT, trajectory(v0=0.0, accel=1.0, stamp=(20 + k) * DT),
+                                      ego(stamp=(20 + k) * DT, v=0.0)), DT) for k in range(50)]
+    assert depart.velocity[-1] > 0.0
+    assert not moving[0].holding and moving[-1].acceleration > 0.0
+
+
+def test_controlled_stop_reaches_standstill_and_holds():
+    c = controller()
+    plant = VehicleModel(VehicleModelParams(initial_state=PlantState(velocity=8.0)), VEHICLE)
+    for k in range(600):  # 12 s without a trajectory
+        out = c.step(ControllerInputs(k * DT, None, plant.ego_state(k * DT)), DT)
+        state = plant.step(out.acceleration, out.steering_angle, DT)
+    assert out.reason is StopReason.NO_TRAJECTORY
+    assert state.velocity == 0.0 and out.acceleration == pytest.approx(-1.5)

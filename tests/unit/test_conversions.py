@@ -77,6 +77,21 @@ def test_nan_object_is_carried_not_filtered():
     assert math.isnan(back.pose.x) and back.velocity[0] == math.inf and not back.is_finite()
 
 
+@pytest.mark.parametrize("heading", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_heading_round_trips_as_nan(heading):
+    """Total conversions: non-finite in, non-finite out (the quaternion of a NaN heading is NaN), and the core
+    that receives it decides what to do -- the conversion must not raise."""
+    back = cv.ego_state_from_msg(cv.ego_state_to_msg(EgoState(1.0, Pose2D(2.0, 3.0, heading), 4.0, 0.0, 0.0, 0.0)))
+    assert math.isnan(back.pose.heading) and back.pose.x == 2.0 and not back.is_finite()
+
+
+def test_a_zero_quaternion_gives_a_nan_heading():
+    msg = cv.pose_to_msg(Pose2D(1.0, 2.0, 0.0))
+    msg.orientation.z = msg.orientation.w = 0.0
+    pose = cv.pose_from_msg(msg)
+    assert (pose.x, pose.y) == (1.0, 2.0) and math.isnan(pose.heading)
+
+
 def test_lights_and_route_round_trip():
     lights = TrafficLightStates(stamp=5.0, lights=(TrafficLight(1001, LightState.RED_YELLOW), TrafficLight(-3, LightState.OFF)))
     assert cv.traffic_lights_from_msg(cv.traffic_lights_to_msg(lights)) == lights

@@ -233,3 +233,58 @@ def test_failed_criteria_are_listed_with_their_values():
     # Criteria can be switched off.
     relaxed = SuccessCriteria(require_goal=False, require_no_collision=False)
     assert m.evaluate(relaxed).success
+
+
+# --------------------------------------------------------------------------- standstills
+
+from planning_common.resampling import from_kinematic_rollout  # noqa: E402
+from planning_common.trajectory import TrajectorySource  # noqa: E402
+from planning_sim.metrics import StandstillLog  # noqa: E402
+
+
+def _braking_plan(x0: float, v0: float, stamp: float):
+    """From x0 at v0, braking at 2 m/s^2 to rest at x0 + v0^2 / 4, 5 s at 0.1 s."""
+    return from_kinematic_rollout(x0, 0.0, 0.0, v0, np.full(50, -2.0), np.zeros(50), 0.1, 2.8, stamp,
+                                  TrajectorySource.FALLBACK)
+
+
+def _at(x: float, v: float, t: float) -> EgoState:
+    return EgoState(t, Pose2D(x, 0.0, 0.0), v, 0.0, 0.0, 0.0)
+
+
+def test_stopping_error_is_against_the_plan_of_the_final_approach():
+    log = StandstillLog()
+    log.update(0.0, _at(0.0, 4.0, 0.0))
+    log.plan(_braking_plan(0.0, 4.0, 0.0))  # rests at x = 4 m
+    log.plan(_braking_plan(3.91, 0.6, 1.8))  # the last plan made while moving: also rests at x = 4 m
+    log.plan(_braking_plan(3.9, 0.0, 1.9))  # a plan made at rest (below plan_speed): not the reference
+    log.update(2.0, _at(4.13, 0.0, 2.0), stop_line=(5004, 0.3))
+    for k in range(1, 20):
+        log.update(2.0 + 0.1 * k, _at(4.13, 0.0, 2.0 + 0.1 * k))
+    summary = log.summary()
+    assert summary["max_abs_stopping_error"] == pytest.approx(0.13)  # overran its point by 0.13 m
+    (stop,) = summary["standstills"]
+    assert stop["planned_error"] == pytest.approx(0.13) and stop["stop_line"] == 5004 and stop["stop_line_gap"] == 0.3
+    assert stop["held"] == pytest.approx(1.9) and stop["creep"] == 0.0
+
+
+def test_a_creep_after_coming_to_rest_is_measured_and_a_rest_without_plan_counted():
+    log = StandstillLog()
+    log.update(0.0, _at(0.0, 3.0, 0.0))
+    log.update(1.0, _at(2.0, 0.0, 1.0))  # no plan seen: unplanned
+    log.update(1.1, _at(2.02, 0.2, 1.1))  # creeps, not a departure (0.2 < 0.5 m/s) ...
+    log.update(1.2, _at(2.08, 0.0, 1.2))  # ... and rests again 0.08 m on
+    log.update(1.3, _at(2.5, 3.0, 1.3))  # departs
+    summary = log.summary()
+    assert summary["unplanned_standstills"] == 1 and summary["max_abs_stopping_error"] is None
+    assert summary["max_creep_at_standstill"] == pytest.approx(0.08)
+    assert summary["standstills"][0]["held"] == 0.0  # it moved in the first step after coming to rest
+
+
+def test_a_standstill_after_the_plan_went_stale_is_unplanned():
+    """The switch selected nothing for 0.5 s (both candidates invalid): the controller's own stop is no plan's."""
+    log = StandstillLog()
+    log.update(0.0, _at(0.0, 4.0, 0.0))
+    log.plan(_braking_plan(0.0, 4.0, 0.0))
+    log.update(0.5, _at(1.5, 0.0, 0.5))
+    assert log.summary()["unplanned_standstills"] == 1 and log.summary()["max_abs_stopping_error"] is None

@@ -21,6 +21,7 @@ from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList
                                    TrackedObject, TrafficLight, TrafficLightStates)
 from planning_common.trajectory import TrajectorySource
 from planning_common.vehicle import load_vehicle
+from planning_common.braking import stopping_distance
 from safety_fallback_node.core import (FallbackInput, FallbackParams, FallbackPlanner, FallbackState,
                                        default_params_file, load_fallback_params)
 
@@ -144,17 +145,61 @@ def _stops_before_the_line(out) -> bool:
     return out.profile.standstill_s is not None and out.profile.standstill_s + FRONT <= 34.0 + 1e-9
 
 
-def test_drives_through_a_light_it_cannot_stop_for_at_max_deceleration(urban):
+def test_drives_through_a_yellow_light_it_cannot_stop_for_at_max_deceleration(urban):
     v = 10.0
-    hardest = v * v / (2.0 * PARAMS.max_deceleration)  # 12.5 m
+    rule = PARAMS.stop_lines
+    hardest = stopping_distance(v, 0.0, rule.max_deceleration, rule.jerk)  # 21.8 m: 4 m/s^2, built up at 2 m/s^3
     route = north_route(urban)
+    # Stopping would end 0.2 * 21.8 = 4.4 m past the line, beyond the 1 m overrun allowance: committed.
     near = ego_at(103.5, LINE_Y - FRONT - 0.8 * hardest, NORTH, v)
-    out = FallbackPlanner(urban, PARAMS).plan(inputs(near, route, light=LightState.RED))
+    planner = FallbackPlanner(urban, PARAMS)
+    out = planner.plan(inputs(near, route, light=LightState.YELLOW))
     assert out.state == FallbackState.FOLLOW_ROUTE and not _stops_before_the_line(out)
     assert out.trajectory.y[-1] + FRONT > LINE_Y + 10.0  # through the junction within the 5 s
+    # Committed: the red that follows 0.1 s later does not make it brake in the junction.
+    later = ego_at(103.5, near.pose.y + v * DT, NORTH, v, stamp=DT)
+    assert planner.plan(inputs(later, route, light=LightState.RED)).trajectory.y[-1] + FRONT > LINE_Y + 10.0
     far = ego_at(103.5, LINE_Y - FRONT - 1.2 * hardest, NORTH, v)  # just far enough: brakes hard, stops before it
-    out = FallbackPlanner(urban, PARAMS).plan(inputs(far, route, light=LightState.RED))
+    out = FallbackPlanner(urban, PARAMS).plan(inputs(far, route, light=LightState.YELLOW))
     assert _stops_before_the_line(out) and "5006" in out.reason
+
+
+def test_a_red_light_it_cannot_stop_for_still_gets_the_hardest_stop(urban):
+    """Commitment needs a light at or before yellow: at red (a light that skipped its yellow) the vehicle
+    brakes as hard as it plans to, even though it comes to rest past the line."""
+    v = 10.0
+    hardest = v * v / (2.0 * PARAMS.max_deceleration)
+    near = ego_at(103.5, LINE_Y - FRONT - 0.8 * hardest, NORTH, v)
+    out = FallbackPlanner(urban, PARAMS).plan(inputs(near, north_route(urban), light=LightState.RED))
+    start_s = out.profile.s[0]
+    assert out.profile.standstill_s == pytest.approx(start_s + hardest, abs=0.5)  # the profile's hardest stop
+    assert "5006" in out.reason
+
+
+@pytest.mark.parametrize("state", [LightState.RED, LightState.RED_YELLOW])
+def test_a_vehicle_that_crept_over_the_line_while_stopping_stays_until_green(urban, state):
+    """The red-light overrun of the shipped suite: the ego stops for red, creeps with its bumper over the
+    line, and must not treat the line as passed."""
+    route, planner = north_route(urban), FallbackPlanner(urban, PARAMS)
+    approach = ego_at(103.5, LINE_Y - FRONT - 5.0, NORTH, 3.0)
+    assert _stops_before_the_line(planner.plan(inputs(approach, route, light=state)))
+    for k, (over, speed) in enumerate([(-0.05, 0.3), (0.05, 0.2), (0.15, 0.1), (0.2, 0.0)], start=1):
+        ego = ego_at(103.5, LINE_Y - FRONT + over, NORTH, speed, stamp=k * DT)
+        out = planner.plan(inputs(ego, route, light=state))
+        assert float(np.max(out.trajectory.y)) + FRONT <= LINE_Y + over + speed * speed / 2.0 + 0.05
+    assert out.state == FallbackState.STANDSTILL and "5006" in out.reason
+    ego = dataclasses.replace(ego, stamp=10 * DT)
+    out = planner.plan(inputs(ego, route, light=LightState.GREEN, now=10 * DT))
+    assert out.state == FallbackState.FOLLOW_ROUTE and out.trajectory.y[-1] > ego.pose.y + 1.0
+
+
+def test_a_vehicle_that_crossed_on_green_drives_on_when_the_light_changes(urban):
+    route, planner = north_route(urban), FallbackPlanner(urban, PARAMS)
+    over = ego_at(103.5, LINE_Y - FRONT + 0.5, NORTH, 2.0)  # crossed moving on green: committed
+    planner.plan(inputs(over, route, light=LightState.GREEN))
+    out = planner.plan(inputs(dataclasses.replace(over, stamp=DT), route, light=LightState.YELLOW, now=DT))
+    assert out.state == FallbackState.FOLLOW_ROUTE and not _stops_before_the_line(out)
+    assert out.profile.standstill_s is None or out.profile.standstill_s > 34.0 + 10.0
 
 
 # --------------------------------------------------------------------------- objects

@@ -18,8 +18,9 @@ from planning_sim.scenario import (DEFAULT_SIZES, LaneFollowerBehaviour, Pedestr
                                    load_shipped_scenario, shipped_scenario_path, shipped_scenarios)
 from planning_sim.world import World
 
-SHIPPED = ("cut_in", "follow_slower_lead", "pedestrian_crosswalk", "red_light_stop_and_go", "stopped_vehicle",
-           "test_track_demo", "test_track_lap", "unprotected_left_turn", "urban_lane_following", "yield_at_junction")
+SHIPPED = ("cut_in", "follow_slower_lead", "pedestrian_crosswalk", "red_light_end_of_yellow", "red_light_stop_and_go",
+           "stopped_vehicle", "test_track_demo", "test_track_lap", "unprotected_left_turn", "urban_lane_following",
+           "yield_at_junction")
 
 #: Scenarios allowed beyond 60 s of simulated time: a lap of the 1304 m test track, and the
 #: demo with two 30 km/h turns and the 500 m back straight, take longer than that.

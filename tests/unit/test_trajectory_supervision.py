@@ -587,3 +587,46 @@ def test_core_output_keeps_the_reference_intent_from_20_perturbed_warm_starts(su
         result = step(sup, ref, ego, straight_route, objects, now=0.0)
         assert_drivable(sup, result, objects)
         assert ego_first(result.trajectory.t, result.trajectory.x) is wants_first, (trial, result.trajectory.x[-1])
+
+
+# --------------------------------------------------------------------------- 8. where the reference comes to rest
+
+
+@pytest.mark.parametrize("behind, initialization", [(0.4, Initialization.PREVIOUS_PLAN),
+                                                    (0.6, Initialization.VEHICLE_STATE)])
+def test_a_vehicle_behind_its_plan_beyond_the_longitudinal_threshold_is_replanned(supervisors, straight_route,
+                                                                                  behind, initialization):
+    sup = fresh(supervisors())
+    first = step(sup, straight_reference(100.0, 10.0), ego_at(100.0), straight_route, now=0.0)
+    ego = next_ego(first, 0.1)
+    lagging = dataclasses.replace(ego, pose=Pose2D(ego.pose.x - behind, ego.pose.y, ego.pose.heading))
+    out = step(sup, straight_reference(lagging.pose.x, 10.0, stamp=0.1), lagging, straight_route, now=0.1)
+    assert out.report.success, out.report.reason
+    # 0.5 m is the threshold: a plan that runs ahead of the vehicle would take it past where the reference stops
+    assert out.report.initialization is initialization
+
+
+def _rest_x(trajectory: Trajectory) -> float:
+    return float(trajectory.x[trajectory.final_rest_index(PARAMS.standstill_reference_speed)])
+
+
+def test_the_output_never_rests_beyond_the_reference_standstill_point(supervisors, straight_route):
+    """A plan from the previous cycle that runs ahead of a braking reference (the vehicle lagged it) must still
+    come to rest where the reference does, not where its own momentum would carry it."""
+    sup = fresh(supervisors())
+    ref = straight_reference(100.0, 4.0, a=-1.0, horizon=5.0)  # rests at x = 108 m after 4 s
+    rest = _rest_x(ref)
+    out = step(sup, ref, ego_at(100.0, v=4.0, a=-1.0), straight_route, now=0.0)
+    assert out.report.success, out.report.reason
+    assert _rest_x(out.trajectory) <= rest + TOL
+    assert np.all(out.trajectory.velocity >= 0.0)  # the validator's speed bound is exact, even at rest
+    # The vehicle lagged by 0.4 m (within the replan threshold: the OCP starts 0.4 m ahead of it, on the
+    # previous plan) and the reference is replanned from the vehicle to the same point.
+    ego = next_ego(out, 0.1)
+    lagging = dataclasses.replace(ego, pose=Pose2D(ego.pose.x - 0.4, ego.pose.y, ego.pose.heading))
+    v = lagging.velocity
+    again = straight_reference(lagging.pose.x, v, a=-v * v / (2.0 * (rest - lagging.pose.x)), stamp=0.1)
+    second = step(sup, again, lagging, straight_route, now=0.1)
+    assert second.report.initialization is Initialization.PREVIOUS_PLAN
+    assert second.report.success, second.report.reason
+    assert _rest_x(second.trajectory) <= _rest_x(again) + 0.02

@@ -51,6 +51,7 @@
         slack_l2: 100.0                 # -, [0, 1.0e6]: L2 weight when soft
       replan:
         velocity: 2.0                   # m/s, [0, 20]: speed deviation
+        longitudinal: 0.5               # m, [0, 10]: longitudinal deviation (the vehicle behind or ahead of the plan)
         lateral: 0.25                   # m, [0, 5]: lateral deviation
         heading: 0.15                   # rad, [0, 3.2]: heading deviation
         steering: 0.1                   # rad, [0, 1]: steering-angle deviation

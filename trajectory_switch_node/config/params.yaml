@@ -41,6 +41,16 @@
         time_step: 0.1            # s, [0.01, 1]
         margin: 0.2               # m, [0, 5]: ego box inflation on every side
         max_object_age: 1.0       # s, [0.01, 10]
+      stop_line:                  # lights not green on the route (planning_common/maps/stop_lines.py)
+        enable: true
+        is_critical: true
+        max_overshoot: 0.05       # m, [0, 5]: front bumper past max(line, hardest stop) at most this far
+        max_light_age: 1.0        # s, [0.01, 10]: older lights cannot confirm a line may be passed
+        rule:                     # a little more lenient than the fallback's (4 m/s^2): accepts its commitments
+          max_deceleration: 3.8   # m/s^2, [0.5, 10]: judges whether the ego can still stop before a line
+          jerk: 2.0               # m/s^3, [0.1, 50]: how fast that braking builds up
+          overrun_allowance: 1.0  # m, [0, 5]: a stop ending at most this far past the line is still a stop
+          committed_speed: 0.1    # m/s, [0, 5]: crossing a line on green above this commits to it
     rules:                        # vetoes on the supervised plan, evaluated in this order
       geofence:
         enable: false
