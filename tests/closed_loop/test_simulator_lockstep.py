@@ -15,11 +15,18 @@ from planning_sim.stacks import stack
 
 
 def _recorded(bag_path) -> dict[str, list]:
-    """Every recorded message by topic, in order; log times are left out."""
+    """Every recorded message by topic, in order; log times are left out. /clock's repeats are dropped:
+    while it waits for an answer the simulator re-sends the same time every 50 ms of wall time (a guard
+    against a lost best-effort tick), so how often depends on the machine, and a repeat carries nothing
+    new -- every distinct time, in order, must still match."""
     by_topic: dict[str, list] = {}
     with BagReader(bag_path) as bag:
         for message in bag.messages():
-            by_topic.setdefault(message.topic, []).append(deserialize(message))
+            decoded = deserialize(message)
+            kept = by_topic.setdefault(message.topic, [])
+            if message.topic == "/clock" and kept and same_message(kept[-1], decoded):
+                continue
+            kept.append(decoded)
     return by_topic
 
 
