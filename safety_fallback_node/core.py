@@ -50,6 +50,7 @@ import numpy as np
 
 from planning_common.geometry import cumulative_arc_length, polyline_curvature, polyline_heading, project_point, \
     wrap_angle
+from planning_common.object_motion import object_pose_hypotheses
 from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
     StopPoint
 from planning_common.params import load_parameters, parameter
@@ -60,9 +61,6 @@ from planning_common.vehicle import VehicleParams, load_vehicle
 #: Speeds below this (m/s) count as standing still.
 STANDSTILL_SPEED = 0.05
 
-#: Time step (s) of the constant-velocity extrapolation of an object without predictions:
-#: the typical prediction step, fine enough against boxes a few metres long.
-_EXTRAPOLATION_STEP = 0.5
 
 #: Light states that let the route through; every other state (red, red-yellow,
 #: yellow, unknown, off) is treated as red, as the issue asks.
@@ -91,8 +89,14 @@ class ObjectRules:
     time_margin_growth: float = parameter(0.2, unit="-", low=0.0, high=2.0,
                                           description="window half-width added per s of prediction time")
     prediction_time: float = parameter(5.0, unit="s", low=0.0, high=10.0, description="predicted poses checked")
+    sample_step: float = parameter(0.1, unit="s", low=0.02, high=0.5,
+                                   description="time between the object boxes checked: at 15 m/s a box moves "
+                                               "1.5 m per 0.1 s, so consecutive boxes overlap")
     min_probability: float = parameter(0.1, unit="-", low=0.0, high=1.0,
                                        description="predicted paths and objects less likely than this are ignored")
+    follow_speed: float = parameter(0.5, unit="m/s", low=0.0, high=5.0,
+                                    description="a vehicle ahead faster than this along the path is followed: the "
+                                                "stop behind it may move ahead while held")
     release_cycles: int = parameter(5, unit="cycles", low=1, high=100,
                                     description="conflict-free cycles before an object stop is released")
     release_acceleration: float = parameter(0.5, unit="m/s^2", low=0.1, high=2.0,
@@ -329,23 +333,15 @@ def _rollout(v0: float, a0: float, desired, *, steps: int, dt: float, jerk: floa
 # --------------------------------------------------------------------------- objects
 
 
-def _object_samples(obj: TrackedObject, stamp: float, now: float, rules: ObjectRules) -> tuple[np.ndarray, np.ndarray]:
-    """Box-centre poses (``(M, 3)``) of an object now and on its likely predicted paths, and
-    their times (s) from ``now``. Without a prediction the object keeps its velocity."""
-    p = obj.pose
-    poses, times = [np.array([[p.x, p.y, p.heading]])], [np.array([0.0])]
-    likely = [path for path in obj.predicted_paths if path.probability >= rules.min_probability and path.time_step > 0]
-    if likely:
-        for path in likely:
-            t = np.arange(len(path.poses)) * path.time_step + stamp - now
-            keep = (t > 0.0) & (t <= rules.prediction_time)
-            poses.append(path.poses[keep])
-            times.append(t[keep])
-    else:
-        t = np.arange(1, int(rules.prediction_time / _EXTRAPOLATION_STEP) + 1) * _EXTRAPOLATION_STEP
-        poses.append(np.column_stack((p.x + obj.velocity[0] * t, p.y + obj.velocity[1] * t, np.full_like(t, p.heading))))
-        times.append(t)
-    return np.concatenate(poses), np.concatenate(times)
+def _object_samples(obj: TrackedObject, stamp: float, now: float, rules: ObjectRules) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Box-centre poses (``(M, 3)``) and their times (s from ``now``, the first 0) of each motion
+    hypothesis of an object (``planning_common.object_motion``: its likely predicted paths, else
+    constant velocity -- the model supervision and the validator use), every ``sample_step`` over
+    ``prediction_time``. Dense on purpose: consecutive boxes overlap, so the region an object sweeps
+    across the path does not depend on where the prediction's own samples happen to fall."""
+    times = np.arange(round(rules.prediction_time / rules.sample_step) + 1) * rules.sample_step
+    hypotheses = object_pose_hypotheses(obj, stamp, now + times, min_probability=rules.min_probability)
+    return [(poses, times) for poses in hypotheses]
 
 
 def _box_corners(poses: np.ndarray, length: float, width: float) -> np.ndarray:
@@ -630,8 +626,9 @@ class FallbackPlanner:
         for obj in inputs.objects.objects:
             if obj.existence_probability < ow.min_probability:
                 continue
-            poses, _ = _object_samples(obj, inputs.objects.stamp, inputs.now, horizon)
-            if np.min(np.hypot(poses[:, 0] - cx, poses[:, 1] - cy)) > rules.conflict_distance:
+            samples = _object_samples(obj, inputs.objects.stamp, inputs.now, horizon)
+            if not samples or min(float(np.min(np.hypot(poses[:, 0] - cx, poses[:, 1] - cy)))
+                                  for poses, _ in samples) > rules.conflict_distance:
                 continue
             # A vehicle ahead in the ego's own lane is followed, not yielded to.
             here = corridor.frenet((obj.pose.x, obj.pose.y), s_range=(s0, point.s + 2 * rules.junction_offset))
@@ -662,47 +659,32 @@ class FallbackPlanner:
                          s0: float) -> _Stop | None:
         """The stop behind the nearest object whose box -- now, or predicted while the swept ego
         box is there within a widening time window -- overlaps the swept ego box along the path.
-        A found stop is held until ``release_cycles`` conflict-free cycles pass; then the speed
-        cap rises from the current speed at ``release_acceleration``."""
+
+        A found stop is held until ``release_cycles`` conflict-free cycles pass; then the speed cap
+        rises from the current speed at ``release_acceleration``. While held, the stop moves ahead
+        only behind a vehicle that drives along the path (following it). For any other conflict
+        (crossing, oncoming, standing) it can only move closer: which predicted boxes fall inside
+        the time window changes from cycle to cycle as the ego slows, and a stop that followed them
+        jumped by metres (a crossing car at 13 m/s moved it 4.4 m ahead and back every 0.5 s; the
+        ego, braking for the near target, stopped 1.6 m short of the far one)."""
         p, rules = self.params, self.params.objects
         v0 = max(inputs.ego.velocity, 0.0)
         t_nominal = _segment_times(grid, nominal)
         reach_t = t_nominal[np.isfinite(t_nominal)]
         reach_s = grid[: len(reach_t)]
         half = self._half_width + rules.lateral_margin
-        nearest: tuple[float, int] | None = None
+        nearest: tuple[float, int, bool] | None = None  # (object box s m, id, followed)
         for obj in inputs.objects.objects:
-            if obj.existence_probability < rules.min_probability:
-                continue
-            poses, times = _object_samples(obj, inputs.objects.stamp, inputs.now, rules)
-            corners = _box_corners(poses, obj.length, obj.width)
-            frenet = corridor.frenet(corners, s_range=(grid[0] - 10.0, grid[-1] + 10.0))
-            s_lo = frenet.s.reshape(-1, 4).min(axis=1) - rules.longitudinal_margin
-            s_hi = frenet.s.reshape(-1, 4).max(axis=1) + rules.longitudinal_margin
-            lat = frenet.lateral.reshape(-1, 4)
-            on_path = (lat.min(axis=1) <= half) & (lat.max(axis=1) >= -half)
-            if on_path[0] and s_hi[0] <= s0 + self._front:
-                continue  # behind in the ego's own lane: its business to keep clear, braking would not help
-            ahead = (s_hi > s0 + self._front) & (s_lo < grid[-1] + self._front)
-            # The swept ego box within the time window around each sample (nominal timing).
-            window = rules.time_margin + rules.time_margin_growth * times
-            ego_lo = np.interp(times - window, reach_t, reach_s, right=np.inf) - self._rear
-            ego_hi = np.interp(times + window, reach_t, reach_s) + self._front
-            in_time = (times == 0.0) | ((s_lo <= ego_hi) & (s_hi >= ego_lo))
-            conflict = on_path & ahead & in_time
-            if not np.any(conflict):
-                continue
-            s_obj = float(np.min(s_lo[conflict])) + rules.longitudinal_margin
-            if conflict[0]:
-                # A vehicle ahead moving along the path may brake too: keep its stopping distance free.
-                heading = float(corridor.at(s_obj).heading[0])
-                along = max(obj.velocity[0] * math.cos(heading) + obj.velocity[1] * math.sin(heading), 0.0)
-                s_obj = max(s_obj, float(s_lo[0]) + rules.longitudinal_margin + along * along / (2 * p.max_deceleration))
-            if nearest is None or s_obj < nearest[0]:
-                nearest = (s_obj, obj.id)
+            for poses, times in _object_samples(obj, inputs.objects.stamp, inputs.now, rules):
+                found = self._conflict_with(corridor, obj, poses, times, reach_t, reach_s, half, grid, s0)
+                if found is not None and (nearest is None or found[0] < nearest[0]):
+                    nearest = (found[0], obj.id, found[1])
 
         if nearest is not None:
-            self._object_hold = (nearest[0] - rules.stop_gap - self._front, f"object {nearest[1]} ahead")
+            target = nearest[0] - rules.stop_gap - self._front
+            if self._object_hold is not None and not nearest[2]:
+                target = min(target, self._object_hold[0])
+            self._object_hold = (target, f"object {nearest[1]} ahead")
             self._clear_cycles = 0
             self._cap_release, self._speed_cap = None, p.speed_cap
             return self._stop_ahead(self._object_hold[0], s0, v0, self._object_hold[1])
@@ -719,6 +701,39 @@ class FallbackPlanner:
             if self._speed_cap >= p.speed_cap:
                 self._cap_release, self._speed_cap = None, p.speed_cap
         return None
+
+    def _conflict_with(self, corridor: Corridor, obj: TrackedObject, poses: np.ndarray, times: np.ndarray,
+                       reach_t: np.ndarray, reach_s: np.ndarray, half: float, grid: np.ndarray,
+                       s0: float) -> tuple[float, bool] | None:
+        """For one motion hypothesis of an object: the path arc length (m) of the near end of its
+        first conflicting box and whether it is a vehicle ahead driving along the path (followed,
+        not waited for); None when it does not conflict (see ``_object_conflict``)."""
+        p, rules = self.params, self.params.objects
+        corners = _box_corners(poses, obj.length, obj.width)
+        frenet = corridor.frenet(corners, s_range=(grid[0] - 10.0, grid[-1] + 10.0))
+        s_lo = frenet.s.reshape(-1, 4).min(axis=1) - rules.longitudinal_margin
+        s_hi = frenet.s.reshape(-1, 4).max(axis=1) + rules.longitudinal_margin
+        lat = frenet.lateral.reshape(-1, 4)
+        on_path = (lat.min(axis=1) <= half) & (lat.max(axis=1) >= -half)
+        if on_path[0] and s_hi[0] <= s0 + self._front:
+            return None  # behind in the ego's own lane: its business to keep clear, braking would not help
+        ahead = (s_hi > s0 + self._front) & (s_lo < grid[-1] + self._front)
+        # The swept ego box within the time window around each sample (nominal timing).
+        window = rules.time_margin + rules.time_margin_growth * times
+        ego_lo = np.interp(times - window, reach_t, reach_s, right=np.inf) - self._rear
+        ego_hi = np.interp(times + window, reach_t, reach_s) + self._front
+        in_time = (times == 0.0) | ((s_lo <= ego_hi) & (s_hi >= ego_lo))
+        conflict = on_path & ahead & in_time
+        if not np.any(conflict):
+            return None
+        s_obj = float(np.min(s_lo[conflict])) + rules.longitudinal_margin
+        if not conflict[0]:
+            return s_obj, False
+        # A vehicle ahead moving along the path may brake too: keep its stopping distance free.
+        heading = float(corridor.at(s_obj).heading[0])
+        along = max(obj.velocity[0] * math.cos(heading) + obj.velocity[1] * math.sin(heading), 0.0)
+        s_obj = max(s_obj, float(s_lo[0]) + rules.longitudinal_margin + along * along / (2 * p.max_deceleration))
+        return s_obj, along > rules.follow_speed
 
     # ------------------------------------------------------------------- safe stop
 

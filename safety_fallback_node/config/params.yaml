@@ -33,7 +33,9 @@
         time_margin: 1.0          # s, [0, 5]: time-window half-width at prediction time 0 ...
         time_margin_growth: 0.2   # -, [0, 2]: ... plus this per s of prediction time
         prediction_time: 5.0      # s, [0, 10]
+        sample_step: 0.1          # s, [0.02, 0.5]: object boxes checked this often (consecutive boxes overlap)
         min_probability: 0.1      # -, [0, 1]
+        follow_speed: 0.5         # m/s, [0, 5]: a vehicle ahead faster than this along the path is followed
         release_cycles: 5         # cycles, [1, 100]: conflict-free cycles before releasing a stop
         release_acceleration: 0.5 # m/s^2, [0.1, 2]: rise of the speed cap after a release
       right_of_way:

@@ -257,6 +257,29 @@ def test_a_crossing_object_predicted_on_the_path_when_the_ego_gets_there_stops_i
     assert out.profile.standstill_s is None
 
 
+def test_a_held_stop_for_a_crossing_object_never_moves_ahead_while_one_behind_a_lead_vehicle_follows_it(track):
+    # The crossing car's conflicting boxes shift as it drives: 2 m further along the path each cycle
+    # (the way the time window's edge moves over a car crossing at a slant). A stop that followed them
+    # would run away from an ego braking for it; only a vehicle driving ahead along the path is followed.
+    route, ego = straight_route(track), ego_at(20.0, 0.0, EAST, 6.0)
+
+    def crossing_at(x: float) -> TrackedObject:
+        return car(3, x, 0.0, NORTH)  # standing across the lane: no speed along the path
+
+    planner = FallbackPlanner(track, PARAMS)
+    first = planner.plan(inputs(ego, route, objects=[crossing_at(60.0)])).profile.standstill_s
+    later = [planner.plan(inputs(ego, route, objects=[crossing_at(60.0 + 2.0 * k)])).profile.standstill_s
+             for k in range(1, 4)]
+    assert first is not None and later == pytest.approx([first] * 3)
+    nearer = planner.plan(inputs(ego, route, objects=[crossing_at(55.0)])).profile.standstill_s
+    assert nearer == pytest.approx(first - 5.0, abs=0.2)  # closer: taken at once
+
+    planner = FallbackPlanner(track, PARAMS)
+    behind_lead = [planner.plan(inputs(ego, route, objects=[car(5, 60.0 + 2.0 * k, 0.0, EAST, velocity=(4.0, 0.0))]))
+                   .profile.standstill_s for k in range(3)]
+    assert behind_lead[0] is not None and np.diff(behind_lead) == pytest.approx([2.0, 2.0], abs=0.2)
+
+
 def test_an_object_stop_is_released_only_after_several_clear_cycles_then_the_speed_rises_gradually(track):
     route, planner = straight_route(track), FallbackPlanner(track, PARAMS)
     ego = ego_at(20.0, 0.0, EAST, 5.0)
