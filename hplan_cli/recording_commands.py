@@ -184,7 +184,7 @@ def bench() -> None:
               help="length of the synthetic bag in seconds")
 def bench_replay(duration: float) -> None:
     """Replay a synthetic bag at rate 1 and at maximum speed; print timing error and throughput."""
-    from planning_common.recording.bench import run_replay_benchmark
+    from planning_bench.recording import run_replay_benchmark
 
     # RuntimeError: the benchmark's receiver process never subscribed.
     with _failures_reported(RuntimeError), _ros_node("hplan_bench") as (_context, node, _executor):

@@ -21,7 +21,7 @@ def _int_list(ctx, param, value: str) -> tuple[int, ...]:
 
 
 def _solver_list(ctx, param, value: str) -> tuple[str, ...]:
-    from trajectory_supervision_node.bench import SOLVER_SETTINGS
+    from planning_bench.supervision import SOLVER_SETTINGS
 
     kinds = tuple(v.strip() for v in value.split(",") if v.strip())
     known = list(SOLVER_SETTINGS)
@@ -57,7 +57,7 @@ def bench_supervision(solvers: tuple[str, ...], obstacles: tuple[int, ...], cycl
     test track (the safety fallback's references, recorded once)."""
     import json
 
-    from trajectory_supervision_node.bench import TABLE_HEADER, machine, run_bench, table_row
+    from planning_bench.supervision import TABLE_HEADER, machine, run_bench, table_row
 
     if quick:
         cycles = QUICK_CYCLES

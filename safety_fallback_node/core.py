@@ -41,7 +41,6 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -53,8 +52,9 @@ from planning_common.geometry import cumulative_arc_length, polyline_curvature, 
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
     StopPoint
+from planning_common.planning import Health, PlanningInput
 from planning_common.params import load_parameters, parameter
-from planning_common.scene import EgoState, ObjectList, Route, TrackedObject, TrafficLightStates
+from planning_common.scene import EgoState, Route, TrackedObject
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams, load_vehicle
 
@@ -184,17 +184,6 @@ class FallbackState(str, enum.Enum):
 
 
 @dataclass(frozen=True)
-class FallbackInput:
-    """What one cycle sees: the latest message of each input (None when none arrived) and the time."""
-
-    now: float  # s, the node clock
-    ego: EgoState | None
-    objects: ObjectList | None
-    lights: TrafficLightStates | None
-    route: Route | None
-
-
-@dataclass(frozen=True)
 class VelocityProfile:
     """The planned speed along the path, beyond the output horizon."""
 
@@ -205,11 +194,24 @@ class VelocityProfile:
 
 @dataclass(frozen=True)
 class FallbackOutput:
+    """One cycle's result (a ``planning_common.planning.PlannerOutput``)."""
+
     trajectory: Trajectory | None  # None exactly when state is NO_PUBLISH
     state: FallbackState
     reason: str
-    compute_time: float  # s, wall time of the cycle
     profile: VelocityProfile | None = None  # FOLLOW_ROUTE / STANDSTILL only
+
+    @property
+    def health(self) -> Health:
+        return _HEALTH[self.state]
+
+    def diagnostic_values(self) -> dict[str, str]:
+        sequence = self.trajectory.sequence_number if self.trajectory is not None else -1
+        return {"state": self.state.value, "reason": self.reason, "sequence_number": str(sequence)}
+
+
+_HEALTH = {FallbackState.FOLLOW_ROUTE: Health.OK, FallbackState.STANDSTILL: Health.OK,
+           FallbackState.SAFE_STOP: Health.WARN, FallbackState.NO_PUBLISH: Health.ERROR}
 
 
 # --------------------------------------------------------------------------- paths
@@ -390,13 +392,11 @@ class FallbackPlanner:
 
     # ------------------------------------------------------------------- cycle
 
-    def plan(self, inputs: FallbackInput) -> FallbackOutput:
+    def plan(self, inputs: PlanningInput) -> FallbackOutput:
         """One cycle: the trajectory to publish (or none), the state and its reason."""
-        started = time.perf_counter()
-        trajectory, state, reason, profile = self._plan(inputs)
-        return FallbackOutput(trajectory, state, reason, time.perf_counter() - started, profile)
+        return FallbackOutput(*self._plan(inputs))
 
-    def _plan(self, inputs: FallbackInput):
+    def _plan(self, inputs: PlanningInput):
         p = self.params
         ego = inputs.ego
         if ego is None:
@@ -427,7 +427,7 @@ class FallbackPlanner:
             return "route invalid (empty or NaN goal)"
         return None
 
-    def _perception_problem(self, inputs: FallbackInput) -> str | None:
+    def _perception_problem(self, inputs: PlanningInput) -> str | None:
         """Why the objects or lights cannot be used (missing, stale, NaN); None if they can."""
         timeout = self.params.input_timeout
         for name, message in (("objects", inputs.objects), ("traffic lights", inputs.lights)):
@@ -477,7 +477,7 @@ class FallbackPlanner:
 
     # ------------------------------------------------------------------- route following
 
-    def _follow(self, inputs: FallbackInput, cache: _RouteCache, s0: float):
+    def _follow(self, inputs: PlanningInput, cache: _RouteCache, s0: float):
         p, ego = self.params, inputs.ego
         corridor = cache.corridor
         v0 = max(ego.velocity, 0.0)
@@ -587,7 +587,7 @@ class FallbackPlanner:
         return _Stop(s0 + distance, _braking_deceleration(v0, distance, p.comfort_deceleration, p.max_deceleration),
                      reason)
 
-    def _rule_stops(self, inputs: FallbackInput, corridor: Corridor, s0: float, s_end: float, v0: float) -> list[_Stop]:
+    def _rule_stops(self, inputs: PlanningInput, corridor: Corridor, s0: float, s_end: float, v0: float) -> list[_Stop]:
         """Stops for the regulatory elements ahead: lights not green, yield lines with conflicting
         traffic, all-way stops until the ego has stood at the line and the junction is clear."""
         stops = []
@@ -616,7 +616,7 @@ class FallbackPlanner:
                 stops.append(stop)
         return stops
 
-    def _junction_traffic(self, inputs: FallbackInput, corridor: Corridor, point: StopPoint, s0: float) -> int | None:
+    def _junction_traffic(self, inputs: PlanningInput, corridor: Corridor, point: StopPoint, s0: float) -> int | None:
         """The id of an object that is, or is predicted within ``conflict_time`` to be, near the
         junction behind a stop line, other than traffic ahead on the ego's own path; else None."""
         rules, ow = self.params.right_of_way, self.params.objects
@@ -638,7 +638,7 @@ class FallbackPlanner:
             return obj.id
         return None
 
-    def _all_way_may_go(self, inputs: FallbackInput, point: StopPoint, s0: float, v0: float,
+    def _all_way_may_go(self, inputs: PlanningInput, point: StopPoint, s0: float, v0: float,
                         traffic: int | None) -> bool:
         """At an all-way stop: go once the ego has stood at the line for ``all_way_dwell`` with no
         traffic near; once released the element stays released for the rest of the route."""
@@ -655,7 +655,7 @@ class FallbackPlanner:
             return True
         return False
 
-    def _object_conflict(self, inputs: FallbackInput, corridor: Corridor, grid: np.ndarray, nominal: np.ndarray,
+    def _object_conflict(self, inputs: PlanningInput, corridor: Corridor, grid: np.ndarray, nominal: np.ndarray,
                          s0: float) -> _Stop | None:
         """The stop behind the nearest object whose box -- now, or predicted while the swept ego
         box is there within a widening time window -- overlaps the swept ego box along the path.
@@ -776,7 +776,7 @@ class FallbackPlanner:
 
 
 __all__ = [
-    "FallbackInput", "FallbackOutput", "FallbackParams", "FallbackPlanner", "FallbackState", "ObjectRules",
+    "PlanningInput", "FallbackOutput", "FallbackParams", "FallbackPlanner", "FallbackState", "ObjectRules",
     "RightOfWayRules", "SafeStopParams", "STANDSTILL_SPEED", "VelocityProfile", "default_params_file",
     "load_fallback_params",
 ]

@@ -22,14 +22,14 @@ Each cycle (:meth:`TrajectorySupervisor.step`):
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from planning_common.maps import Corridor, HDMap
+from planning_common.planning import Health, PlanningInput
+from planning_common.supervision import Initialization, SupervisionReport
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.geometry import covering_circles_local, wrap_angle
 from planning_common.scene import EgoState, ObjectList, Route
@@ -49,39 +49,6 @@ _PARKED_RADIUS = 0.1
 _LANE_CHANGE_TIME = 6.0
 
 
-class Initialization(enum.IntEnum):
-    """Where the OCP's initial state came from (values of SupervisionStatus.INIT_*)."""
-
-    PREVIOUS_PLAN = 0
-    VEHICLE_STATE = 1
-
-
-@dataclass(frozen=True)
-class SupervisionInput:
-    now: float  # s, node clock
-    reference: Trajectory | None
-    ego: EgoState | None
-    objects: ObjectList | None
-    route: Route | None
-    lockstep: bool = False  # lock-step simulation: iteration and 0.5 s cap instead of the wall budget
-
-
-@dataclass(frozen=True)
-class SupervisionReport:
-    stamp: float  # s
-    reference_sequence_number: int
-    output_sequence_number: int  # 0 on failure
-    success: bool
-    solver_status: str
-    iterations: int
-    solve_time: float  # s, wall clock inside the solver
-    realtime_budget_exceeded: bool
-    initialization: Initialization
-    max_violation: dict[str, float]  # constraint group -> max violation on the output (checker units)
-    max_slack: dict[str, float]  # same keys; 0 for hard groups
-    reason: str  # "" on success
-
-
 @dataclass(frozen=True)
 class SupervisionResult:
     trajectory: Trajectory | None  # source SUPERVISED, only on success
@@ -90,7 +57,26 @@ class SupervisionResult:
     ego_radius: float  # m
     corridor_left: np.ndarray | None  # (M, 2) corridor edges over the output's extent
     corridor_right: np.ndarray | None
-    compute_time: float = 0.0  # s, the whole step
+
+    # ``planning_common.planning.PlannerOutput``: what the node's diagnostics say.
+
+    @property
+    def reason(self) -> str:
+        return "supervised" if self.report.success else f"failed: {self.report.reason}"
+
+    @property
+    def health(self) -> Health:
+        return Health.OK if self.report.success else Health.WARN
+
+    def diagnostic_values(self) -> dict[str, str]:
+        report = self.report
+        return {"success": str(report.success).lower(), "reason": report.reason,
+                "solver_status": report.solver_status, "iterations": str(report.iterations),
+                "solve_time_ms": f"{report.solve_time * 1e3:.2f}",
+                "realtime_budget_exceeded": str(report.realtime_budget_exceeded).lower(),
+                "initialization": report.initialization.name,
+                "reference_sequence_number": str(report.reference_sequence_number),
+                "output_sequence_number": str(report.output_sequence_number)}
 
 
 @dataclass
@@ -148,12 +134,8 @@ class TrajectorySupervisor:
 
     # ------------------------------------------------------------------ the cycle
 
-    def step(self, inputs: SupervisionInput) -> SupervisionResult:
-        started = time.perf_counter()
-        result = self._step(inputs)
-        return dataclasses.replace(result, compute_time=time.perf_counter() - started)
-
-    def _step(self, inputs: SupervisionInput) -> SupervisionResult:
+    def plan(self, inputs: PlanningInput) -> SupervisionResult:
+        """One cycle (``planning_common.planning.Planner``): the supervised reference, or why not."""
         reference_sequence = inputs.reference.sequence_number if inputs.reference is not None else 0
         problem = self._input_problem(inputs)
         cache = None
@@ -162,7 +144,8 @@ class TrajectorySupervisor:
         if problem is None:
             problem = self._locate(cache.corridor, inputs.ego)
         if problem is not None:
-            return self._failure(inputs, reference_sequence, problem, "rejected_input")
+            # Say also which inputs arrived unusable (the planner sees them as missing).
+            return self._failure(inputs, reference_sequence, "; ".join([problem, *inputs.problems]), "rejected_input")
         ego, reference, corridor = inputs.ego, inputs.reference, cache.corridor
 
         if (float(np.max(reference.velocity)) <= self.params.standstill_reference_speed
@@ -257,7 +240,7 @@ class TrajectorySupervisor:
 
     # ------------------------------------------------------------------ inputs
 
-    def _input_problem(self, inputs: SupervisionInput) -> str | None:
+    def _input_problem(self, inputs: PlanningInput) -> str | None:
         """Why the inputs cannot be supervised; None when they can."""
         p, now = self.params, inputs.now
         ref = inputs.reference
@@ -325,7 +308,7 @@ class TrajectorySupervisor:
                          float(np.clip(ego.acceleration, *limits.acceleration)), ego.pose.heading,
                          float(np.clip(ego.steering_angle, -self.ocp.delta_max, self.ocp.delta_max))])
 
-    def _initial_state(self, inputs: SupervisionInput) -> tuple[np.ndarray, Initialization]:
+    def _initial_state(self, inputs: PlanningInput) -> tuple[np.ndarray, Initialization]:
         ego, previous, replan = inputs.ego, self._previous, self.params.replan
         measured = self._measured_state(ego)
         if previous is None:
@@ -353,7 +336,7 @@ class TrajectorySupervisor:
     def _interpolate_states(self, states: np.ndarray, t: float) -> np.ndarray:
         return np.array([np.interp(t, self.times, states[:, i]) for i in range(NX)])
 
-    def _warm_guess(self, inputs: SupervisionInput, x0: np.ndarray) -> list:
+    def _warm_guess(self, inputs: PlanningInput, x0: np.ndarray) -> list:
         """The previous solution shifted by the elapsed time and rolled out from ``x0``, as a one-element
         list of (states, controls, duals, cold=False); empty after a failure or without one."""
         previous = self._previous
@@ -590,7 +573,7 @@ class TrajectorySupervisor:
         centre = np.column_stack((profile.x, profile.y))
         return centre + normal * profile.left_bound[:, None], centre + normal * profile.right_bound[:, None]
 
-    def _standstill(self, inputs: SupervisionInput, corridor: Corridor) -> SupervisionResult:
+    def _standstill(self, inputs: PlanningInput, corridor: Corridor) -> SupervisionResult:
         """Hold the vehicle where it is: zero speed, acceleration and controls, steering kept."""
         ego, n = inputs.ego, len(self.times)
         states = np.zeros((n, NX))
@@ -609,7 +592,7 @@ class TrajectorySupervisor:
         self._previous = None  # after a standstill the next plan starts from the measured state
         return result
 
-    def _failure(self, inputs: SupervisionInput, reference_sequence: int, reason: str,
+    def _failure(self, inputs: PlanningInput, reference_sequence: int, reason: str,
                  solver_status: str) -> SupervisionResult:
         self._previous = None  # after a failure the next plan starts from the measured state
         report = SupervisionReport(stamp=inputs.now, reference_sequence_number=reference_sequence,

@@ -1,6 +1,6 @@
 """Data-collection events: the switch's inputs around every switch to the fallback.
 
-No ROS graph needed: the node feeds every received message into an
+No ROS graph and no rclpy needed: the node feeds every received message into an
 :class:`EventRecorder`, calls :meth:`EventRecorder.trigger` when it switches
 to the fallback and :meth:`EventRecorder.poll` every cycle. Once the post
 window has passed, the messages from ``pre`` s before to ``post`` s after the
@@ -23,9 +23,7 @@ import collections
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
-
-from rclpy.serialization import serialize_message
+from typing import Any, Callable, NamedTuple
 
 from planning_common.params import parameter
 from planning_common.recording import BagWriter
@@ -92,8 +90,11 @@ def folder_size(folder: Path) -> int:
 class EventRecorder:
     """Buffers inputs and writes one bag per accepted trigger once its post window has passed."""
 
-    def __init__(self, params: EventParams) -> None:
+    def __init__(self, params: EventParams, serialize: Callable[[Any], bytes]) -> None:
+        """``serialize`` turns a buffered message into CDR bytes: the node passes rclpy's
+        ``serialize_message``, so this core needs no rclpy."""
         self.params = params
+        self._serialize = serialize
         self.folder = Path(params.folder)
         self.buffer = MessageRingBuffer(round(params.pre * NS))
         self._pending: list[_PendingEvent] = []
@@ -145,7 +146,7 @@ class EventRecorder:
 
     def _write(self, event: _PendingEvent) -> Path | None:
         # Serialise first: the uncompressed size bounds the bag, so the budget holds before writing.
-        records = [(m, serialize_message(m.message)) for m in event.messages]
+        records = [(m, self._serialize(m.message)) for m in event.messages]
         size = sum(len(data) for _, data in records)
         if folder_size(self.folder) + size > self.params.max_disk_mb * 1024 * 1024:
             self.dropped_disk += 1

@@ -21,6 +21,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from planning_msgs.msg import SwitchDecision
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 
 from planning_common.maps import HDMap, RouteStopLines
 from planning_common.ros.runner import StartupError, run_node
@@ -68,7 +69,7 @@ class TrajectorySwitchNode:
         self._converted: dict[str, tuple[object, object, str]] = {}  # key -> (message, converted, problem)
         validator = TrajectoryValidator(self.params.validator, vehicle.limits.validator, vehicle.dimensions)
         self.switch = TrajectorySwitch(self.params.switch, validator, build_rules(self.params.rules))
-        self.events = EventRecorder(self.params.events)
+        self.events = EventRecorder(self.params.events, serialize_message)
         self.latest: dict[str, object | None] = dict.fromkeys(INPUTS.values())
         self._topics: dict[str, tuple[str, str]] = {}  # short name -> (resolved topic, msg type), for the bags
         port_types = {p.name: TOPICS[p.topic].msg_type for p in NODE_PORTS[NODE_KEY]}

@@ -24,11 +24,12 @@ from typing import Callable
 import numpy as np
 
 from planning_common.geometry import angle_difference, boxes_overlap, to_local, vehicle_box, OrientedBox
+from planning_common.object_motion import object_pose_hypotheses
 from planning_common.params import parameter
 from planning_common.resampling import state_at
 from planning_common.braking import stopping_distance
 from planning_common.maps.stop_lines import RouteStopLines, StopLineRule, StopLineRuleParams
-from planning_common.scene import EgoState, ObjectList, Pose2D, TrackedObject, TrafficLightStates
+from planning_common.scene import EgoState, ObjectList, Pose2D, TrafficLightStates
 from planning_common.trajectory import Trajectory
 from planning_common.vehicle import Dimensions, Limits
 
@@ -75,6 +76,35 @@ class PointSpacingCheck:
 
 
 @dataclass(frozen=True)
+class RelativeAngleCheck:
+    """The turn between consecutive segments (as Autoware's planning_validator): a kink no vehicle drives."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_relative_angle: float = parameter(0.5, unit="rad", low=0.01, high=math.pi,
+                                          description="largest heading change between consecutive segments")
+    min_segment_length: float = parameter(0.05, unit="m", low=1e-4, high=5.0,
+                                          description="shorter segments (a vehicle at rest) have no direction")
+
+
+@dataclass(frozen=True)
+class GeometryCheck:
+    """The stored heading and curvature against the geometry of the points: the controller tracks the stored
+    fields, so fields that disagree with the path would steer the vehicle off it."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_heading_error: float = parameter(0.1, unit="rad", low=1e-3, high=math.pi,
+                                         description="stored heading against the segment's direction")
+    max_curvature_error: float = parameter(0.05, unit="1/m", low=1e-4, high=10.0,
+                                           description="stored curvature against the turn between segments")
+    min_segment_length: float = parameter(0.1, unit="m", low=1e-4, high=5.0,
+                                          description="shorter segments are too short to measure a direction")
+    baseline: float = parameter(2.0, unit="m", low=0.1, high=20.0,
+                                description="chord length the path's curvature is measured over")
+
+
+@dataclass(frozen=True)
 class LateralCheck:
     """Lateral acceleration v^2 kappa against the vehicle limits, and its rate."""
 
@@ -94,6 +124,31 @@ class EgoDeviationCheck:
     max_longitudinal: float = parameter(2.0, unit="m", low=0.01, high=50.0,
                                         description="largest longitudinal deviation")
     max_yaw: float = parameter(0.35, unit="rad", low=0.01, high=math.pi, description="largest heading deviation")
+
+
+@dataclass(frozen=True)
+class VelocityDeviationCheck:
+    """The planned speed at the ego stamp against the measured speed (a plan from another speed asks for a jump)."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    max_deviation: float = parameter(2.5, unit="m/s", low=0.01, high=50.0,
+                                     description="largest |planned - measured speed| at the ego stamp")
+
+
+@dataclass(frozen=True)
+class ForwardLengthCheck:
+    """The path ahead of the ego must hold a stop from the current speed; a trajectory ending at rest is exempt
+    (it is the stop)."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    deceleration: float = parameter(5.0, unit="m/s^2", low=0.5, high=15.0,
+                                    description="braking the stopping distance is computed at")
+    time_margin: float = parameter(1.0, unit="s", low=0.0, high=10.0,
+                                   description="plus this many seconds at the current speed")
+    standstill_velocity: float = parameter(0.05, unit="m/s", low=0.0, high=1.0,
+                                           description="a last point at most this fast is at rest")
 
 
 @dataclass(frozen=True)
@@ -130,6 +185,8 @@ class CollisionCheck:
                               description="ego box inflation on every side")
     max_object_age: float = parameter(1.0, unit="s", low=0.01, high=10.0,
                                       description="an older object list cannot confirm the trajectory free")
+    min_probability: float = parameter(0.1, unit="-", low=0.0, high=1.0,
+                                       description="predicted paths and objects less likely than this are ignored")
 
 
 @dataclass(frozen=True)
@@ -155,11 +212,15 @@ class ValidatorParams:
     min_points: MinPointsCheck = field(default_factory=MinPointsCheck)
     monotone_time: MonotoneTimeCheck = field(default_factory=MonotoneTimeCheck)
     point_spacing: PointSpacingCheck = field(default_factory=PointSpacingCheck)
+    relative_angle: RelativeAngleCheck = field(default_factory=RelativeAngleCheck)
+    geometry: GeometryCheck = field(default_factory=GeometryCheck)
     curvature: FlagsOnly = field(default_factory=FlagsOnly)
     lateral: LateralCheck = field(default_factory=LateralCheck)
     longitudinal: FlagsOnly = field(default_factory=FlagsOnly)
     steering: FlagsOnly = field(default_factory=FlagsOnly)
     ego_deviation: EgoDeviationCheck = field(default_factory=EgoDeviationCheck)
+    velocity_deviation: VelocityDeviationCheck = field(default_factory=VelocityDeviationCheck)
+    forward_length: ForwardLengthCheck = field(default_factory=ForwardLengthCheck)
     age: AgeCheck = field(default_factory=AgeCheck)
     shift: ShiftCheck = field(default_factory=ShiftCheck)
     collision: CollisionCheck = field(default_factory=CollisionCheck)
@@ -253,6 +314,16 @@ def _malformation(traj: Trajectory) -> str:
     return ""
 
 
+def _segments(traj: Trajectory, min_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The segments between consecutive points at least ``min_length`` (m) long: the index of each one's
+    first point, its direction (rad) and its length (m). Shorter ones (a vehicle at rest, creeping) have no
+    direction worth measuring."""
+    dx, dy = np.diff(traj.x), np.diff(traj.y)
+    length = np.hypot(dx, dy)
+    index = np.flatnonzero(length >= min_length)
+    return index, np.arctan2(dy[index], dx[index]), length[index]
+
+
 def _rates(values: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Finite-difference rates between consecutive points (unit of values per s)."""
     return np.diff(values) / np.diff(t)
@@ -273,11 +344,15 @@ class TrajectoryValidator:
         )
         self._dependent: tuple[tuple[str, Callable[[Trajectory, ValidationContext], str]], ...] = (
             ("point_spacing", self._check_point_spacing),
+            ("relative_angle", self._check_relative_angle),
+            ("geometry", self._check_geometry),
             ("curvature", self._check_curvature),
             ("lateral", self._check_lateral),
             ("longitudinal", self._check_longitudinal),
             ("steering", self._check_steering),
             ("ego_deviation", self._check_ego_deviation),
+            ("velocity_deviation", self._check_velocity_deviation),
+            ("forward_length", self._check_forward_length),
             ("age", self._check_age),
             ("shift", self._check_shift),
             ("collision", self._check_collision),
@@ -331,6 +406,39 @@ class TrajectoryValidator:
         spacing = float(np.hypot(np.diff(traj.x), np.diff(traj.y)).max())
         return _above("point spacing", spacing, self.params.point_spacing.max_spacing, "m")
 
+    def _check_relative_angle(self, traj: Trajectory, context: ValidationContext) -> str:
+        p = self.params.relative_angle
+        _, direction, _ = _segments(traj, p.min_segment_length)
+        if len(direction) < 2:
+            return ""
+        turn = float(np.max(np.abs(angle_difference(direction[1:], direction[:-1]))))
+        return _above("relative angle between segments", turn, p.max_relative_angle, "rad")
+
+    def _check_geometry(self, traj: Trajectory, context: ValidationContext) -> str:
+        p = self.params.geometry
+        index, direction, _ = _segments(traj, p.min_segment_length)
+        if len(index) == 0:
+            return ""
+        # A segment's direction is the stored heading halfway along it (exact on arcs, second order otherwise).
+        halfway = traj.heading[index] + 0.5 * angle_difference(traj.heading[index + 1], traj.heading[index])
+        heading_error = float(np.max(np.abs(angle_difference(halfway, direction))))
+        # Curvature over chords ``baseline`` long: a path built as a polyline turns only at its vertices, so
+        # short segments would see its curvature all at once at one vertex and none between.
+        along = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(traj.x), np.diff(traj.y)))))
+        knots = np.arange(0.0, along[-1] + 1e-9, p.baseline)
+        curvature_error = 0.0
+        if len(knots) >= 3:
+            x, y = np.interp(knots, along, traj.x), np.interp(knots, along, traj.y)
+            chords = np.arctan2(np.diff(y), np.diff(x))
+            measured = angle_difference(chords[1:], chords[:-1]) / p.baseline
+            # Against the stored curvature averaged between the two chords' midpoints.
+            fine = np.linspace(0.0, 1.0, 21)
+            windows = knots[:-2, None] + p.baseline * (0.5 + fine[None, :])
+            stored = np.interp(windows, along, traj.curvature).mean(axis=1)
+            curvature_error = float(np.max(np.abs(measured - stored)))
+        return _first(_above("heading error against the path", heading_error, p.max_heading_error, "rad"),
+                      _above("curvature error against the path", curvature_error, p.max_curvature_error, "1/m"))
+
     def _check_curvature(self, traj: Trajectory, context: ValidationContext) -> str:
         return _outside("curvature", traj.curvature, self.limits.curvature, "1/m")
 
@@ -366,6 +474,26 @@ class TrajectoryValidator:
                       _above("longitudinal deviation", abs(float(longitudinal)), p.max_longitudinal, "m"),
                       _above("yaw deviation", yaw, p.max_yaw, "rad"))
 
+    def _check_velocity_deviation(self, traj: Trajectory, context: ValidationContext) -> str:
+        ego = context.ego
+        if ego is None or not ego.is_finite():
+            return "no valid ego state to compare with"
+        planned = state_at(traj, ego.stamp - traj.stamp, extrapolate=True)["velocity"]
+        return _above("speed deviation from the ego", abs(planned - ego.velocity),
+                      self.params.velocity_deviation.max_deviation, "m/s")
+
+    def _check_forward_length(self, traj: Trajectory, context: ValidationContext) -> str:
+        ego, p = context.ego, self.params.forward_length
+        if abs(float(traj.velocity[-1])) <= p.standstill_velocity:
+            return ""  # it ends at rest: it is the stop
+        if ego is None or not ego.is_finite():
+            return "no valid ego state to measure the length ahead from"
+        speed = max(ego.velocity, 0.0)
+        needed = speed * speed / (2.0 * p.deceleration) + speed * p.time_margin
+        ahead = float(traj.s[-1] - state_at(traj, ego.stamp - traj.stamp, extrapolate=True)["s"])
+        return (f"length ahead {ahead:.4g} m below {needed:.4g} m (stopping at {p.deceleration:.3g} m/s^2 "
+                f"from {speed:.3g} m/s plus {p.time_margin:.3g} s)") if ahead < needed else ""
+
     def _check_age(self, traj: Trajectory, context: ValidationContext) -> str:
         return _above("age", context.now - traj.stamp, self.params.age.max_age, "s")
 
@@ -396,20 +524,25 @@ class TrajectoryValidator:
             return "object list holds NaN or infinity"
         d = self.dimensions
         end = min(traj.t[-1], traj.t[0] + p.horizon)
-        for t in np.arange(traj.t[0], end + 1e-9, p.time_step):
+        times = np.arange(traj.t[0], end + 1e-9, p.time_step)
+        # Every likely predicted path, else constant velocity (planning_common.object_motion, as the planners).
+        hypotheses = [(obj, np.stack(found)) for obj in objects.objects
+                      if (found := object_pose_hypotheses(obj, objects.stamp, traj.stamp + times,
+                                                          min_probability=p.min_probability))]
+        for step, t in enumerate(times):
             state = state_at(traj, float(t), extrapolate=False)
             ego_box = vehicle_box(Pose2D(state["x"], state["y"], state["heading"]),
                                   d.rear_axle_to_front_bumper + p.margin, d.rear_axle_to_rear_bumper + p.margin,
                                   d.width + 2.0 * p.margin)
-            since_objects = traj.stamp + float(t) - objects.stamp
-            for obj in objects.objects:
-                box = object_box_at(obj, since_objects)
-                # Boxes farther apart than their half-diagonals cannot touch: skip the exact test.
-                reach = 0.5 * (math.hypot(ego_box.length, ego_box.width) + math.hypot(box.length, box.width))
-                if math.hypot(box.x - ego_box.x, box.y - ego_box.y) > reach:
-                    continue
-                if boxes_overlap(ego_box, box):
-                    return f"collision with object {obj.id} at t = {t:.2f} s"
+            for obj, poses in hypotheses:
+                for x, y, heading in poses[:, step]:
+                    box = OrientedBox(float(x), float(y), float(heading), obj.length, obj.width)
+                    # Boxes farther apart than their half-diagonals cannot touch: skip the exact test.
+                    reach = 0.5 * (math.hypot(ego_box.length, ego_box.width) + math.hypot(box.length, box.width))
+                    if math.hypot(box.x - ego_box.x, box.y - ego_box.y) > reach:
+                        continue
+                    if boxes_overlap(ego_box, box):
+                        return f"collision with object {obj.id} at t = {t:.2f} s"
         return ""
 
     def _check_stop_line(self, traj: Trajectory, context: ValidationContext) -> str:
@@ -441,29 +574,9 @@ class TrajectoryValidator:
         return ""
 
 
-def object_box_at(obj: TrackedObject, time: float) -> OrientedBox:
-    """The object's box ``time`` s after its ObjectList stamp.
-
-    Follows the most probable predicted path (linear interpolation, held at
-    its ends); an object without predictions keeps its current box. Times
-    before the stamp use the current box.
-    """
-    pose = obj.pose
-    if obj.predicted_paths and time > 0.0:
-        path = max(obj.predicted_paths, key=lambda p: p.probability)
-        if len(path.poses) and path.time_step > 0.0:
-            steps = np.arange(len(path.poses)) * path.time_step
-            x = float(np.interp(time, steps, path.poses[:, 0]))
-            y = float(np.interp(time, steps, path.poses[:, 1]))
-            # Interpolate the heading through its wrapped difference, never across the +-pi seam.
-            headings = path.poses[0, 2] + np.concatenate(([0.0], np.cumsum(angle_difference(
-                path.poses[1:, 2], path.poses[:-1, 2])))) if len(path.poses) > 1 else path.poses[:, 2]
-            pose = Pose2D(x, y, float(np.interp(time, steps, headings)))
-    return OrientedBox(pose.x, pose.y, pose.heading, obj.length, obj.width)
-
-
 __all__ = [
     "AgeCheck", "CheckResult", "CollisionCheck", "EgoDeviationCheck", "FlagsOnly", "LateralCheck",
-    "MinPointsCheck", "MonotoneTimeCheck", "PointSpacingCheck", "ShiftCheck", "StopLineCheck", "TrajectoryValidator",
-    "ValidationContext", "ValidationResult", "ValidatorParams", "object_box_at",
+    "ForwardLengthCheck", "GeometryCheck", "MinPointsCheck", "MonotoneTimeCheck", "PointSpacingCheck",
+    "RelativeAngleCheck", "ShiftCheck", "StopLineCheck", "TrajectoryValidator", "ValidationContext", "ValidationResult",
+    "ValidatorParams", "VelocityDeviationCheck",
 ]

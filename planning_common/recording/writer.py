@@ -24,7 +24,6 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 from mcap.writer import CompressionType, Writer
-from rclpy.serialization import serialize_message
 
 from planning_common.interfaces import TOPICS
 from planning_common.recording.definitions import full_type_name, message_definition, type_description_hash
@@ -135,6 +134,10 @@ class BagWriter:
             data = bytes(message)
             given_type = msg_type
         else:
+            # Only here: a message object comes from a process that runs rclpy anyway, and the
+            # bytes path (the recorder's raw subscriptions, the event capture) stays free of it.
+            from rclpy.serialization import serialize_message
+
             data = serialize_message(message)
             given_type = msg_type or msg_type_of(message)
         for name, value in (("log_time_ns", log_time_ns), ("publish_time_ns", publish_time_ns)):

@@ -18,6 +18,7 @@ from planning_msgs import msg as pm
 from planning_common.geometry import quaternion_to_yaw, yaw_to_quaternion
 from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList, Pose2D, PredictedPath, Route,
                                    TrackedObject, TrafficLight, TrafficLightStates)
+from planning_common.supervision import Initialization, SupervisionReport
 from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySource
 
 _MSG_POINT_FIELDS = ("time_from_start",) + POINT_FIELDS[1:]  # the msg spells t as time_from_start
@@ -205,8 +206,8 @@ def route_from_msg(msg: pm.Route) -> Route:
 # ------------------------------------------------------------------ supervision status
 
 
-def supervision_report_to_msg(report) -> pm.SupervisionStatus:
-    """``planning_msgs/SupervisionStatus`` of a ``trajectory_supervision_node.core.SupervisionReport``.
+def supervision_report_to_msg(report: SupervisionReport) -> pm.SupervisionStatus:
+    """``planning_msgs/SupervisionStatus`` of a ``planning_common.supervision.SupervisionReport``.
 
     The per-group dictionaries become the parallel arrays ``constraint_groups`` /
     ``max_violation`` / ``max_slack`` in ``max_violation``'s key order.
@@ -232,11 +233,8 @@ def supervision_report_to_msg(report) -> pm.SupervisionStatus:
     return msg
 
 
-def supervision_report_from_msg(msg: pm.SupervisionStatus):
+def supervision_report_from_msg(msg: pm.SupervisionStatus) -> SupervisionReport:
     """A ``SupervisionReport``; an unknown initialization enum or unequal array lengths raise ValueError."""
-    # Lazily: the supervision package imports CasADi, which planning_common must not need at import time.
-    from trajectory_supervision_node.core import Initialization, SupervisionReport
-
     groups, violations, slacks = list(msg.constraint_groups), list(msg.max_violation), list(msg.max_slack)
     if not len(groups) == len(violations) == len(slacks):
         raise ValueError(f"constraint_groups, max_violation and max_slack have {len(groups)}, {len(violations)} "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from typing import Any, Callable
 
@@ -49,7 +50,11 @@ def create_topic_publisher(node: Node, key: T) -> Any:
     return node.create_publisher(message_class(topic.msg_type), topic.name, qos_profile(topic.qos))
 
 
-def create_topic_subscription(node: Node, key: T, callback: Callable, **kwargs: Any) -> Any:
-    """A subscription on a global topic (for the simulator, tools and tests)."""
+def create_topic_subscription(node: Node, key: T, callback: Callable, *, depth: int | None = None,
+                              **kwargs: Any) -> Any:
+    """A subscription on a global topic (for the simulator, tools and tests). ``depth`` deepens the
+    topic's queue for a subscriber that must see every message (a test collecting them while a node
+    in the same executor blocks it for a solve), not just the latest."""
     topic = TOPICS[key]
-    return node.create_subscription(message_class(topic.msg_type), topic.name, callback, qos_profile(topic.qos), **kwargs)
+    qos = qos_profile(topic.qos if depth is None else dataclasses.replace(topic.qos, depth=depth))
+    return node.create_subscription(message_class(topic.msg_type), topic.name, callback, qos, **kwargs)

@@ -51,11 +51,13 @@ class Harness:
         self.publishers = {key: create_topic_publisher(self.peer, key)
                            for key in (T.REFERENCE, T.EGO_STATE, T.OBJECTS, T.ROUTE)}
         self.trajectories, self.statuses, self.markers, self.diagnostics = [], [], [], []
-        create_topic_subscription(self.peer, T.SUPERVISED, lambda m: self.trajectories.append(trajectory_from_msg(m)))
-        create_topic_subscription(self.peer, T.SUPERVISION_STATUS, self.statuses.append)
-        create_topic_subscription(self.peer, T.SUPERVISION_MARKERS, self.markers.append)
+        # Deep queues: the node's solve blocks the shared executor, and every message must be seen.
+        create_topic_subscription(self.peer, T.SUPERVISED, lambda m: self.trajectories.append(trajectory_from_msg(m)),
+                                  depth=100)
+        create_topic_subscription(self.peer, T.SUPERVISION_STATUS, self.statuses.append, depth=100)
+        create_topic_subscription(self.peer, T.SUPERVISION_MARKERS, self.markers.append, depth=100)
         create_topic_subscription(self.peer, T.DIAGNOSTICS, lambda m: self.diagnostics.extend(
-            s for s in m.status if s.name == "trajectory_supervision"))
+            s for s in m.status if s.name == "trajectory_supervision"), depth=100)
         self.sequence = 0
 
     def now(self) -> float:
@@ -108,11 +110,15 @@ def test_missing_ego_and_nan_reference_fail_every_cycle_without_a_trajectory(ros
     h = Harness(ros)
     h.publish_route()
     # No ego state ever: a failed status on every cycle (10 Hz), no trajectory, the reason in the markers.
-    assert h.feed_until(lambda: len(h.statuses) >= 1, timeout=3.0, ego=False)
-    started, first = h.now(), len(h.statuses)
-    assert h.feed_until(lambda: len(h.statuses) >= first + 5, timeout=3.0, ego=False)
-    assert h.now() - started < 1.0  # one status per 0.1 s cycle
-    assert all(not s.success and s.output_sequence_number == 0 and "no ego state" in s.reason for s in h.statuses)
+    # (The cycles before the first reference arrived say "no reference received" instead.)
+    assert h.feed_until(lambda: any("no ego state" in s.reason for s in h.statuses), timeout=3.0, ego=False)
+    first = next(i for i, s in enumerate(h.statuses) if "no ego state" in s.reason)
+    assert h.feed_until(lambda: len(h.statuses) >= first + 6, timeout=3.0, ego=False)
+    # One status per 0.1 s cycle, judged on the cycles' own stamps (wall time would flake under load).
+    gaps = np.diff([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in h.statuses[first:]])
+    assert np.all(gaps > 0.0) and 0.05 <= float(np.median(gaps)) <= 0.2
+    assert all(not s.success and s.output_sequence_number == 0 and "no ego state" in s.reason
+               for s in h.statuses[first:])
     assert not h.trajectories
     assert h.ros.spin_until(lambda: any(len(a.markers) == 2 and a.markers[1].ns == "reason"
                                         and "no ego state" in a.markers[1].text for a in h.markers), timeout=2.0)
@@ -143,7 +149,7 @@ def test_an_unconvertible_message_is_reported_and_the_node_lives_on(ros):
     def broken(inputs):
         raise RuntimeError("solver exploded")
 
-    h.adapter.supervisor.step = broken
+    h.adapter.planner.plan = broken
     h.trajectories.clear()
     assert h.feed_until(lambda: sum("solver exploded" in s.reason for s in h.statuses) >= 2, timeout=3.0)
     assert h.ros.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR and "internal error" in s.message
@@ -159,7 +165,7 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
                     parameter_overrides=[Parameter("map", value="test_track"), Parameter("use_sim_time", value=True),
                                          Parameter("lockstep", value=True)])
     adapter = TrajectorySupervisionNode(node)
-    assert adapter.lockstep_mode
+    assert adapter.settings.lockstep
     peer = ros.node("peer")
     clock = create_topic_publisher(peer, T.CLOCK)
     statuses, acks = [], []

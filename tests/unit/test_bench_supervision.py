@@ -7,7 +7,7 @@ import math
 
 from hplan_cli.main import main
 from planning_common.maps import HDMap
-from trajectory_supervision_node.bench import record_sequence, run_bench
+from planning_bench.supervision import record_sequence, run_bench
 
 
 def test_sequence_is_recorded_deterministically_with_objects_beside_the_route():

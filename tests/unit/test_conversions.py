@@ -114,7 +114,7 @@ def test_time_conversion_refuses_unrepresentable_times(bad):
 
 
 def _report(**changes):
-    from trajectory_supervision_node.core import Initialization, SupervisionReport
+    from planning_common.supervision import Initialization, SupervisionReport
 
     values = dict(stamp=12.5, reference_sequence_number=41, output_sequence_number=2**40, success=True,
                   solver_status="Solve_Succeeded", iterations=17, solve_time=0.0123, realtime_budget_exceeded=True,
@@ -126,7 +126,7 @@ def _report(**changes):
 
 
 def test_supervision_report_round_trip_keeps_every_field_and_the_group_order():
-    from trajectory_supervision_node.core import Initialization
+    from planning_common.supervision import Initialization
 
     original = _report()
     msg = cv.supervision_report_to_msg(original)
@@ -142,7 +142,7 @@ def test_supervision_report_round_trip_keeps_every_field_and_the_group_order():
 
 
 def test_failed_supervision_report_round_trips():
-    from trajectory_supervision_node.core import Initialization
+    from planning_common.supervision import Initialization
 
     failed = _report(success=False, output_sequence_number=0, solver_status="Maximum_Iterations_Exceeded",
                      initialization=Initialization.VEHICLE_STATE, reason="reference contains NaN",

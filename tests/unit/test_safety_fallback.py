@@ -16,13 +16,14 @@ import pytest
 
 from planning_common.maps import HDMap
 from planning_common.params import ParameterError
+from planning_common.planning import Health, PlanningInput
 from planning_common.resampling import state_at
 from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList, Pose2D, PredictedPath, Route,
                                    TrackedObject, TrafficLight, TrafficLightStates)
 from planning_common.trajectory import TrajectorySource
 from planning_common.vehicle import load_vehicle
 from planning_common.braking import stopping_distance
-from safety_fallback_node.core import (FallbackInput, FallbackParams, FallbackPlanner, FallbackState,
+from safety_fallback_node.core import (FallbackParams, FallbackPlanner, FallbackState,
                                        default_params_file, load_fallback_params)
 
 NORTH, EAST, WEST, SOUTH = math.pi / 2, 0.0, math.pi, -math.pi / 2
@@ -67,9 +68,9 @@ def straight_route(track: HDMap) -> Route:
     return track.plan_route(Pose2D(10.0, 0.0, EAST), Pose2D(450.0, 0.0, EAST)).to_route(0.0)
 
 
-def inputs(ego, route, *, objects=(), light=LightState.GREEN, now=None) -> FallbackInput:
+def inputs(ego, route, *, objects=(), light=LightState.GREEN, now=None) -> PlanningInput:
     now = ego.stamp if now is None else now
-    return FallbackInput(now=now, ego=ego, objects=ObjectList(now, tuple(objects)), lights=lights(light, now),
+    return PlanningInput(now=now, ego=ego, objects=ObjectList(now, tuple(objects)), lights=lights(light, now),
                          route=route)
 
 
@@ -108,7 +109,7 @@ def test_trajectory_carries_the_full_state_for_5_s_at_0_1_s(urban):
     assert np.max(np.abs(traj.jerk)) <= PARAMS.max_jerk + 1e-9
     np.testing.assert_allclose(traj.x, 103.5, atol=1e-6)  # on the centerline, heading north
     np.testing.assert_allclose(traj.heading, NORTH, atol=1e-6)
-    assert out.compute_time > 0.0
+    assert out.health == Health.OK and out.diagnostic_values()["state"] == "follow_route"
 
 
 # --------------------------------------------------------------------------- lights
@@ -416,7 +417,7 @@ def test_an_input_just_inside_its_timeout_is_not_stale(track):
 def test_without_any_path_the_safe_stop_runs_straight_ahead(urban):
     heading = 0.3
     ego = EgoState(0.0, Pose2D(10.0, 20.0, heading), 10.0, 0.5, 0.0, 0.0)
-    out = FallbackPlanner(urban, PARAMS).plan(FallbackInput(0.0, ego, None, None, None))
+    out = FallbackPlanner(urban, PARAMS).plan(PlanningInput(0.0, ego, None, None, None))
     _assert_safe_stop(out, v0=10.0)
     traj = out.trajectory
     np.testing.assert_allclose(np.arctan2(traj.y[1:] - 20.0, traj.x[1:] - 10.0), heading, atol=1e-9)
@@ -429,7 +430,7 @@ def test_without_any_path_the_safe_stop_runs_straight_ahead(urban):
     (ego_at(50.0, 0.0, EAST, 5.0, stamp=-1.0), "stale"),
 ])
 def test_missing_invalid_or_stale_ego_publishes_nothing(track, ego, why):
-    out = FallbackPlanner(track, PARAMS).plan(FallbackInput(0.0, ego, ObjectList(0.0), lights(None),
+    out = FallbackPlanner(track, PARAMS).plan(PlanningInput(0.0, ego, ObjectList(0.0), lights(None),
                                                             straight_route(track)))
     assert out.state == FallbackState.NO_PUBLISH and out.trajectory is None and why in out.reason
 

@@ -22,7 +22,8 @@ import pytest
 from planning_common.maps import HDMap
 from planning_common.vehicle import load_vehicle
 from trajectory_supervision_node import jit
-from trajectory_supervision_node.core import SupervisionInput, TrajectorySupervisor
+from planning_common.planning import PlanningInput
+from trajectory_supervision_node.core import TrajectorySupervisor
 from trajectory_supervision_node.ocp import SupervisionOCP
 from trajectory_supervision_node.params import load_supervision_params
 
@@ -113,7 +114,7 @@ def test_warm_cache_starts_without_compiling(built, cache):
 def test_jit_solution_equals_sx_solution(built, cache):
     """The same solves (a cold Ipopt start, then fatrop warm starts) on the SX virtual machine and
     on the compiled functions give the same primal and dual solutions."""
-    from trajectory_supervision_node.bench import record_sequence
+    from planning_bench.supervision import record_sequence
 
     jit_ocp, _ = built
     track = HDMap.load_shipped("test_track")
@@ -129,8 +130,8 @@ def test_jit_solution_equals_sx_solution(built, cache):
     supervisor.ocp.solve = recording
     sequence = record_sequence(track, 4, OBJECTS, VEHICLE)
     for cycle in sequence.cycles:
-        supervisor.step(SupervisionInput(cycle.now, cycle.reference, cycle.ego, cycle.objects, sequence.route,
-                                         lockstep=True))
+        supervisor.plan(PlanningInput(cycle.now, cycle.ego, cycle.objects, None, sequence.route, reference=cycle.reference,
+                                      lockstep=True))
     assert {kwargs.get("cold") for _, kwargs, _ in calls} == {True, False}, "both solvers are compared"
     for args, kwargs, expected in calls:
         got = jit_ocp.solve(*args, **kwargs)

@@ -23,7 +23,8 @@ from planning_common.scene import EgoState, ObjectClass, ObjectList, Pose2D, Tra
 from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySource
 from planning_common.vehicle import load_vehicle
 from trajectory_supervision_node.checker import check_trajectory
-from trajectory_supervision_node.core import Initialization, SupervisionInput, TrajectorySupervisor
+from planning_common.planning import PlanningInput
+from trajectory_supervision_node.core import Initialization, TrajectorySupervisor
 from trajectory_supervision_node.ocp import IV, IX
 from trajectory_supervision_node.params import SolverKind, load_supervision_params
 
@@ -116,8 +117,8 @@ def car(object_id, x, y, heading=EAST, velocity=(0.0, 0.0)) -> TrackedObject:
 
 def step(sup, ref, ego, route, objects=(), now=None):
     now = ego.stamp if now is None else now
-    return sup.step(SupervisionInput(now=now, reference=ref, ego=ego, objects=ObjectList(now, tuple(objects)),
-                                     route=route, lockstep=True))
+    return sup.plan(PlanningInput(now=now, reference=ref, ego=ego, objects=ObjectList(now, tuple(objects)),
+                                  route=route, lockstep=True))
 
 
 def project(ref: Trajectory, xs, ys):
@@ -352,17 +353,17 @@ BAD_INPUTS = {
 def test_bad_input_is_rejected_without_a_solve(supervisors, straight_route, kind, case, monkeypatch):
     sup = fresh(supervisors(kind))
     now = 3.0
-    good = SupervisionInput(now=now, reference=straight_reference(100.0, 10.0, stamp=now), ego=ego_at(100.0, stamp=now),
-                            objects=ObjectList(now, ()), route=straight_route, lockstep=True)
+    good = PlanningInput(now=now, reference=straight_reference(100.0, 10.0, stamp=now), ego=ego_at(100.0, stamp=now),
+                         objects=ObjectList(now, ()), route=straight_route, lockstep=True)
     # the good input is accepted (so the rejection below is due to the one change)
-    assert sup.step(good).report.success
+    assert sup.plan(good).report.success
     fresh(sup)
     calls = []
     original = sup.ocp.solve
     monkeypatch.setattr(sup.ocp, "solve", lambda *a, **k: calls.append(1) or original(*a, **k))
     change, reason = BAD_INPUTS[case]
     bad = change(good)
-    result = sup.step(bad)
+    result = sup.plan(bad)
     report = result.report
     assert not report.success
     assert result.trajectory is None and result.ego_circles is None
@@ -371,7 +372,7 @@ def test_bad_input_is_rejected_without_a_solve(supervisors, straight_route, kind
     assert reason in report.reason, report.reason
     assert calls == []
     # after a rejection the next plan starts from the measured state
-    result = sup.step(good)
+    result = sup.plan(good)
     assert result.report.success and result.report.initialization is Initialization.VEHICLE_STATE
 
 
@@ -490,8 +491,8 @@ def first_cycle_guess(sup, ref, ego, route, objects):
     """A fresh supervisor's first cycle up to its guess: (inputs, route corridor cache, x0, states, controls)
     -- what a first (cold) call starts from, through the core's own helpers."""
     fresh(sup)
-    inputs = SupervisionInput(now=0.0, reference=ref, ego=ego, objects=ObjectList(0.0, tuple(objects)), route=route,
-                              lockstep=True)
+    inputs = PlanningInput(now=0.0, reference=ref, ego=ego, objects=ObjectList(0.0, tuple(objects)), route=route,
+                           lockstep=True)
     cache, problem = sup._corridor_for(route)
     assert problem is None and sup._locate(cache.corridor, ego) is None
     x0, _ = sup._initial_state(inputs)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 from planning_msgs.msg import EgoState as EgoStateMsg
+from rclpy.serialization import serialize_message
 
 from planning_common.params import ParameterError, from_mapping
 from planning_common.recording import BagReader
@@ -231,7 +232,7 @@ def test_ring_buffer_keeps_its_span_and_resets_when_the_clock_goes_back():
 
 
 def test_event_bag_holds_the_inputs_from_pre_before_to_post_after(tmp_path):
-    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=1.0, post=0.5, min_interval=0.0))
+    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=1.0, post=0.5, min_interval=0.0), serialize_message)
     feed(recorder, 0.0, 3.0)
     assert recorder.trigger(3 * NS, "supervised missing")
     assert recorder.poll(round(3.4 * NS)) == []  # post window still open
@@ -243,7 +244,7 @@ def test_event_bag_holds_the_inputs_from_pre_before_to_post_after(tmp_path):
 
 
 def test_events_are_rate_limited(tmp_path):
-    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=0.5, post=0.0, min_interval=10.0))
+    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=0.5, post=0.0, min_interval=10.0), serialize_message)
     feed(recorder, 0.0, 1.0)
     assert recorder.trigger(1 * NS, "a")
     assert not recorder.trigger(round(5.0 * NS), "b")
@@ -253,7 +254,7 @@ def test_events_are_rate_limited(tmp_path):
 
 def test_events_respect_the_disk_budget(tmp_path):
     recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=5.0, post=0.0, min_interval=0.0,
-                                         max_disk_mb=0.001))  # about 1 kB: room for one small event at most
+                                         max_disk_mb=0.001), serialize_message)  # about 1 kB: room for one small event at most
     feed(recorder, 0.0, 0.1)
     recorder.trigger(round(0.1 * NS), "small")
     assert len(recorder.poll(round(0.1 * NS))) == 1

@@ -30,17 +30,49 @@ SPEED = 2.0  # m/s: slow, so curvature cases stay inside the lateral-acceleratio
 
 
 def nominal(**arrays: np.ndarray) -> Trajectory:
-    """5 s straight along +x from the origin at SPEED, 0.1 s steps, with some arrays replaced."""
+    """5 s straight along +x from the origin at SPEED, 0.1 s steps, with some arrays replaced.
+
+    A replaced velocity or curvature also moves the points (and heading, arc length) onto the path they
+    describe, unless x or y are given, so that the geometry checks see a consistent trajectory."""
     base = straight_line_trajectory(0.0, 0.0, 0.0, SPEED, 0.1, 50, stamp=STAMP, source=TrajectorySource.SUPERVISED)
-    return base.with_points(**arrays) if arrays else base
+    if not arrays:
+        return base
+    if {"velocity", "curvature"} & set(arrays) and not {"x", "y"} & set(arrays):
+        velocity, curvature = arrays.get("velocity", base.velocity), arrays.get("curvature", base.curvature)
+        ds = 0.5 * (velocity[1:] + velocity[:-1]) * np.diff(base.t)
+        heading = np.concatenate(([0.0], np.cumsum(0.5 * (curvature[1:] + curvature[:-1]) * ds)))
+        middle = 0.5 * (heading[1:] + heading[:-1])
+        arrays = {"x": np.concatenate(([0.0], np.cumsum(np.cos(middle) * ds))),
+                  "y": np.concatenate(([0.0], np.cumsum(np.sin(middle) * ds))),
+                  "heading": heading, "s": np.concatenate(([0.0], np.cumsum(ds))), **arrays}
+    return base.with_points(**arrays)
+
+
+def kinked(angle: float) -> Trajectory:
+    """Straight, then straight again turned by ``angle`` (rad) from point 25 on, the stored fields following."""
+    base = nominal()
+    heading = np.where(np.arange(51) >= 25, angle, 0.0)
+    step = np.diff(base.s)
+    direction = heading[:-1]  # segment i runs in the direction of its first point
+    return base.with_points(x=np.concatenate(([0.0], np.cumsum(np.cos(direction) * step))),
+                            y=np.concatenate(([0.0], np.cumsum(np.sin(direction) * step))), heading=heading)
+
+
+def short_ahead(length: float) -> Trajectory:
+    """At SPEED, but only ``length`` m long (a plan that does not reach as far as it should)."""
+    return nominal(x=np.linspace(0.0, length, 51), s=np.linspace(0.0, length, 51))
+
+
+NO_GEOMETRY = dataclasses.replace(P, geometry=dataclasses.replace(P.geometry, enable=False))
+STOPPING_NEED = SPEED ** 2 / (2.0 * P.forward_length.deceleration) + SPEED * P.forward_length.time_margin  # m
 
 
 def full(value: float) -> np.ndarray:
     return np.full(51, value)
 
 
-def ego_at(x: float = 0.0, y: float = 0.0, heading: float = 0.0) -> EgoState:
-    return EgoState(STAMP, Pose2D(x, y, heading), SPEED, 0.0, 0.0, 0.0)
+def ego_at(x: float = 0.0, y: float = 0.0, heading: float = 0.0, velocity: float = SPEED) -> EgoState:
+    return EgoState(STAMP, Pose2D(x, y, heading), velocity, 0.0, 0.0, 0.0)
 
 
 def box_object(x: float, y: float, length: float = 4.0, width: float = 1.0, paths=()) -> TrackedObject:
@@ -92,11 +124,11 @@ CASES = [
     ("lateral_acceleration", "lateral", True,
      # 10 m/s, so that the curvature stays inside its own limit
      lambda f: (nominal(velocity=full(10.0), curvature=full(f * LIMITS.lateral_acceleration[1] / 10.0 ** 2)),
-                context())),
+                context(ego=ego_at(velocity=10.0)))),
     ("lateral_jerk", "lateral", True,
      lambda f: (nominal(curvature=lateral_jerk_curvature(f * P.lateral.max_lateral_jerk)), context())),
     ("velocity", "longitudinal", True,
-     lambda f: (nominal(velocity=full(f * LIMITS.velocity[1])), context())),
+     lambda f: (nominal(velocity=full(f * LIMITS.velocity[1])), context(ego=ego_at(velocity=f * LIMITS.velocity[1])))),
     ("acceleration_high", "longitudinal", True,
      lambda f: (nominal(acceleration=full(f * LIMITS.acceleration[1])), context())),
     ("acceleration_low", "longitudinal", True,
@@ -113,6 +145,15 @@ CASES = [
      lambda f: (nominal(), context(ego=ego_at(x=-f * P.ego_deviation.max_longitudinal)))),
     ("ego_yaw", "ego_deviation", True,
      lambda f: (nominal(), context(ego=ego_at(heading=f * P.ego_deviation.max_yaw)))),
+    ("relative_angle", "relative_angle", True,  # the geometry check would see the kink too
+     lambda f: (kinked(f * P.relative_angle.max_relative_angle), context(), NO_GEOMETRY)),
+    ("heading_against_path", "geometry", True,
+     lambda f: (nominal(heading=full(f * P.geometry.max_heading_error)), context())),
+    ("curvature_against_path", "geometry", True,
+     lambda f: (nominal(curvature=full(f * P.geometry.max_curvature_error), x=nominal().x), context())),
+    ("velocity_deviation", "velocity_deviation", True,
+     lambda f: (nominal(), context(ego=ego_at(velocity=SPEED + f * P.velocity_deviation.max_deviation)))),
+    ("forward_length", "forward_length", False, lambda f: (short_ahead(f * STOPPING_NEED), context())),
     ("age", "age", True, lambda f: (nominal(), context(now=STAMP + f * P.age.max_age))),
     ("shift", "shift", True,
      lambda f: (nominal(), context(previous=nominal().with_points(y=full(f * P.shift.max_shift))))),
@@ -147,7 +188,9 @@ def test_non_finite_values_fail_and_skip_the_dependent_checks():
 
 
 def test_three_points_pass_two_fail():
-    three = Trajectory.from_points(nominal().points()[:3], stamp=STAMP, source=TrajectorySource.SUPERVISED)
+    # Coming to rest, so that 0.4 m is long enough (forward_length exempts a stop).
+    three = Trajectory.from_points(nominal().points()[:3], stamp=STAMP,
+                                   source=TrajectorySource.SUPERVISED).with_points(velocity=np.array([SPEED, 1.0, 0.0]))
     two = Trajectory.from_points(nominal().points()[:2], stamp=STAMP, source=TrajectorySource.SUPERVISED)
     assert validate(three).valid
     assert validate(two).failed("min_points") and not validate(two).valid
@@ -185,6 +228,21 @@ def test_predicted_box_that_crosses_the_path_collides():
     crossing = box_object(6.0, 10.0, paths=(PredictedPath(1.0, 0.1, poses),))
     assert validate(nominal(), context(objects=(crossing,))).failed("collision")
     assert validate(nominal(), context(objects=(box_object(6.0, 10.0),))).valid  # without the prediction: clear
+
+
+def test_an_object_without_predictions_keeps_its_velocity():
+    # The shared object-motion model (planning_common.object_motion): no prediction means constant
+    # velocity, not standing still. 10 m left of x = 6 m, driving right at 10 m/s: on the path at t = 1 s.
+    mover = dataclasses.replace(box_object(6.0, 10.0, length=1.0, width=4.0), velocity=(0.0, -10.0))
+    assert validate(nominal(), context(objects=(mover,))).failed("collision")
+    assert validate(nominal(), context(objects=(dataclasses.replace(mover, velocity=(0.0, 10.0)),))).valid
+
+
+def test_a_short_trajectory_that_ends_at_rest_is_its_own_stop():
+    stopping = short_ahead(0.5 * STOPPING_NEED)
+    velocity = np.linspace(SPEED, 0.0, 51)
+    assert validate(stopping.with_points(velocity=velocity)).valid
+    assert validate(stopping).failed("forward_length")
 
 
 def test_non_critical_failure_is_reported_but_keeps_the_trajectory_valid():

@@ -18,6 +18,18 @@
       min_points: {enable: true, is_critical: true, min_points: 3}            # points, [2, 10000]
       monotone_time: {enable: true, is_critical: true, min_time_step: 0.01}   # s, [1e-6, 1]
       point_spacing: {enable: true, is_critical: true, max_spacing: 5.0}      # m, [0.01, 100]
+      relative_angle:             # the turn between consecutive segments (Autoware's planning_validator)
+        enable: true
+        is_critical: true
+        max_relative_angle: 0.5   # rad, [0.01, pi]
+        min_segment_length: 0.05  # m, [1e-4, 5]: shorter segments (at rest) have no direction
+      geometry:                   # stored heading / curvature against the points' geometry
+        enable: true
+        is_critical: true
+        max_heading_error: 0.1    # rad, [1e-3, pi]
+        max_curvature_error: 0.05 # 1/m, [1e-4, 10]
+        min_segment_length: 0.1   # m, [1e-4, 5]: shorter segments are too short for a direction
+        baseline: 2.0             # m, [0.1, 20]: curvature measured over chords this long (polyline paths)
       curvature: {enable: true, is_critical: true}                            # limits.validator.curvature
       lateral: {enable: true, is_critical: true, max_lateral_jerk: 5.0}       # m/s^3, [0.1, 100]; accel from limits
       longitudinal: {enable: true, is_critical: true}                         # velocity, acceleration, jerk limits
@@ -28,6 +40,13 @@
         max_lateral: 1.0          # m, [0.01, 20]
         max_longitudinal: 2.0     # m, [0.01, 50]
         max_yaw: 0.35             # rad, [0.01, pi]
+      velocity_deviation: {enable: true, is_critical: true, max_deviation: 2.5}  # m/s, [0.01, 50]: at the ego stamp
+      forward_length:             # the path ahead holds a stop from the current speed (ending at rest is exempt)
+        enable: true
+        is_critical: true
+        deceleration: 5.0         # m/s^2, [0.5, 15]
+        time_margin: 1.0          # s, [0, 10]: plus this long at the current speed
+        standstill_velocity: 0.05 # m/s, [0, 1]: a last point this slow is at rest
       age: {enable: true, is_critical: true, max_age: 0.25}                   # s, [0.01, 10]
       shift:                      # non-critical: switching planners legitimately shifts the plan
         enable: true
@@ -41,6 +60,7 @@
         time_step: 0.1            # s, [0.01, 1]
         margin: 0.2               # m, [0, 5]: ego box inflation on every side
         max_object_age: 1.0       # s, [0.01, 10]
+        min_probability: 0.1      # -, [0, 1]: less likely predicted paths and objects are ignored
       stop_line:                  # lights not green on the route (planning_common/maps/stop_lines.py)
         enable: true
         is_critical: true

@@ -36,7 +36,8 @@ from planning_common.scene import EgoState, ObjectClass, ObjectList, Pose2D, Rou
     TrafficLightStates
 from planning_common.trajectory import Trajectory
 from planning_common.vehicle import VehicleParams, load_vehicle
-from trajectory_supervision_node.core import SupervisionInput, TrajectorySupervisor
+from planning_common.planning import PlanningInput
+from trajectory_supervision_node.core import TrajectorySupervisor
 from trajectory_supervision_node.params import SolverKind, SupervisionParams, load_supervision_params
 
 #: Replanning period (s) of the recorded sequence.
@@ -104,7 +105,7 @@ def objects_at(objects: tuple[TrackedObject, ...], t: float) -> ObjectList:
 def record_sequence(track: HDMap, cycles: int, obstacles: int, vehicle: VehicleParams | None = None,
                     seed: int = SEED) -> Sequence:
     """Drive the fallback planner through ``cycles`` cycles and record each cycle's inputs."""
-    from safety_fallback_node.core import FallbackInput, FallbackPlanner, load_fallback_params
+    from safety_fallback_node.core import FallbackPlanner, load_fallback_params
 
     started = time.perf_counter()
     route = track.plan_route(START, GOAL).to_route(0.0)
@@ -115,7 +116,7 @@ def record_sequence(track: HDMap, cycles: int, obstacles: int, vehicle: VehicleP
     for k in range(cycles):
         t = k * CYCLE
         objects = objects_at(initial, t)
-        output = planner.plan(FallbackInput(now=t, ego=ego, objects=objects, lights=TrafficLightStates(t, ()),
+        output = planner.plan(PlanningInput(now=t, ego=ego, objects=objects, lights=TrafficLightStates(t, ()),
                                             route=route))
         reference = output.trajectory
         if reference is None:
@@ -143,8 +144,8 @@ def run_configuration(track: HDMap, params: SupervisionParams, vehicle: VehicleP
     for cycle in sequence.cycles:
         if mode == "cold":
             supervisor.forget()  # as after a failure: the next solve starts from the reference
-        report = supervisor.step(SupervisionInput(cycle.now, cycle.reference, cycle.ego, cycle.objects,
-                                                  sequence.route, lockstep=True)).report
+        report = supervisor.plan(PlanningInput(cycle.now, cycle.ego, cycle.objects, None, sequence.route,
+                                               reference=cycle.reference, lockstep=True)).report
         times.append(report.solve_time)
         iterations.append(report.iterations)
         successes += bool(report.success)
