@@ -269,6 +269,7 @@ class StopReason(str, enum.Enum):
     TRAJECTORY_STALE = "trajectory_stale"
     TRAJECTORY_TOO_SHORT = "trajectory_too_short"  # duration under twice the look-ahead
     TRAJECTORY_RUNS_OUT = "trajectory_runs_out"  # under twice the look-ahead left ahead of now
+    COMMAND_NOT_FINITE = "command_not_finite"  # finite but extreme inputs overflowed the control law
 
 
 @dataclass(frozen=True)
@@ -294,6 +295,10 @@ class ControllerOutput:
     limited: tuple[str, ...] = ()  # names of the limits that cut this command
     stop_distance: float | None = None  # m along the trajectory to its standstill point (< 0: passed); None: none
     holding: bool = False  # the brake is held at standstill
+
+    def is_finite(self) -> bool:
+        return all(math.isfinite(v) for v in (self.steering_angle, self.steering_rate, self.acceleration, self.jerk,
+                                                self.target_velocity))
 
 
 @dataclass(frozen=True)
@@ -424,6 +429,18 @@ class AckermannController:
         reason, detail = self._reject(inputs)
         if reason is not StopReason.NONE:
             return self._controlled_stop(reason, detail, fresh, dt)
+        memory = (self._acceleration, self._curvature, self._curvature_rate, self._velocity_estimate, self._holding)
+        output = self._track(inputs, ego, dt)
+        if output.is_finite():
+            return output
+        # Finite but absurd inputs (positions of 1e308 m, say) can overflow the control law. Nothing of
+        # that cycle may stay in the command memory, or every later command would be NaN as well.
+        (self._acceleration, self._curvature, self._curvature_rate, self._velocity_estimate,
+         self._holding) = memory
+        return self._controlled_stop(StopReason.COMMAND_NOT_FINITE, "the control law overflowed", fresh, dt)
+
+    def _track(self, inputs: ControllerInputs, ego: EgoState, dt: float) -> ControllerOutput:
+        """The active command for a trajectory that passed ``_reject``."""
         trajectory = inputs.trajectory
         if trajectory.initialized_from_vehicle_state and trajectory.sequence_number != self._reset_sequence:
             self.reset()

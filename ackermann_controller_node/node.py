@@ -32,7 +32,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from planning_msgs.msg import ActuatorCommand
 from rclpy.node import Node
 
-from planning_common.ros.runner import run_node
+from planning_common.ros.runner import StartupError, run_node
 from planning_common.interfaces import T
 from planning_common.params import ParameterError
 from planning_common.ros.conversions import ego_state_from_msg, trajectory_from_msg
@@ -66,7 +66,7 @@ class ControllerNode:
             config = load_controller_file(params_file)
             vehicle = load_vehicle(vehicle_file or None)
         except (ParameterError, ValueError) as error:
-            raise SystemExit(f"ackermann_controller: bad parameters: {error}") from None
+            raise StartupError(f"bad parameters: {error}") from None
         self.settings = config.node
         self.controller = AckermannController(config.controller, vehicle)
         self._period = 1.0 / self.settings.rate
@@ -79,7 +79,7 @@ class ControllerNode:
         try:
             self._open_bus(now=None)
         except ValueError as error:  # a refused configuration, not a bus fault: nothing to retry
-            raise SystemExit(f"ackermann_controller: bad CAN parameters: {error}") from None
+            raise StartupError(f"bad CAN parameters: {error}") from None
 
         self._trajectory = None
         self._ego = None
@@ -164,9 +164,13 @@ class ControllerNode:
             if self.bus is None:
                 return
         mode = _VEHICLE_MODE[output.mode]
-        failures = [result.reason for result in (
-            send_frame(self.bus, self.encoder.steering(output.steering_angle, output.steering_rate, mode)),
-            send_frame(self.bus, self.encoder.acceleration(output.acceleration, output.jerk, mode))) if not result]
+        try:
+            frames = (self.encoder.steering(output.steering_angle, output.steering_rate, mode),
+                      self.encoder.acceleration(output.acceleration, output.jerk, mode))
+        except ValueError as error:  # a command the frame cannot carry: send nothing, the by-wire watchdog stops
+            self._bus_failed(f"command not encodable: {error}")
+            return
+        failures = [result.reason for result in (send_frame(self.bus, frame) for frame in frames) if not result]
         if failures:
             self._bus_failed("; ".join(failures))
         else:

@@ -61,6 +61,10 @@ from planning_common.vehicle import VehicleParams, load_vehicle
 #: Speeds below this (m/s) count as standing still.
 STANDSTILL_SPEED = 0.05
 
+#: An ego state beyond these (m/s, m/s^2) is a measurement fault, not a car: no plan is anchored on it.
+MAX_PLAUSIBLE_SPEED = 100.0
+MAX_PLAUSIBLE_ACCELERATION = 50.0
+
 
 #: Light states that let the route through; every other state (red, red-yellow,
 #: yellow, unknown, off) is treated as red, as the issue asks.
@@ -394,7 +398,11 @@ class FallbackPlanner:
 
     def plan(self, inputs: PlanningInput) -> FallbackOutput:
         """One cycle: the trajectory to publish (or none), the state and its reason."""
-        return FallbackOutput(*self._plan(inputs))
+        output = FallbackOutput(*self._plan(inputs))
+        if output.trajectory is not None and not output.trajectory.is_finite():
+            # Never hand on what no one can follow; the controller's own controlled stop takes over.
+            return FallbackOutput(None, FallbackState.NO_PUBLISH, f"planned a non-finite trajectory ({output.reason})")
+        return output
 
     def _plan(self, inputs: PlanningInput):
         p = self.params
@@ -403,6 +411,9 @@ class FallbackPlanner:
             return None, FallbackState.NO_PUBLISH, "no ego state received", None
         if not ego.is_finite():
             return None, FallbackState.NO_PUBLISH, "ego state holds NaN or infinity", None
+        if not (abs(ego.velocity) <= MAX_PLAUSIBLE_SPEED and abs(ego.acceleration) <= MAX_PLAUSIBLE_ACCELERATION):
+            return (None, FallbackState.NO_PUBLISH, f"ego state implausible (speed {ego.velocity:.3g} m/s, "
+                    f"acceleration {ego.acceleration:.3g} m/s^2)", None)
         if not (inputs.now - ego.stamp <= p.ego_timeout):
             return None, FallbackState.NO_PUBLISH, f"ego state is stale ({inputs.now - ego.stamp:.2f} s old)", None
 

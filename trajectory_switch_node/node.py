@@ -61,9 +61,12 @@ class TrajectorySwitchNode:
         if not map_name:
             raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required: "
                                "the validator checks the route's stop lines on it")
+        try:
+            self.params = params if params is not None else load_node_parameters(params_file or None)
+            vehicle = load_vehicle(self.params.vehicle_file or None)
+        except ValueError as error:  # ParameterError and the vehicle file's nesting check
+            raise StartupError(str(error)) from None
         self.hdmap = HDMap.load_named(map_name)
-        self.params = params if params is not None else load_node_parameters(params_file or None)
-        vehicle = load_vehicle(self.params.vehicle_file or None)
         self._front = vehicle.dimensions.rear_axle_to_front_bumper
         self._stop_lines: RouteStopLines | None = None  # for the latest route
         self._converted: dict[str, tuple[object, object, str]] = {}  # key -> (message, converted, problem)
@@ -132,7 +135,7 @@ class TrajectorySwitchNode:
             problem = ""
             try:
                 values[key] = convert(msg) if msg is not None else None
-            except ValueError as error:  # e.g. an unknown source enum
+            except Exception as error:  # noqa: BLE001 -- e.g. an unknown source enum: counts as missing
                 values[key] = None
                 problem = f"{key} unusable: {error}"
                 problems.append(problem)

@@ -314,6 +314,13 @@ def _malformation(traj: Trajectory) -> str:
     return ""
 
 
+#: m, the smallest box side the collision check gives an object (perception may report 0).
+MIN_OBJECT_EXTENT = 0.1
+
+#: Most chords the geometry check measures curvature over.
+_MAX_KNOTS = 10_000
+
+
 def _segments(traj: Trajectory, min_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The segments between consecutive points at least ``min_length`` (m) long: the index of each one's
     first point, its direction (rad) and its length (m). Shorter ones (a vehicle at rest, creeping) have no
@@ -381,7 +388,10 @@ class TrajectoryValidator:
         flags = getattr(self.params, name)
         if not flags.enable:
             return None
-        message = check(trajectory, context)
+        try:
+            message = check(trajectory, context)
+        except Exception as error:  # noqa: BLE001 -- a check that cannot run cannot confirm the candidate
+            message = f"check could not run: {type(error).__name__}: {error}"
         return CheckResult(name, not message, flags.is_critical, message)
 
     # -- structural
@@ -425,15 +435,19 @@ class TrajectoryValidator:
         # Curvature over chords ``baseline`` long: a path built as a polyline turns only at its vertices, so
         # short segments would see its curvature all at once at one vertex and none between.
         along = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(traj.x), np.diff(traj.y)))))
-        knots = np.arange(0.0, along[-1] + 1e-9, p.baseline)
+        if not math.isfinite(along[-1]):
+            return "path length overflows"
+        # (Longer chords on an absurdly long path: a point 1e12 m away must not ask for 1e11 knots.)
+        baseline = max(p.baseline, float(along[-1]) / _MAX_KNOTS)
+        knots = np.arange(0.0, along[-1] + 1e-9, baseline)
         curvature_error = 0.0
         if len(knots) >= 3:
             x, y = np.interp(knots, along, traj.x), np.interp(knots, along, traj.y)
             chords = np.arctan2(np.diff(y), np.diff(x))
-            measured = angle_difference(chords[1:], chords[:-1]) / p.baseline
+            measured = angle_difference(chords[1:], chords[:-1]) / baseline
             # Against the stored curvature averaged between the two chords' midpoints.
             fine = np.linspace(0.0, 1.0, 21)
-            windows = knots[:-2, None] + p.baseline * (0.5 + fine[None, :])
+            windows = knots[:-2, None] + baseline * (0.5 + fine[None, :])
             stored = np.interp(windows, along, traj.curvature).mean(axis=1)
             curvature_error = float(np.max(np.abs(measured - stored)))
         return _first(_above("heading error against the path", heading_error, p.max_heading_error, "rad"),
@@ -536,7 +550,9 @@ class TrajectoryValidator:
                                   d.width + 2.0 * p.margin)
             for obj, poses in hypotheses:
                 for x, y, heading in poses[:, step]:
-                    box = OrientedBox(float(x), float(y), float(heading), obj.length, obj.width)
+                    # A box reported without extent still holds an object: the smallest box, not none.
+                    box = OrientedBox(float(x), float(y), float(heading), max(obj.length, MIN_OBJECT_EXTENT),
+                                      max(obj.width, MIN_OBJECT_EXTENT))
                     # Boxes farther apart than their half-diagonals cannot touch: skip the exact test.
                     reach = 0.5 * (math.hypot(ego_box.length, ego_box.width) + math.hypot(box.length, box.width))
                     if math.hypot(box.x - ego_box.x, box.y - ego_box.y) > reach:

@@ -3,8 +3,11 @@
 ``run_node`` initialises rclpy from the command line (so ``--ros-args``
 remappings and ``-p`` parameters apply), builds the node's adapter, spins until
 SIGINT/SIGTERM, then closes the adapter and shuts down cleanly. A failure while
-building (bad parameters, a bad parameter file) is printed as one line and the
-process exits with status 2 -- not with a traceback.
+building is printed as one line, ``<node>: cannot start: <reason>``, and the
+process exits with status ``STARTUP_FAILED`` (2) -- the same for every node of
+the stack, and never a traceback: a ``StartupError`` (bad parameters, a bad
+parameter, vehicle or map file) gives its own reason, any other exception its
+type and message.
 """
 
 from __future__ import annotations
@@ -16,6 +19,10 @@ from typing import Any, Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+
+#: Exit status of a node that could not start.
+STARTUP_FAILED = 2
 
 
 class StartupError(Exception):
@@ -58,11 +65,17 @@ def run_node(name: str, build: Callable[[Node], Any], argv: list[str] | None = N
     node = rclpy.create_node(name, parameter_overrides=parameter_overrides or [])
     adapter = None
     try:
-        adapter = build(node)
+        try:
+            adapter = build(node)
+        except StartupError as error:
+            print(f"{name}: cannot start: {error}", file=sys.stderr)
+            return STARTUP_FAILED
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as error:  # noqa: BLE001 -- e.g. a map that fails to load: one line, not a traceback
+            print(f"{name}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
+            return STARTUP_FAILED
         rclpy.spin(node)
-    except StartupError as error:
-        print(f"{name}: cannot start: {error}", file=sys.stderr)
-        return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

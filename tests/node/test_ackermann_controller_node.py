@@ -126,7 +126,8 @@ def test_bad_parameter_file_exits_non_zero_with_the_reason(tmp_path):
     result = subprocess.run([sys.executable, "-m", "ackermann_controller_node.node", "--ros-args",
                              "-p", f"params_file:={bad}", "-p", "can_interface:=virtual"],
                             cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=30)
-    assert result.returncode != 0
+    assert result.returncode == 2  # planning_common.ros.runner.STARTUP_FAILED, as every node
+    assert "ackermann_controller: cannot start: bad parameters" in result.stderr
     assert "node.rate" in result.stderr and "[50.0, 100.0]" in result.stderr
 
 

@@ -484,3 +484,15 @@ def test_controlled_stop_reaches_standstill_and_holds():
         state = plant.step(out.acceleration, out.steering_angle, DT)
     assert out.reason is StopReason.NO_TRAJECTORY
     assert state.velocity == 0.0 and out.acceleration == pytest.approx(-1.5)
+
+
+def test_an_overflowing_control_law_stops_and_leaves_no_trace_in_the_command_memory():
+    # Finite but absurd: a measured speed of 1e308 m/s. The control law overflows; the cycle must not
+    # command NaN (the CAN frame cannot carry it) nor keep it for the next cycles.
+    c = controller()
+    traj = trajectory()
+    out = c.step(ControllerInputs(now=0.0, trajectory=traj, ego=ego(v=1e308)), DT)
+    assert out.mode is ControlMode.CONTROLLED_STOP and out.reason is StopReason.COMMAND_NOT_FINITE
+    assert out.is_finite()
+    normal = c.step(ControllerInputs(now=DT, trajectory=traj, ego=ego(stamp=DT, x=1.0)), DT)
+    assert normal.mode is ControlMode.ACTIVE and normal.is_finite()

@@ -1,0 +1,45 @@
+"""Every node of the stack refuses a bad start the same way: one line ``<node>: cannot start:
+<reason>`` naming what is wrong, exit status 2 (``planning_common.ros.runner.STARTUP_FAILED``),
+no traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from planning_common.ros.runner import STARTUP_FAILED
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+
+#: module, node name, the extra parameters it needs to get as far as reading its parameter file.
+NODES = [
+    ("safety_fallback_node.node", "safety_fallback", ["map:=test_track"]),
+    ("trajectory_supervision_node.node", "trajectory_supervision", ["map:=test_track"]),
+    ("trajectory_switch_node.node", "trajectory_switch", ["map:=test_track"]),
+    ("ackermann_controller_node.node", "ackermann_controller", ["can_interface:=virtual"]),
+]
+
+
+def _start(module: str, parameters: list[str]) -> subprocess.CompletedProcess:
+    arguments = [argument for parameter in parameters for argument in ("-p", parameter)]
+    return subprocess.run([sys.executable, "-m", module, "--ros-args", *arguments], cwd=PROJECT_ROOT,
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("module, name, needs", NODES, ids=[n[1] for n in NODES])
+def test_a_missing_parameter_file_is_one_line_and_exit_status_2(module, name, needs, tmp_path):
+    missing = tmp_path / "no_such_params.yaml"
+    result = _start(module, [*needs, f"params_file:={missing}"])
+    assert result.returncode == STARTUP_FAILED, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert lines and lines[-1].startswith(f"{name}: cannot start: ") and str(missing) in lines[-1], result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_an_unknown_map_is_refused_in_the_same_format():
+    result = _start("safety_fallback_node.node", ["map:=no_such_map"])
+    assert result.returncode == STARTUP_FAILED and "Traceback" not in result.stderr
+    assert "safety_fallback: cannot start: " in result.stderr and "no_such_map" in result.stderr
