@@ -173,6 +173,40 @@ def _number(hint: type, value: Any, path: str, metadata: Mapping) -> float | int
     return value
 
 
+def flatten(values: Any, prefix: str = "") -> dict[str, Any]:
+    """Dotted name -> value of every parameter of a loaded dataclass (enums by name, tuples as lists):
+    the names and values ROS sees."""
+    flat: dict[str, Any] = {}
+    for f in dataclasses.fields(values):
+        value = getattr(values, f.name)
+        if dataclasses.is_dataclass(value):
+            flat.update(flatten(value, prefix + f.name + "."))
+        else:
+            flat[prefix + f.name] = value.name if isinstance(value, enum.Enum) else (
+                list(value) if isinstance(value, tuple) else value)
+    return flat
+
+
+def unflatten(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The nested mapping (``from_mapping``'s input) of dotted names."""
+    nested: dict[str, Any] = {}
+    for name, value in flat.items():
+        *sections, leaf = name.split(".")
+        level = nested
+        for section in sections:
+            level = level.setdefault(section, {})
+        level[leaf] = value
+    return nested
+
+
+def field_metadata(cls: type, name: str) -> Mapping:
+    """The unit, range and description of the parameter at dotted ``name`` in ``cls``."""
+    *sections, leaf = name.split(".")
+    for section in sections:
+        cls = typing.get_type_hints(cls)[section]
+    return next(f.metadata for f in dataclasses.fields(cls) if f.name == leaf)
+
+
 def describe(cls: type, prefix: str = "") -> list[tuple[str, str, str, str, str]]:
     """(name, default, unit, range, description) for every parameter, nested sections flattened."""
     rows = []

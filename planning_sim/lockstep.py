@@ -5,7 +5,8 @@ runs differ). The simulator feeds every ``StepAck`` into :meth:`LockstepBook.on_
 before advancing past time ``t`` it asks :meth:`waiting_for` which expected
 participants owe an answer for a deadline at or before ``t``; when its
 wall-clock patience runs out it calls :meth:`mark_missed`, which records one
-missed deadline per participant and deadline, and the run goes on.
+missed deadline per participant and deadline, and the run goes on. A participant
+whose process has exited is :meth:`retire`-d: nobody waits for it again.
 See ``planning_common.ros.lockstep`` for the node side.
 """
 
@@ -37,6 +38,14 @@ class LockstepBook:
             raise ValueError("lock-step needs at least one participant")
         self.missed: list[MissedDeadline] = []
         self.unexpected: set[str] = set()  # ack senders nobody asked to wait for
+        self.retired: dict[str, int] = {}  # participant -> simulation time (ns) it was found dead
+
+    def retire(self, name: str, now_ns: int) -> bool:
+        """Stop waiting for ``name`` (its process exited); False when it was retired already."""
+        if name not in self._participants or name in self.retired:
+            return False
+        self.retired[name] = now_ns
+        return True
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -54,17 +63,19 @@ class LockstepBook:
         participant.next_due_ns = next_due_ns
 
     def subscribers_expected(self, topic: str) -> int:
-        """How many participants announced that they subscribe to ``topic``."""
-        return sum(topic in p.input_topics for p in self._participants.values())
+        """How many living participants announced that they subscribe to ``topic``."""
+        return sum(topic in p.input_topics for n, p in self._participants.items() if n not in self.retired)
 
     def unannounced(self) -> tuple[str, ...]:
         """Participants that never announced a deadline (not yet started, or not lock-step enabled)."""
-        return tuple(n for n, p in self._participants.items() if p.next_due_ns is None)
+        return tuple(n for n, p in self._participants.items() if p.next_due_ns is None and n not in self.retired)
 
     def waiting_for(self, now_ns: int) -> tuple[str, ...]:
         """Participants owing an answer for a deadline at or before ``now_ns``."""
         owing = []
         for name, p in self._participants.items():
+            if name in self.retired:
+                continue
             if p.next_due_ns is None:
                 if p.given_up_on_ns is None:
                     owing.append(name)

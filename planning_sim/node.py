@@ -29,7 +29,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -49,6 +49,7 @@ from planning_sim.world import World
 
 NS = 1_000_000_000
 CLOCK_REPEAT = 0.05  # s of wall time between repeats of /clock while waiting for answers
+LIVENESS_PERIOD = 0.1  # s of wall time between checks for participants whose process exited
 
 
 @dataclass(frozen=True)
@@ -111,11 +112,15 @@ class Simulator:
     """One scenario run. Create, then :meth:`run`; it owns its node and CAN bus until :meth:`close`."""
 
     def __init__(self, world: World, params: SimulatorParams, *, context: Any = None,
-                 node_name: str = "simulator") -> None:
+                 node_name: str = "simulator", exited: Callable[[], Iterable[str]] | None = None) -> None:
+        """``exited`` names the participants whose process has exited (``run_scenario`` passes its
+        stack's): the simulator stops waiting for them and the summary lists them."""
         if params.lockstep and not params.participants:
             raise ValueError("lock-step needs participants to wait for; pass them or set lockstep: false")
         self.world = world
         self.params = params
+        self._exited = exited
+        self._last_liveness_check = -math.inf
         self.node = rclpy.create_node(node_name, context=context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -160,6 +165,7 @@ class Simulator:
         deadline = time.monotonic() + self.params.startup_timeout
         while self.book.unannounced() and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.05)
+            self._retire_exited(now_ns=0, force=True)
         if self.book.unannounced():
             raise RuntimeError(f"lock-step participants never announced themselves within "
                                f"{self.params.startup_timeout} s: {', '.join(self.book.unannounced())}")
@@ -227,8 +233,11 @@ class Simulator:
             self.executor.spin_once(timeout_sec=0.0)
             return
         started = last_clock = time.monotonic()
+        self._retire_exited(now_ns)
         while self.book.waiting_for(now_ns):
             waited = time.monotonic()
+            if self._retire_exited(now_ns):
+                continue
             if waited - started >= self.params.step_timeout:
                 self.book.mark_missed(self.book.waiting_for(now_ns), now_ns)
                 break
@@ -238,6 +247,21 @@ class Simulator:
                 self._publishers[T.CLOCK].publish(Clock(clock=seconds_to_time(now_ns / NS)))
                 last_clock = waited
             self.executor.spin_once(timeout_sec=0.005)
+
+    def _retire_exited(self, now_ns: int, force: bool = False) -> bool:
+        """Stop waiting for participants whose process exited (checked at most every LIVENESS_PERIOD of
+        wall time, unless ``force``); True when one was retired now."""
+        if self._exited is None or self.book is None:
+            return False
+        checked = time.monotonic()
+        if not force and checked - self._last_liveness_check < LIVENESS_PERIOD:
+            return False
+        self._last_liveness_check = checked
+        retired = [name for name in self._exited() if self.book.retire(name, now_ns)]
+        for name in retired:
+            self.node.get_logger().error(f"participant {name} exited at t = {now_ns / NS:.2f} s; "
+                                         f"no longer waiting for it")
+        return bool(retired)
 
     def _read_commands(self, now_ns: int) -> None:
         while True:
@@ -290,6 +314,8 @@ class Simulator:
     def summary(self, wall_time: float) -> dict:
         summary = dict(self.world.summary())
         summary["wall_time_s"] = wall_time
+        summary["dead_participants"] = [{"participant": name, "noticed_at_s": at / NS}
+                                        for name, at in (self.book.retired.items() if self.book else [])]
         summary["missed_deadlines"] = [
             {"participant": m.participant, "due_s": m.due_ns / NS, "gave_up_at_s": m.step_ns / NS}
             for m in (self.book.missed if self.book else [])]

@@ -39,7 +39,8 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
     processes = StackProcesses(stack, scenario=scenario, log_dir=log_dir) if stack is not None else None
     simulator = recorder = None
     try:
-        simulator = Simulator(World(scenario), params, context=context)
+        simulator = Simulator(World(scenario), params, context=context,
+                              exited=processes.exited_participants if processes is not None else None)
         if record is not None:
             from planning_common.recording.recorder import Recorder, stamp_or
 

@@ -134,6 +134,11 @@ class StackProcesses:
         """Nodes whose process has exited, with the exit status."""
         return {name: p.returncode for name, p in self.processes.items() if p.poll() is not None}
 
+    def exited_participants(self) -> list[str]:
+        """The lock-step names (``/safety_fallback``) of the nodes whose process has exited."""
+        names = {node.name: node.fully_qualified_name for node in self.stack.nodes}
+        return [names[name] for name in self.dead()]
+
     def stop(self, timeout: float = 10.0) -> dict[str, int]:
         """Terminate every process; returns the exit status of each (0 or -15 is a clean stop)."""
         for process in self.processes.values():

@@ -37,6 +37,7 @@ from planning_common.planning import FailedCycle, Health, Planner, PlannerOutput
 from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, route_from_msg,
                                              traffic_lights_from_msg, trajectory_from_msg, trajectory_to_msg)
 from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
 from planning_common.ros.runner import PlannerNodeSettings, StartupError, declare_planner_parameters
 from planning_common.vehicle import VehicleParams, load_vehicle
@@ -104,16 +105,16 @@ class PlannerNode:
         """The core, from the shared parameters (see :meth:`load_files`); raise ``StartupError`` on a bad file."""
         raise NotImplementedError
 
-    @staticmethod
-    def load_files(settings: PlannerNodeSettings, load_params: Callable[[str | None], Any]) -> tuple[Any, VehicleParams,
-                                                                                                    HDMap]:
-        """The planner's parameters (``load_params(params_file)``), the vehicle and the map named by the
-        shared parameters; a bad file is a ``StartupError`` that names it."""
+    def load_files(self, settings: PlannerNodeSettings,
+                   load_params: Callable[[str | None], Any]) -> tuple[Any, VehicleParams, HDMap]:
+        """The planner's parameters (``load_params(params_file)``, then declared as ROS parameters, so
+        ``--params-file`` and ``-p`` override them: ``planning_common.ros.parameters``), the vehicle and
+        the map named by the shared parameters; a bad file or override is a ``StartupError`` naming it."""
         try:
             params, vehicle = load_params(settings.params_file), load_vehicle(settings.vehicle_file)
         except ValueError as error:  # ParameterError and the vehicle file's nesting check
             raise StartupError(str(error)) from None
-        return params, vehicle, HDMap.load_named(settings.map_name)
+        return declare_core_parameters(self.node, params), vehicle, HDMap.load_named(settings.map_name)
 
     def create_publishers(self) -> None:
         """Create what :meth:`publish_beside` publishes on (called before the timer starts)."""

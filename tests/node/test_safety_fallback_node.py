@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -111,3 +113,29 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
     assert 1000.0 < plan.stamp <= sim_time
     assert ros.spin_until(lambda: step() or len(acks) >= 2, timeout=5.0, step=0.02)  # an answer per cycle
     assert acks[-1].next_due.sec >= 1000  # on the simulated clock
+
+
+def test_a_params_file_overrides_a_core_parameter_that_ros_then_shows(ros, tmp_path):
+    overrides = tmp_path / "overrides.yaml"
+    overrides.write_text("/**:\n  ros__parameters:\n    objects:\n      stop_gap: 6.5\n    speed_cap: 9.0\n")
+    node = ros.node("safety_fallback", cli_args=["--ros-args", "--params-file", str(overrides)],
+                    parameter_overrides=[Parameter("map", value="test_track")])
+    adapter = SafetyFallbackNode(node)
+    assert adapter.planner.params.objects.stop_gap == 6.5 and adapter.planner.params.speed_cap == 9.0
+    assert node.get_parameter("objects.stop_gap").value == 6.5  # what `ros2 param get` shows
+    descriptor = node.describe_parameter("objects.stop_gap")
+    assert descriptor.floating_point_range[0].from_value == 0.5 and "[m]" in descriptor.description
+
+
+@pytest.mark.parametrize("override, named", [("objects:\n      stop_gapp: 6.5", "objects.stop_gapp"),
+                                             ("objects:\n      stop_gap: 100.0", "objects.stop_gap")],
+                         ids=["unknown", "out_of_range"])
+def test_a_bad_override_stops_the_start_with_its_name(ros, tmp_path, override, named):
+    from planning_common.ros.runner import StartupError
+
+    overrides = tmp_path / "overrides.yaml"
+    overrides.write_text(f"/**:\n  ros__parameters:\n    {override}\n")
+    node = ros.node("safety_fallback", cli_args=["--ros-args", "--params-file", str(overrides)],
+                    parameter_overrides=[Parameter("map", value="test_track")])
+    with pytest.raises(StartupError, match=named):
+        SafetyFallbackNode(node)

@@ -54,3 +54,14 @@ def test_unexpected_senders_are_noted_not_awaited():
     assert book.unexpected == {"/stranger"} and book.names == ("/a",)
     with pytest.raises(ValueError):
         LockstepBook([])
+
+
+def test_a_retired_participant_is_never_waited_for_again():
+    book = LockstepBook(["/planner", "/controller"])
+    book.on_ack("/planner", 0, 100)
+    assert book.unannounced() == ("/controller",)
+    assert book.retire("/controller", 50) and not book.retire("/controller", 60)  # once
+    assert book.unannounced() == () and book.waiting_for(200) == ("/planner",)
+    assert book.retire("/planner", 200) and book.waiting_for(10_000) == ()
+    assert book.retired == {"/controller": 50, "/planner": 200}
+    assert not book.retire("/nobody", 0)
