@@ -321,14 +321,13 @@ MIN_OBJECT_EXTENT = 0.1
 _MAX_KNOTS = 10_000
 
 
-def _segments(traj: Trajectory, min_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _segments(traj: Trajectory, min_length: float) -> tuple[np.ndarray, np.ndarray]:
     """The segments between consecutive points at least ``min_length`` (m) long: the index of each one's
-    first point, its direction (rad) and its length (m). Shorter ones (a vehicle at rest, creeping) have no
-    direction worth measuring."""
+    first point and its direction (rad). Shorter ones (a vehicle at rest, creeping) have no direction worth
+    measuring."""
     dx, dy = np.diff(traj.x), np.diff(traj.y)
-    length = np.hypot(dx, dy)
-    index = np.flatnonzero(length >= min_length)
-    return index, np.arctan2(dy[index], dx[index]), length[index]
+    index = np.flatnonzero(np.hypot(dx, dy) >= min_length)
+    return index, np.arctan2(dy[index], dx[index])
 
 
 def _rates(values: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -418,7 +417,7 @@ class TrajectoryValidator:
 
     def _check_relative_angle(self, traj: Trajectory, context: ValidationContext) -> str:
         p = self.params.relative_angle
-        _, direction, _ = _segments(traj, p.min_segment_length)
+        _, direction = _segments(traj, p.min_segment_length)
         if len(direction) < 2:
             return ""
         turn = float(np.max(np.abs(angle_difference(direction[1:], direction[:-1]))))
@@ -426,7 +425,7 @@ class TrajectoryValidator:
 
     def _check_geometry(self, traj: Trajectory, context: ValidationContext) -> str:
         p = self.params.geometry
-        index, direction, _ = _segments(traj, p.min_segment_length)
+        index, direction = _segments(traj, p.min_segment_length)
         if len(index) == 0:
             return ""
         # A segment's direction is the stored heading halfway along it (exact on arcs, second order otherwise).

@@ -230,9 +230,8 @@ def _planner_node(ros, module: str, name: str):
 def _run_planner(adapter, scene, keys):
     ports = {port.key: port for port in adapter.INPUTS}
     for key in keys:
-        core_key = {"reference": "reference"}.get(key, key)
-        if scene[key] is not None and core_key in ports:
-            adapter._receive(ports[core_key], scene[key])
+        if scene[key] is not None and key in ports:
+            adapter._receive(ports[key], scene[key])
     trajectories = _capture(adapter.trajectory_publisher)
     diagnostics = _capture(adapter.diagnostics_publisher)
     adapter.cycle()
