@@ -70,6 +70,7 @@ import numpy as np
 
 from planning_common.geometry import wrap_angle
 from planning_common.braking import stopping_distance
+from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.params import load_parameters, parameter
 from planning_common.resampling import state_at
 from planning_common.scene import EgoState
@@ -136,6 +137,9 @@ class PidParams:
                                     description="symmetric clamp of this PID's own output")
     integrator_limit: float = parameter(unit="output", low=0.0, high=100.0,
                                         description="symmetric clamp of the integral term")
+    derivative_time_constant: float = parameter(0.05, unit="s", low=0.0, high=1.0,
+                                                description="first-order low-pass on the derivative term; "
+                                                            "0 = the raw difference quotient")
 
 
 class AntiWindupMode(enum.Enum):
@@ -175,6 +179,9 @@ class LateralParams:
 class InputLimits:
     max_trajectory_age: float = parameter(0.3, unit="s", low=0.0, high=2.0, description="older trajectories are rejected")
     max_ego_age: float = parameter(0.2, unit="s", low=0.0, high=2.0, description="older ego states are rejected")
+    future_tolerance: float = future_tolerance_parameter()
+    max_dt: float = parameter(0.1, unit="s", low=0.01, high=1.0,
+                              description="longest cycle the control law integrates: a clock jump counts as this")
 
 
 @dataclass(frozen=True)
@@ -267,6 +274,8 @@ class StopReason(str, enum.Enum):
     TRAJECTORY_MALFORMED = "trajectory_malformed"  # fewer than 2 points, or times not strictly increasing
     EGO_STALE = "ego_stale"
     TRAJECTORY_STALE = "trajectory_stale"
+    EGO_FROM_FUTURE = "ego_from_future"  # stamped ahead of the clock beyond inputs.future_tolerance
+    TRAJECTORY_FROM_FUTURE = "trajectory_from_future"
     TRAJECTORY_TOO_SHORT = "trajectory_too_short"  # duration under twice the look-ahead
     TRAJECTORY_RUNS_OUT = "trajectory_runs_out"  # under twice the look-ahead left ahead of now
     COMMAND_NOT_FINITE = "command_not_finite"  # finite but extreme inputs overflowed the control law
@@ -355,6 +364,7 @@ class Pid:
     def reset(self) -> None:
         self._integral = 0.0
         self._previous_error: float | None = None
+        self._derivative = 0.0  # the filtered derivative of the error, 1/s x error units
         self._raw = 0.0
 
     def update(self, error: float, dt: float, velocity: float) -> float:
@@ -363,9 +373,13 @@ class Pid:
         limit = self._params.integrator_limit
         self._integral = float(np.clip(self._integral + ki * error * dt, -limit, limit))
         # No derivative on the first sample after a reset: there is no previous error to difference.
-        derivative = 0.0 if self._previous_error is None else (error - self._previous_error) / dt
+        if self._previous_error is not None:
+            # Low-passed: a difference quotient over 10-20 ms amplifies the measurement noise of a real
+            # ego state by 1/dt, which a non-zero kd would pass straight to the actuators.
+            raw = (error - self._previous_error) / dt
+            self._derivative += dt / (self._params.derivative_time_constant + dt) * (raw - self._derivative)
         self._previous_error = error
-        self._raw = kp * error + self._integral + kd * derivative
+        self._raw = kp * error + self._integral + kd * self._derivative
         return float(np.clip(self._raw, -self._params.output_limit, self._params.output_limit))
 
     def settle(self, applied: float, dt: float) -> bool:
@@ -422,8 +436,13 @@ class AckermannController:
         """One control cycle of ``dt`` (s) ending at ``inputs.now``."""
         if not (math.isfinite(dt) and dt > 0.0) or not math.isfinite(inputs.now):
             raise ValueError(f"dt must be positive and now finite, got dt={dt}, now={inputs.now}")
+        # After a clock jump (a paused process, a sim clock that leapt) the jerk and rate limits would
+        # allow a step as large as the jump; the command memory only ever advances by one plausible cycle.
+        dt = min(dt, self.params.inputs.max_dt)
         ego = inputs.ego if inputs.ego is not None and inputs.ego.is_finite() else None
-        fresh = ego is not None and inputs.now - ego.stamp <= self.params.inputs.max_ego_age
+        limits = self.params.inputs
+        fresh = ego is not None and not stamp_problem("ego state", inputs.now, ego.stamp, limits.max_ego_age,
+                                                      limits.future_tolerance)
         if ego is not None:
             self._seed(ego, fresh)
         reason, detail = self._reject(inputs)
@@ -481,12 +500,15 @@ class AckermannController:
             return StopReason.TRAJECTORY_NOT_FINITE, ""
         if len(trajectory) < 2 or not np.all(np.diff(trajectory.t) > 0.0):
             return StopReason.TRAJECTORY_MALFORMED, f"{len(trajectory)} points"
-        ego_age = now - ego.stamp
-        if ego_age > self.params.inputs.max_ego_age:
-            return StopReason.EGO_STALE, f"age {ego_age:.3f} s > {self.params.inputs.max_ego_age} s"
+        limits = self.params.inputs
+        for what, stamp, max_age, stale, future in (
+                ("ego state", ego.stamp, limits.max_ego_age, StopReason.EGO_STALE, StopReason.EGO_FROM_FUTURE),
+                ("trajectory", trajectory.stamp, limits.max_trajectory_age, StopReason.TRAJECTORY_STALE,
+                 StopReason.TRAJECTORY_FROM_FUTURE)):
+            problem = stamp_problem(what, now, stamp, max_age, limits.future_tolerance)
+            if problem:
+                return (future if stamp > now else stale), problem
         age = now - trajectory.stamp
-        if age > self.params.inputs.max_trajectory_age:
-            return StopReason.TRAJECTORY_STALE, f"age {age:.3f} s > {self.params.inputs.max_trajectory_age} s"
         if trajectory.duration < self._lookahead_margin:
             return StopReason.TRAJECTORY_TOO_SHORT, f"duration {trajectory.duration:.3f} s < {self._lookahead_margin} s"
         left = float(trajectory.t[-1]) - max(age, float(trajectory.t[0]))

@@ -5,7 +5,9 @@ Run: ``python -m ackermann_controller_node.node --ros-args -r <remaps> -p params
 ROS parameters:
 
 * ``params_file`` (str): the controller's YAML (default: the package's
-  ``config/params.yaml``); a bad file stops the node with the reason, exit status 1;
+  ``config/params.yaml``); a bad file stops the node with the reason, exit status 2;
+* every parameter of that file, declared under its dotted name (``controller.inputs.max_ego_age``)
+  with unit and range, so ``--params-file`` and ``-p`` override it (an unknown name is refused);
 * ``vehicle_file`` (str): the vehicle description (default: the shipped ``vehicle.yaml``);
 * ``can_interface`` (str): ``udp_multicast`` (default, host-only), ``virtual`` (tests) or ``socketcan``;
 * ``can_channel`` (str): bus channel; empty for the interface's default;
@@ -17,9 +19,12 @@ Ports (``planning_common.interfaces.NODE_PORTS["ackermann_controller"]``):
 ``/diagnostics`` for the status (mode, reason, processing time, bus state).
 
 Each cycle takes the latest trajectory and ego state, steps the core and
-sends the command on ROS and as CAN frames. A bus that cannot be opened or
-refuses a frame is reported as a diagnostic ERROR; the node keeps cycling and
-keeps trying (a failed open is retried once per diagnostics period).
+sends the command on ROS and as CAN frames. Frames are sent without blocking
+(timeout 0): one the bus cannot take at once is dropped and counted
+(``frames_dropped``), so a congested bus never delays the 50-100 Hz loop. A bus
+that cannot be opened or refuses a frame is reported as a diagnostic ERROR; the
+node keeps cycling and keeps trying (a failed open is retried once per
+diagnostics period).
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from planning_common.interfaces import T
 from planning_common.params import ParameterError
 from planning_common.ros.conversions import ego_state_from_msg, trajectory_from_msg
 from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
 from planning_common.vehicle import load_vehicle
 from planning_common.vehicle_interface import STATUS_IDS, FrameEncoder, VehicleMode, open_bus, send_frame
@@ -63,10 +69,11 @@ class ControllerNode:
         self._channel = node.declare_parameter("can_channel", "").value or None
         lockstep = node.declare_parameter("lockstep", False).value
         try:
-            config = load_controller_file(params_file)
+            loaded = load_controller_file(params_file)
             vehicle = load_vehicle(vehicle_file or None)
         except (ParameterError, ValueError) as error:
             raise StartupError(f"bad parameters: {error}") from None
+        config = declare_core_parameters(node, loaded)  # visible to ROS, overridable by --params-file
         self.settings = config.node
         self.controller = AckermannController(config.controller, vehicle)
         self._period = 1.0 / self.settings.rate
@@ -75,6 +82,7 @@ class ControllerNode:
         self.bus: can.BusABC | None = None
         self.bus_error = ""  # the last bus failure; empty while the bus works
         self.bus_failures = 0
+        self.frames_dropped = 0  # command frames the bus did not take at once
         self._last_open_attempt: float | None = None
         try:
             self._open_bus(now=None)
@@ -170,8 +178,12 @@ class ControllerNode:
         except ValueError as error:  # a command the frame cannot carry: send nothing, the by-wire watchdog stops
             self._bus_failed(f"command not encodable: {error}")
             return
-        failures = [result.reason for result in (send_frame(self.bus, frame) for frame in frames) if not result]
+        # Never block the control loop on the bus: a full transmit queue drops the frame (counted, and the
+        # by-wire watchdog sees the gap) rather than delaying every later command by a timeout.
+        failures = [result.reason for result in (send_frame(self.bus, frame, timeout=0.0) for frame in frames)
+                    if not result]
         if failures:
+            self.frames_dropped += len(failures)
             self._bus_failed("; ".join(failures))
         else:
             self.bus_error = ""
@@ -197,6 +209,7 @@ class ControllerNode:
             "processing_time_max_ms": f"{1e3 * max(times):.3f}",
             "limited": ",".join(output.limited) if output else "",
             "bus_failures": str(self.bus_failures),
+            "frames_dropped": str(self.frames_dropped),
             "bus_error": self.bus_error,
         }
         status.values = [KeyValue(key=key, value=value) for key, value in values.items()]

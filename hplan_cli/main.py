@@ -140,6 +140,7 @@ def demo(scenario_name: str, output: str, stack_name: str, timeout: float) -> No
 COMMAND_MODULES: tuple[str, ...] = (
     "hplan_cli.recording_commands",
     "hplan_cli.maps_commands",
+    "hplan_cli.params_commands",
     "hplan_cli.scenario_commands",
     "hplan_cli.sim_commands",
     "hplan_cli.supervision_commands",

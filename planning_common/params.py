@@ -173,6 +173,61 @@ def _number(hint: type, value: Any, path: str, metadata: Mapping) -> float | int
     return value
 
 
+# --------------------------------------------------------------------------- JSON schema
+
+
+def json_schema(cls: type, title: str) -> dict[str, Any]:
+    """The JSON schema (draft 2020-12) of a ROS-layout parameter file ``/**: ros__parameters:`` for ``cls``.
+
+    It states what :func:`load_parameters` checks per value: the keys (unknown ones refused), the
+    types, the inclusive ranges and the required fields, with each description and unit. Checks across
+    fields (``__post_init__``) are the loader's alone. Non-finite numbers have no JSON form: a YAML file
+    holding ``.nan`` or ``.inf`` is refused when it is converted to JSON for validation.
+    """
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object",
+            "properties": {"/**": {"type": "object", "properties": {"ros__parameters": _schema_of(cls, {})},
+                                   "required": ["ros__parameters"], "additionalProperties": False}},
+            "required": ["/**"], "additionalProperties": False}
+
+
+def _schema_of(hint: Any, metadata: Mapping) -> dict[str, Any]:
+    if dataclasses.is_dataclass(hint):
+        hints = typing.get_type_hints(hint)
+        properties, required = {}, []
+        for f in dataclasses.fields(hint):
+            properties[f.name] = _schema_of(hints[f.name], f.metadata)
+            if f.default is _NO_DEFAULT and f.default_factory is _NO_DEFAULT:  # type: ignore[misc]
+                required.append(f.name)
+        schema = {"type": "object", "properties": properties, "additionalProperties": False}
+        return {**schema, "required": required} if required else schema
+    described = {}
+    if metadata.get("description"):
+        described["description"] = f"{metadata['description']} [{metadata.get('unit', '')}]"
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        return {**described, "anyOf": [_schema_of(options[0], metadata), {"type": "null"}]}
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return {**described, "type": "array", "items": _schema_of(args[0], metadata)}
+        return {**described, "type": "array", "prefixItems": [_schema_of(a, metadata) for a in args],
+                "minItems": len(args), "maxItems": len(args)}
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        values = [m.name for m in hint] + [m.value for m in hint if not isinstance(m.value, str)]
+        return {**described, "enum": values}
+    simple = {bool: "boolean", str: "string", int: "integer", float: "number"}
+    if hint not in simple:
+        raise TypeError(f"unsupported parameter type {hint!r}")
+    schema = {**described, "type": simple[hint]}
+    if hint in (int, float):
+        if metadata.get("low") is not None:
+            schema["minimum"] = metadata["low"]
+        if metadata.get("high") is not None:
+            schema["maximum"] = metadata["high"]
+    return schema
+
+
 def flatten(values: Any, prefix: str = "") -> dict[str, Any]:
     """Dotted name -> value of every parameter of a loaded dataclass (enums by name, tuples as lists):
     the names and values ROS sees."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from planning_common.trajectory import TrajectorySource
+
 
 class Initialization(enum.IntEnum):
     """Where the OCP's initial state came from (values of SupervisionStatus.INIT_*)."""
@@ -22,6 +24,7 @@ class Initialization(enum.IntEnum):
 class SupervisionReport:
     stamp: float  # s
     reference_sequence_number: int
+    reference_source: TrajectorySource  # of the reference answered; UNKNOWN when none arrived
     output_sequence_number: int  # 0 on failure
     success: bool
     solver_status: str
@@ -32,3 +35,8 @@ class SupervisionReport:
     max_violation: dict[str, float]  # constraint group -> max violation on the output (checker units)
     max_slack: dict[str, float]  # same keys; 0 for hard groups
     reason: str  # "" on success
+
+
+def reference_source(reference) -> TrajectorySource:
+    """The source of the reference a report answers (a ``Trajectory`` or None): UNKNOWN without one."""
+    return TrajectorySource.UNKNOWN if reference is None else TrajectorySource(reference.source)

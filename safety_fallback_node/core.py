@@ -49,6 +49,7 @@ import numpy as np
 
 from planning_common.geometry import cumulative_arc_length, polyline_curvature, polyline_heading, project_point, \
     wrap_angle
+from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
     StopPoint
@@ -161,6 +162,7 @@ class FallbackParams:
     input_timeout: float = parameter(1.0, unit="s", low=0.05, high=10.0,
                                      description="objects and lights older than this are stale")
     ego_timeout: float = parameter(0.5, unit="s", low=0.02, high=5.0, description="ego state older than this is stale")
+    future_tolerance: float = future_tolerance_parameter()
     objects: ObjectRules = field(default_factory=ObjectRules)
     right_of_way: RightOfWayRules = field(default_factory=RightOfWayRules)
     safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
@@ -168,13 +170,13 @@ class FallbackParams:
 
 
 @dataclass(frozen=True)
-class _ParamsFile:
+class FallbackParamsFile:
     safety_fallback: FallbackParams
 
 
 def load_fallback_params(path: str | Path | None = None) -> FallbackParams:
     """Load and validate a fallback parameter file (default: the shipped one)."""
-    return load_parameters(_ParamsFile, path or default_params_file()).safety_fallback
+    return load_parameters(FallbackParamsFile, path or default_params_file()).safety_fallback
 
 
 # --------------------------------------------------------------------------- inputs and outputs
@@ -414,8 +416,9 @@ class FallbackPlanner:
         if not (abs(ego.velocity) <= MAX_PLAUSIBLE_SPEED and abs(ego.acceleration) <= MAX_PLAUSIBLE_ACCELERATION):
             return (None, FallbackState.NO_PUBLISH, f"ego state implausible (speed {ego.velocity:.3g} m/s, "
                     f"acceleration {ego.acceleration:.3g} m/s^2)", None)
-        if not (inputs.now - ego.stamp <= p.ego_timeout):
-            return None, FallbackState.NO_PUBLISH, f"ego state is stale ({inputs.now - ego.stamp:.2f} s old)", None
+        problem = stamp_problem("ego state", inputs.now, ego.stamp, p.ego_timeout, p.future_tolerance)
+        if problem:
+            return None, FallbackState.NO_PUBLISH, problem, None
 
         cache, s_ego, problem = None, None, self._route_problem(inputs.route)
         if problem is None:
@@ -444,9 +447,9 @@ class FallbackPlanner:
         for name, message in (("objects", inputs.objects), ("traffic lights", inputs.lights)):
             if message is None:
                 return f"{name} missing"
-            age = inputs.now - message.stamp
-            if not (age <= timeout):
-                return f"{name} stale ({age:.2f} s old, limit {timeout:.2f} s)"
+            problem = stamp_problem(name, inputs.now, message.stamp, timeout, self.params.future_tolerance)
+            if problem:
+                return problem
         if not all(obj.is_finite() for obj in inputs.objects.objects):
             return "objects hold NaN or infinity"
         return None

@@ -27,9 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planning_common.freshness import stamp_problem
 from planning_common.maps import Corridor, HDMap
 from planning_common.planning import Health, PlanningInput
-from planning_common.supervision import Initialization, SupervisionReport
+from planning_common.supervision import Initialization, SupervisionReport, reference_source
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.geometry import covering_circles_local, wrap_angle
 from planning_common.scene import EgoState, ObjectList, Route
@@ -146,6 +147,10 @@ class TrajectorySupervisor:
         if problem is not None:
             # Say also which inputs arrived unusable (the planner sees them as missing).
             return self._failure(inputs, reference_sequence, "; ".join([problem, *inputs.problems]), "rejected_input")
+        # Plan from the time of the measured state, not the node clock: the OCP's first point is the ego
+        # state, so the output is stamped with its stamp (the stack's convention, as the fallback does) and
+        # the reference, the objects' predictions and the warm start are all taken at those same times.
+        inputs = dataclasses.replace(inputs, now=inputs.ego.stamp)
         ego, reference, corridor = inputs.ego, inputs.reference, cache.corridor
 
         if (float(np.max(reference.velocity)) <= self.params.standstill_reference_speed
@@ -222,6 +227,7 @@ class TrajectorySupervisor:
         self._previous = _Previous(solution, inputs.now) if success else None
         status = SupervisionReport(
             stamp=inputs.now, reference_sequence_number=reference_sequence,
+            reference_source=reference_source(inputs.reference),
             output_sequence_number=self._sequence if success else 0, success=success,
             solver_status=solution.solver_status, iterations=iterations, solve_time=solve_time,
             realtime_budget_exceeded=budget_exceeded, initialization=initialization,
@@ -252,20 +258,23 @@ class TrajectorySupervisor:
             return "reference holds NaN or infinity"
         if np.any(np.diff(ref.t) <= 0.0):
             return "reference time goes backwards (time_from_start not strictly increasing)"
-        if not now - ref.stamp <= p.reference_timeout:
-            return f"reference stale ({now - ref.stamp:.2f} s old, limit {p.reference_timeout:.2f} s)"
+        problem = stamp_problem("reference", now, ref.stamp, p.reference_timeout, p.future_tolerance)
+        if problem:
+            return problem
         ego = inputs.ego
         if ego is None:
             return "no ego state received"
         if not ego.is_finite():
             return "ego state holds NaN or infinity"
-        if not now - ego.stamp <= p.ego_timeout:
-            return f"ego state stale ({now - ego.stamp:.2f} s old, limit {p.ego_timeout:.2f} s)"
+        problem = stamp_problem("ego state", now, ego.stamp, p.ego_timeout, p.future_tolerance)
+        if problem:
+            return problem
         objects = inputs.objects
         if objects is None:
             return "no objects received"
-        if not now - objects.stamp <= p.objects_timeout:
-            return f"objects stale ({now - objects.stamp:.2f} s old, limit {p.objects_timeout:.2f} s)"
+        problem = stamp_problem("objects", now, objects.stamp, p.objects_timeout, p.future_tolerance)
+        if problem:
+            return problem
         if not all(obj.is_finite() for obj in objects.objects):
             return "objects hold NaN or infinity"
         if inputs.route is None:
@@ -596,7 +605,7 @@ class TrajectorySupervisor:
                  solver_status: str) -> SupervisionResult:
         self._previous = None  # after a failure the next plan starts from the measured state
         report = SupervisionReport(stamp=inputs.now, reference_sequence_number=reference_sequence,
-                                   output_sequence_number=0, success=False, solver_status=solver_status,
+                                   reference_source=reference_source(inputs.reference), output_sequence_number=0, success=False, solver_status=solver_status,
                                    iterations=0, solve_time=0.0, realtime_budget_exceeded=False,
                                    initialization=Initialization.VEHICLE_STATE, max_violation=_zero_groups(),
                                    max_slack=_zero_groups(), reason=reason)

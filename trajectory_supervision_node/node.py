@@ -29,6 +29,7 @@ import sys
 from rclpy.time import Time
 
 from planning_common.planning import PlanningInput
+from planning_common.supervision import reference_source
 from planning_common.ros.conversions import supervision_report_to_msg
 from planning_common.ros.planner_node import EGO_STATE_INPUT, OBJECTS_INPUT, REFERENCE_INPUT, ROUTE_INPUT, PlannerNode
 from planning_common.ros.runner import PlannerNodeSettings, run_node
@@ -73,6 +74,7 @@ class TrajectorySupervisionNode(PlannerNode):
         reference = inputs.reference
         report = SupervisionReport(stamp=max(inputs.now, 0.0),
                                    reference_sequence_number=reference.sequence_number if reference is not None else 0,
+                                   reference_source=reference_source(reference),
                                    output_sequence_number=0, success=False, solver_status="internal_error",
                                    iterations=0, solve_time=0.0, realtime_budget_exceeded=False,
                                    initialization=Initialization.VEHICLE_STATE, max_violation=zeros,

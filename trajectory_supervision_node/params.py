@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from planning_common.params import load_parameters, parameter
+from planning_common.freshness import future_tolerance_parameter
 
 
 class SolverKind(str, enum.Enum):
@@ -149,6 +150,7 @@ class SupervisionParams:
                                          description="a reference older than this is stale")
     ego_timeout: float = parameter(0.2, unit="s", low=0.01, high=5.0, description="an ego state older than this is stale")
     objects_timeout: float = parameter(1.0, unit="s", low=0.01, high=10.0, description="objects older than this are stale")
+    future_tolerance: float = future_tolerance_parameter()
     standstill_reference_speed: float = parameter(0.05, unit="m/s", low=0.0, high=1.0,
                                                   description="a reference never faster than this is a standstill")
     weights: CostWeights = field(default_factory=CostWeights)
@@ -164,7 +166,7 @@ class SupervisionParams:
 
 
 @dataclass(frozen=True)
-class _SupervisionFile:
+class SupervisionParamsFile:
     trajectory_supervision: SupervisionParams
 
 
@@ -175,4 +177,4 @@ def default_params_file() -> Path:
 
 def load_supervision_params(path: str | Path | None = None) -> SupervisionParams:
     """Load and validate the supervision parameters (default: the shipped file)."""
-    return load_parameters(_SupervisionFile, path or default_params_file()).trajectory_supervision
+    return load_parameters(SupervisionParamsFile, path or default_params_file()).trajectory_supervision

@@ -8,6 +8,12 @@ trigger are written as one rosbag2 MCAP bag with
 ``planning_common.recording.BagWriter``, into the configured folder. These
 bags feed the learned planner's training set.
 
+Off the safety cycle: the node's 10 Hz cycle only appends to a ring buffer and hands a due event
+to one writer thread through a bounded queue (``queue_size``); serialising, sizing the folder,
+creating it and writing the bag all happen on that thread, inside its error handling. A full
+queue drops the event and counts it; a folder that cannot be created or written counts the
+failure and keeps the reason (``last_error``). Nothing the disk does can stop or slow the switch.
+
 Bounds: a ring buffer holds only the last ``pre`` s of messages (an open
 event copies them at its trigger and collects the post window itself); triggers closer
 than ``min_interval`` s to the last accepted one are dropped; an event is not
@@ -20,7 +26,9 @@ Times are ROS-clock nanoseconds (simulated time under ``use_sim_time``).
 from __future__ import annotations
 
 import collections
+import queue
 import re
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
@@ -35,13 +43,20 @@ NS = 1_000_000_000
 class EventParams:
     enable: bool = parameter(True, unit="-", description="record a bag at every switch to the fallback")
     folder: str = parameter("out/switch_events", unit="-",
-                            description="where event bags go; relative paths are relative to the working directory")
+                            description="where event bags go: an absolute path on a vehicle; a relative one is "
+                                        "relative to the working directory")
     pre: float = parameter(10.0, unit="s", low=0.0, high=60.0, description="recorded span before the switch")
     post: float = parameter(5.0, unit="s", low=0.0, high=60.0, description="recorded span after the switch")
     min_interval: float = parameter(30.0, unit="s", low=0.0, high=3600.0,
                                     description="triggers closer than this to the last accepted one are dropped")
     max_disk_mb: float = parameter(512.0, unit="MiB", low=0.0, high=1e6,
                                    description="disk budget of the folder; events that would exceed it are dropped")
+    queue_size: int = parameter(4, unit="events", low=1, high=100,
+                                description="events waiting for the writer thread; more are dropped and counted")
+
+    def __post_init__(self) -> None:
+        if not self.folder.strip():
+            raise ValueError("events.folder is empty: give the folder event bags go to")
 
 
 class BufferedMessage(NamedTuple):
@@ -88,7 +103,9 @@ def folder_size(folder: Path) -> int:
 
 
 class EventRecorder:
-    """Buffers inputs and writes one bag per accepted trigger once its post window has passed."""
+    """Buffers inputs and hands one bag per accepted trigger to its writer thread once the post window
+    has passed. :meth:`record`, :meth:`trigger` and :meth:`poll` run on the caller's cycle and never touch
+    the disk; :meth:`close` writes what is pending and stops the thread."""
 
     def __init__(self, params: EventParams, serialize: Callable[[Any], bytes]) -> None:
         """``serialize`` turns a buffered message into CDR bytes: the node passes rclpy's
@@ -99,10 +116,16 @@ class EventRecorder:
         self.buffer = MessageRingBuffer(round(params.pre * NS))
         self._pending: list[_PendingEvent] = []
         self._last_trigger_ns: int | None = None
+        self._lock = threading.Lock()  # guards what the writer thread reports: written, counters, last_error
         self.written: list[Path] = []
         self.dropped_rate = 0  # triggers dropped by the rate limit
+        self.dropped_queue = 0  # events dropped because the writer was still busy with queue_size others
         self.dropped_disk = 0  # events dropped by the disk budget
-        self.last_error = ""  # why the last write failed; "" when it did not
+        self.failed = 0  # events the disk refused (folder not creatable, not writable, full)
+        self.last_error = ""  # why the last write failed; "" when none did
+        self._queue: queue.Queue[_PendingEvent | None] = queue.Queue(maxsize=params.queue_size)
+        self._writer = threading.Thread(target=self._write_loop, name="event-bag-writer", daemon=True)
+        self._writer.start()
 
     def record(self, topic: str, msg_type: str, log_time_ns: int, message: Any) -> None:
         if not self.params.enable:
@@ -125,42 +148,69 @@ class EventRecorder:
         self._pending.append(_PendingEvent(now_ns, now_ns + round(self.params.post * NS), reason, messages))
         return True
 
-    def poll(self, now_ns: int) -> list[Path]:
-        """Write every event whose post window has passed; returns the new bag directories."""
-        due = [e for e in self._pending if now_ns >= e.end_ns]
-        return self._write_all(due)
+    def poll(self, now_ns: int) -> int:
+        """Hand every event whose post window has passed to the writer; returns how many it accepted."""
+        return self._hand_over([e for e in self._pending if now_ns >= e.end_ns])
 
-    def flush(self) -> list[Path]:
-        """Write every pending event with what the buffer holds now (at shutdown)."""
-        return self._write_all(list(self._pending))
+    def drain(self, timeout: float = 10.0) -> bool:
+        """Wait until the writer has finished everything handed to it; False on timeout (tests, shutdown)."""
+        with self._queue.all_tasks_done:
+            return self._queue.all_tasks_done.wait_for(lambda: not self._queue.unfinished_tasks, timeout)
 
-    def _write_all(self, events: list[_PendingEvent]) -> list[Path]:
-        paths = []
+    def close(self, timeout: float = 10.0) -> None:
+        """Hand over every pending event with what the buffer holds now, write them and stop the writer."""
+        self._hand_over(list(self._pending))
+        self.drain(timeout)
+        try:
+            self._queue.put(None, timeout=timeout)
+        except queue.Full:
+            return  # the writer is stuck on the disk; it is a daemon and ends with the process
+        self._writer.join(timeout)
+
+    def _hand_over(self, events: list[_PendingEvent]) -> int:
+        accepted = 0
         for event in events:
             self._pending.remove(event)
-            path = self._write(event)
-            if path is not None:
-                paths.append(path)
-        self.written += paths
-        return paths
+            try:
+                self._queue.put_nowait(event)
+                accepted += 1
+            except queue.Full:
+                with self._lock:
+                    self.dropped_queue += 1
+        return accepted
+
+    # ------------------------------------------------------------------ the writer thread
+
+    def _write_loop(self) -> None:
+        while (event := self._queue.get()) is not None:
+            try:
+                path = self._write(event)
+            except Exception as error:  # noqa: BLE001 -- a serialiser or disk fault must not end the writer
+                with self._lock:
+                    self.failed += 1
+                    self.last_error = f"event at {event.trigger_ns} ns not written: {type(error).__name__}: {error}"
+            else:
+                if path is not None:
+                    with self._lock:
+                        self.written.append(path)
+            finally:
+                self._queue.task_done()
+        self._queue.task_done()
 
     def _write(self, event: _PendingEvent) -> Path | None:
         # Serialise first: the uncompressed size bounds the bag, so the budget holds before writing.
         records = [(m, self._serialize(m.message)) for m in event.messages]
         size = sum(len(data) for _, data in records)
         if folder_size(self.folder) + size > self.params.max_disk_mb * 1024 * 1024:
-            self.dropped_disk += 1
+            with self._lock:
+                self.dropped_disk += 1
             return None
         path = self._unique_path(event)
         custom = {"trigger": "switch_to_fallback", "reason": event.reason, "trigger_time_ns": str(event.trigger_ns),
                   "pre_s": str(self.params.pre), "post_s": str(self.params.post)}
-        try:
-            with BagWriter(path, custom_data=custom) as writer:
-                for m, data in records:
-                    writer.write(m.topic, data, m.log_time_ns, msg_type=m.msg_type)
-        except OSError as error:  # a full or read-only disk must not stop the switch
-            self.last_error = f"writing {path} failed: {error}"
-            return None
+        with BagWriter(path, custom_data=custom) as writer:
+            for m, data in records:
+                writer.write(m.topic, data, m.log_time_ns, msg_type=m.msg_type)
         return path
 
     def _unique_path(self, event: _PendingEvent) -> Path:

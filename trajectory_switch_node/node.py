@@ -30,7 +30,9 @@ from planning_common.ros.conversions import (ego_state_from_msg, object_list_fro
                                              seconds_to_time, time_to_seconds, traffic_lights_from_msg,
                                              trajectory_from_msg)
 from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
+from planning_common.trajectory import TrajectorySource
 from planning_common.vehicle import load_vehicle
 from trajectory_switch_node import NodeParameters, load_node_parameters
 from trajectory_switch_node.events import EventRecorder
@@ -62,9 +64,13 @@ class TrajectorySwitchNode:
             raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required: "
                                "the validator checks the route's stop lines on it")
         try:
-            self.params = params if params is not None else load_node_parameters(params_file or None)
+            loaded = params if params is not None else load_node_parameters(params_file or None)
+        except ValueError as error:  # ParameterError
+            raise StartupError(str(error)) from None
+        self.params = declare_core_parameters(node, loaded)  # visible to ROS, overridable by --params-file
+        try:
             vehicle = load_vehicle(self.params.vehicle_file or None)
-        except ValueError as error:  # ParameterError and the vehicle file's nesting check
+        except ValueError as error:  # and the vehicle file's nesting check
             raise StartupError(str(error)) from None
         self.hdmap = HDMap.load_named(map_name)
         self._front = vehicle.dimensions.rear_axle_to_front_bumper
@@ -185,20 +191,22 @@ class TrajectorySwitchNode:
         values = {"reason_code": int(decision.reason_code), "selected_source": decision.source.name,
                   "consecutive_failures": self.switch.failure_cycles, "cycle_time_ms": f"{cycle_time * 1e3:.2f}",
                   "events_written": len(self.events.written), "events_dropped_rate": self.events.dropped_rate,
-                  "events_dropped_disk": self.events.dropped_disk, "event_error": self.events.last_error}
+                  "events_dropped_queue": self.events.dropped_queue, "events_dropped_disk": self.events.dropped_disk,
+                  "events_failed": self.events.failed, "event_error": self.events.last_error}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = seconds_to_time(max(now, 0.0))
         self.diagnostics_publisher.publish(array)
 
     def close(self) -> None:
-        """Write pending events with what has been buffered (at shutdown)."""
-        self.events.flush()
+        """Write pending events with what has been buffered, then stop the writer (at shutdown)."""
+        self.events.close()
 
 
 def _verdict_from_msg(msg) -> SupervisionVerdict:
     return SupervisionVerdict(stamp=time_to_seconds(msg.header.stamp), output_sequence_number=msg.output_sequence_number,
-                              success=msg.success, reason=msg.reason)
+                              success=msg.success, reason=msg.reason,
+                              reference_source=TrajectorySource(msg.reference_source))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,7 +10,9 @@ missing -> stale (the validator's age check) -> invalid (any other critical
 check) -> SupervisionStatus missing or stale -> status reports failure ->
 status answers another sequence number -> a rule vetoes -> hysteresis. A
 status is *confirmation*: without one that answers exactly this trajectory's
-sequence number, the supervised plan is not used.
+sequence number, the supervised plan is not used. The rules (geofence, competence) are
+about the learned planner: they judge a supervised plan whose status names a learned reference
+(or names none), not one supervised from the fallback's reference.
 
 When the supervised trajectory is not used, the fallback is validated with
 the same checks. If it fails too, nothing is published (the controller then
@@ -25,6 +27,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.params import parameter
 from planning_common.maps.stop_lines import RouteStopLines
 from planning_common.scene import EgoState, ObjectList, TrafficLightStates
@@ -64,6 +67,7 @@ class SupervisionVerdict:
     output_sequence_number: int  # sequence number of the supervised trajectory it confirms; 0 on failure
     success: bool
     reason: str = ""
+    reference_source: TrajectorySource = TrajectorySource.UNKNOWN  # of the reference that was supervised
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,7 @@ class SwitchParams:
                                        description="consecutive good cycles before returning to the supervised plan")
     status_max_age: float = parameter(0.3, unit="s", low=0.01, high=10.0,
                                       description="an older SupervisionStatus counts as missing")
+    future_tolerance: float = future_tolerance_parameter()
     warn_after: int = parameter(1, unit="cycles", low=1, high=1000,
                                 description="consecutive cycles without the supervised plan before WARN")
     error_after: int = parameter(20, unit="cycles", low=1, high=10000,
@@ -255,14 +260,21 @@ class TrajectorySwitch:
             return Reason.SUPERVISED_STALE, f"supervised {result.summary()}"
         if not result.valid:
             return Reason.SUPERVISED_INVALID, f"supervised failed validation: {result.summary()}"
-        if status is None or inputs.now - status.stamp > self.params.status_max_age:
-            return Reason.STATUS_MISSING, "no recent SupervisionStatus confirms the supervised trajectory"
+        if status is None:
+            return Reason.STATUS_MISSING, "no SupervisionStatus confirms the supervised trajectory"
+        problem = stamp_problem("SupervisionStatus", inputs.now, status.stamp, self.params.status_max_age,
+                                self.params.future_tolerance)
+        if problem:
+            return Reason.STATUS_MISSING, f"{problem}: it cannot confirm the supervised trajectory"
         if not status.success:
             return Reason.SUPERVISION_FAILED, f"supervision failed: {status.reason or 'no reason given'}"
         if status.output_sequence_number != supervised.sequence_number:
             return Reason.STATUS_MISMATCH, (f"status confirms sequence number {status.output_sequence_number}, "
                                             f"trajectory has {supervised.sequence_number}")
-        for rule in self.rules:
+        # A reference from a deterministic planner is not the learned planner's: its rules do not judge it.
+        # UNKNOWN (an older supervision that does not say) is judged, the cautious choice.
+        deterministic = status.reference_source in (TrajectorySource.FALLBACK, TrajectorySource.SAFE_STOP)
+        for rule in () if deterministic else self.rules:
             veto = rule.veto(supervised, inputs)
             if veto:
                 return Reason.RULE, f"rule {rule.name}: {veto}"

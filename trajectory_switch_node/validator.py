@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.geometry import angle_difference, boxes_overlap, to_local, vehicle_box, OrientedBox
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.params import parameter
@@ -157,6 +158,8 @@ class AgeCheck:
     is_critical: bool = _critical()
     max_age: float = parameter(0.25, unit="s", low=0.01, high=10.0,
                                description="largest age (node clock - trajectory stamp)")
+    # Also applies to the object list and the lights the collision and stop-line checks rely on.
+    future_tolerance: float = future_tolerance_parameter()
 
 
 @dataclass(frozen=True)
@@ -508,7 +511,8 @@ class TrajectoryValidator:
                 f"from {speed:.3g} m/s plus {p.time_margin:.3g} s)") if ahead < needed else ""
 
     def _check_age(self, traj: Trajectory, context: ValidationContext) -> str:
-        return _above("age", context.now - traj.stamp, self.params.age.max_age, "s")
+        p = self.params.age
+        return stamp_problem("trajectory", context.now, traj.stamp, p.max_age, p.future_tolerance)
 
     def _check_shift(self, traj: Trajectory, context: ValidationContext) -> str:
         previous = context.previous
@@ -531,8 +535,10 @@ class TrajectoryValidator:
         p = self.params.collision
         if objects is None:
             return "no object list to check against"
-        if context.now - objects.stamp > p.max_object_age:
-            return f"object list {context.now - objects.stamp:.3g} s old, above {p.max_object_age:.3g}"
+        problem = stamp_problem("object list", context.now, objects.stamp, p.max_object_age,
+                                self.params.age.future_tolerance)
+        if problem:
+            return problem
         if not all(obj.is_finite() for obj in objects.objects):
             return "object list holds NaN or infinity"
         d = self.dimensions
@@ -565,8 +571,12 @@ class TrajectoryValidator:
         if view is None or not view.lines:
             return ""  # no route, or no light on it: no line to pass
         p = self.params.stop_line
-        if lights is None or not context.now - lights.stamp <= p.max_light_age:
-            return "no recent traffic lights to check the route's stop lines against"
+        if lights is None:
+            return "no traffic lights to check the route's stop lines against"
+        problem = stamp_problem("traffic lights", context.now, lights.stamp, p.max_light_age,
+                                self.params.age.future_tolerance)
+        if problem:
+            return f"{problem}: cannot check the route's stop lines"
         if ego is None or not ego.is_finite():
             return "no valid ego state to locate the stop lines from"
         if self._observed is None or self._observed[0] != context.now:

@@ -18,6 +18,8 @@
       inputs:
         max_trajectory_age: 0.3    # s [0, 2], older trajectory -> controlled stop
         max_ego_age: 0.2           # s [0, 2], older ego state -> controlled stop
+        future_tolerance: 0.1      # s [0, 1], an input stamped further ahead of the clock -> controlled stop
+        max_dt: 0.1                # s [0.01, 1], longest cycle integrated: a clock jump counts as this
       controlled_stop:             # a = -clip(velocity_gain * v, min_deceleration, max_deceleration), jerk-limited,
         velocity_gain: 0.5         # 1/s [0, 10]        then the stopping hold at standstill
         min_deceleration: 1.0      # m/s^2 [0.1, 10], never softer: the stop reaches standstill
@@ -40,6 +42,7 @@
         pid:                       # velocity error (m/s) -> acceleration (m/s^2)
           output_limit: 5.0        # m/s^2 [0, 100]
           integrator_limit: 1.0    # m/s^2 [0, 100]
+          derivative_time_constant: 0.05  # s [0, 1], low-pass on the derivative term
           gains:
             velocity: [-5.0, 0.0, 5.0, 15.0, 30.0]  # m/s
             kp: [0.8, 0.8, 1.0, 1.0, 0.8]          # 1/s
@@ -54,6 +57,7 @@
         displacement_pid:          # lateral deviation (m) -> heading correction (rad)
           output_limit: 0.4        # rad [0, 100]
           integrator_limit: 0.05   # rad [0, 100]
+          derivative_time_constant: 0.05  # s [0, 1], low-pass on the derivative term
           gains:
             velocity: [-5.0, 0.0, 2.0, 5.0, 10.0, 20.0, 30.0]  # m/s
             kp: [0.2, 0.4, 0.4, 0.16, 0.08, 0.04, 0.027]       # rad/m
@@ -62,6 +66,7 @@
         heading_pid:               # heading error (rad) -> yaw rate (rad/s)
           output_limit: 1.0        # rad/s [0, 100]
           integrator_limit: 0.1    # rad/s [0, 100]
+          derivative_time_constant: 0.05  # s [0, 1], low-pass on the derivative term
           gains:
             velocity: [-5.0, 0.0, 5.0, 30.0]  # m/s
             kp: [1.5, 1.5, 2.0, 2.0]         # 1/s

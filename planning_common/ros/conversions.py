@@ -216,6 +216,7 @@ def supervision_report_to_msg(report: SupervisionReport) -> pm.SupervisionStatus
     msg.header.frame_id = "map"
     msg.header.stamp = seconds_to_time(report.stamp)
     msg.reference_sequence_number = int(report.reference_sequence_number)
+    msg.reference_source = int(report.reference_source)
     msg.output_sequence_number = int(report.output_sequence_number)
     msg.success = bool(report.success)
     msg.solver_status = str(report.solver_status)
@@ -234,13 +235,15 @@ def supervision_report_to_msg(report: SupervisionReport) -> pm.SupervisionStatus
 
 
 def supervision_report_from_msg(msg: pm.SupervisionStatus) -> SupervisionReport:
-    """A ``SupervisionReport``; an unknown initialization enum or unequal array lengths raise ValueError."""
+    """A ``SupervisionReport``; an unknown initialization or source enum or unequal array lengths raise
+    ValueError."""
     groups, violations, slacks = list(msg.constraint_groups), list(msg.max_violation), list(msg.max_slack)
     if not len(groups) == len(violations) == len(slacks):
         raise ValueError(f"constraint_groups, max_violation and max_slack have {len(groups)}, {len(violations)} "
                          f"and {len(slacks)} entries; they must be parallel")
     return SupervisionReport(
         stamp=time_to_seconds(msg.header.stamp), reference_sequence_number=int(msg.reference_sequence_number),
+        reference_source=TrajectorySource(msg.reference_source),
         output_sequence_number=int(msg.output_sequence_number), success=bool(msg.success),
         solver_status=msg.solver_status, iterations=int(msg.iterations), solve_time=float(msg.solve_time),
         realtime_budget_exceeded=bool(msg.realtime_budget_exceeded),

@@ -9,11 +9,13 @@ names no declared parameter (a typo) is refused: nothing is silently ignored.
 
 from __future__ import annotations
 
+import typing
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from planning_common.params import ParameterError, field_metadata, flatten, from_mapping, unflatten
 from planning_common.ros.runner import StartupError
@@ -37,6 +39,19 @@ def _descriptor(cls: type, name: str, value: Any) -> ParameterDescriptor:
     return descriptor
 
 
+_ARRAY_TYPES = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
+                str: Parameter.Type.STRING_ARRAY, bool: Parameter.Type.BOOL_ARRAY}
+
+
+def _array_type(cls: type, name: str) -> Parameter.Type:
+    """The ROS array type of the ``tuple[T, ...]`` field at dotted ``name`` in ``cls``."""
+    *sections, leaf = name.split(".")
+    for section in sections:
+        cls = typing.get_type_hints(cls)[section]
+    (element, *_) = typing.get_args(typing.get_type_hints(cls)[leaf]) or (float,)
+    return _ARRAY_TYPES.get(element, Parameter.Type.DOUBLE_ARRAY)
+
+
 def declare_core_parameters(node: Node, values: C) -> C:
     """Declare every parameter of ``values`` (a loaded core dataclass) on ``node``, with the loaded values as
     defaults, and return the dataclass rebuilt from what ROS holds after its overrides; ``StartupError``
@@ -45,7 +60,12 @@ def declare_core_parameters(node: Node, values: C) -> C:
     declared: dict[str, Any] = {}
     for name, value in flatten(values).items():
         try:
-            declared[name] = node.declare_parameter(name, value, _descriptor(cls, name, value)).value
+            if isinstance(value, list) and not value:
+                # ROS infers a type from the value, and [] has none: declare the array type the field holds.
+                held = node.declare_parameter(name, _array_type(cls, name), _descriptor(cls, name, value)).value
+                declared[name] = value if held is None else list(held)
+            else:
+                declared[name] = node.declare_parameter(name, value, _descriptor(cls, name, value)).value
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             raise StartupError(f"parameter {name}: {error}") from None
     unknown = sorted(set(node._parameter_overrides) - set(node._parameters))  # noqa: SLF001 -- rclpy has no accessor

@@ -7,6 +7,8 @@ uint8 INIT_FROM_VEHICLE_STATE=1   # replanned from the measured state
 
 std_msgs/Header header
 uint64 reference_sequence_number  # Trajectory.sequence_number of the reference answered
+uint8 reference_source             # Trajectory.SOURCE_* of that reference (LEARNED_REFERENCE, FALLBACK, ...);
+                                  # the switch applies its learned-planner rules only to a learned one
 uint64 output_sequence_number     # sequence_number of the supervised trajectory; 0 on failure
 bool success
 string solver_status              # the solver's own return status

@@ -26,6 +26,7 @@
       max_lateral_offset: 4.0     # m, [0.5, 20]: ego farther from the reference is off the route
       input_timeout: 1.0          # s, [0.05, 10]: objects / lights older than this are stale
       ego_timeout: 0.5            # s, [0.02, 5]: older ego state -> publish nothing
+      future_tolerance: 0.1       # s, [0, 1]: an ego state stamped further ahead -> nothing; objects, lights -> safe stop
       objects:
         stop_gap: 4.0             # m, [0.5, 20]: front bumper to the object when stopped
         longitudinal_margin: 1.0  # m, [0, 10]

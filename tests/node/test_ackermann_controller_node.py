@@ -7,6 +7,7 @@ import sys
 import uuid
 from pathlib import Path
 
+import can
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from planning_msgs.msg import ActuatorCommand
@@ -120,6 +121,25 @@ def test_bus_failure_raises_a_diagnostic_error_and_the_node_keeps_cycling(rig):
     assert rig.controller.bus_failures > 0 and rig.controller.bus_error
 
 
+def test_a_full_transmit_queue_drops_frames_without_blocking_and_counts_them(rig, monkeypatch):
+    """A congested bus (socketcan's 'Transmit buffer full') must not hold up the loop: frames go out with
+    timeout 0, and each refused one is counted in the diagnostics."""
+    assert rig.spin_until(lambda: len(rig.frames) >= 2)
+    timeouts = []
+
+    def full(msg, timeout=None):
+        timeouts.append(timeout)
+        raise can.CanOperationError("Transmit buffer full")
+
+    monkeypatch.setattr(rig.controller.bus, "send", full)
+    before = len(rig.commands)
+    assert rig.spin_until(lambda: len(rig.commands) >= before + 10)  # still cycling
+    assert timeouts and set(timeouts) == {0.0}
+    assert rig.spin_until(lambda: any(int({kv.key: kv.value for kv in s.values}.get("frames_dropped", "0")) > 0
+                                      for s in rig.diagnostics), timeout=3.0)
+    assert rig.controller.frames_dropped >= 2 * 10 and "Transmit buffer full" in rig.controller.bus_error
+
+
 def test_bad_parameter_file_exits_non_zero_with_the_reason(tmp_path):
     bad = tmp_path / "params.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    node:\n      rate: 20.0\n")
@@ -145,3 +165,34 @@ def test_an_ego_state_without_orientation_stops_the_vehicle_and_the_node_lives_o
     before = len(rig.commands)
     assert rig.spin_until(lambda: len(rig.commands) >= before + 10)  # still cycling
     assert any(c.mode == ActuatorCommand.MODE_CONTROLLED_STOP for c in rig.commands[before:])
+
+
+def test_a_params_file_overrides_a_core_parameter_that_ros_then_shows(ros, channel, tmp_path):
+    overrides = tmp_path / "overrides.yaml"
+    overrides.write_text("/**:\n  ros__parameters:\n    controller:\n      inputs:\n        max_ego_age: 0.15\n"
+                         "      longitudinal:\n        pid:\n          gains:\n"
+                         "            kp: [0.7, 0.7, 0.9, 0.9, 0.7]\n")
+    node = ros.node(NODE_KEY, cli_args=["--ros-args", "--params-file", str(overrides)],
+                    parameter_overrides=[Parameter("can_interface", value="virtual"),
+                                         Parameter("can_channel", value=channel)])
+    controller = ControllerNode(node)
+    params = controller.controller.params
+    assert params.inputs.max_ego_age == 0.15 and params.longitudinal.pid.gains.kp == (0.7, 0.7, 0.9, 0.9, 0.7)
+    assert node.get_parameter("controller.inputs.max_ego_age").value == 0.15
+    assert node.describe_parameter("node.rate").floating_point_range[0].from_value == 50.0
+    controller.close()
+
+
+@pytest.mark.parametrize("override, named", [("inputs:\n        max_ego_agee: 0.1", "controller.inputs.max_ego_agee"),
+                                             ("inputs:\n        max_ego_age: 5.0", "controller.inputs.max_ego_age")],
+                         ids=["unknown", "out_of_range"])
+def test_a_bad_override_stops_the_start_with_its_name(ros, channel, tmp_path, override, named):
+    from planning_common.ros.runner import StartupError
+
+    overrides = tmp_path / "overrides.yaml"
+    overrides.write_text(f"/**:\n  ros__parameters:\n    controller:\n      {override}\n")
+    node = ros.node(NODE_KEY, cli_args=["--ros-args", "--params-file", str(overrides)],
+                    parameter_overrides=[Parameter("can_interface", value="virtual"),
+                                         Parameter("can_channel", value=channel)])
+    with pytest.raises(StartupError, match=named):
+        ControllerNode(node)

@@ -99,16 +99,19 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
     sim_time = 1000.0  # far from the wall clock: a stamp from the wrong clock would be stale
 
     def step() -> None:
+        # The inputs are stamped at the clock published the step before: the node's clock may lag what was
+        # published last, and inputs stamped ahead of it beyond the tolerance are refused (future stamps).
         nonlocal sim_time
         sim_time += 0.05
         publishers[T.CLOCK].publish(Clock(clock=seconds_to_time(sim_time)))
-        publishers[T.EGO_STATE].publish(ego_state_to_msg(EgoState(sim_time, Pose2D(30.0, 0.0, EAST), 5.0, 0.0,
+        stamp = sim_time - 0.05
+        publishers[T.EGO_STATE].publish(ego_state_to_msg(EgoState(stamp, Pose2D(30.0, 0.0, EAST), 5.0, 0.0,
                                                                   0.0, 0.0)))
-        publishers[T.OBJECTS].publish(object_list_to_msg(ObjectList(sim_time)))
-        publishers[T.TRAFFIC_LIGHTS].publish(traffic_lights_to_msg(TrafficLightStates(sim_time)))
+        publishers[T.OBJECTS].publish(object_list_to_msg(ObjectList(stamp)))
+        publishers[T.TRAFFIC_LIGHTS].publish(traffic_lights_to_msg(TrafficLightStates(stamp)))
 
     assert ros.spin_until(lambda: step() or any(t.source == TrajectorySource.FALLBACK for t in trajectories),
-                          timeout=10.0, step=0.02)
+                          timeout=10.0, step=0.05)
     plan = next(t for t in trajectories if t.source == TrajectorySource.FALLBACK)
     assert 1000.0 < plan.stamp <= sim_time
     assert ros.spin_until(lambda: step() or len(acks) >= 2, timeout=5.0, step=0.02)  # an answer per cycle

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
+
 from planning_msgs.msg import StepAck, SupervisionStatus
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -154,3 +156,30 @@ def test_runs_on_sim_time_in_lockstep(ros, tmp_path):
     stamps = [time_to_seconds(d.header.stamp) for d in heard[T.SWITCH_DECISION]]
     assert stamps and all(50.0 < s <= now + 1e-6 for s in stamps)  # the simulated clock, not the wall clock
     assert len(acks) >= 3  # one per cycle after the announcement
+
+
+def test_a_params_file_overrides_a_core_parameter_that_ros_then_shows(ros, tmp_path):
+    events = tmp_path / "events"
+    overrides = tmp_path / "overrides.yaml"
+    overrides.write_text("/**:\n  ros__parameters:\n    validator:\n      age:\n        max_age: 0.4\n"
+                         f"    events:\n      folder: {events}\n"
+                         "    rules:\n      geofence:\n        polygon: [0.0, 0.0, 10.0, 0.0, 10.0, 10.0]\n")
+    node = ros.node("trajectory_switch", cli_args=["--ros-args", "--params-file", str(overrides)],
+                    parameter_overrides=[Parameter("map", value="test_track")])
+    switch = TrajectorySwitchNode(node)
+    assert switch.params.validator.age.max_age == 0.4 and switch.events.folder == events  # absolute, as given
+    assert switch.params.rules.geofence.polygon == (0.0, 0.0, 10.0, 0.0, 10.0, 10.0)  # declared though empty
+    assert node.get_parameter("validator.age.max_age").value == 0.4
+    assert "[s]" in node.describe_parameter("validator.age.max_age").description
+    switch.close()
+
+
+def test_an_unknown_override_stops_the_start_with_its_name(ros, tmp_path):
+    from planning_common.ros.runner import StartupError
+
+    overrides = tmp_path / "overrides.yaml"
+    overrides.write_text("/**:\n  ros__parameters:\n    validator:\n      age:\n        max_agee: 0.4\n")
+    node = ros.node("trajectory_switch", cli_args=["--ros-args", "--params-file", str(overrides)],
+                    parameter_overrides=[Parameter("map", value="test_track")])
+    with pytest.raises(StartupError, match="validator.age.max_agee"):
+        TrajectorySwitchNode(node)

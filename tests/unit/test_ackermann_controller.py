@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,8 @@ import pytest
 import yaml
 
 from ackermann_controller_node.core import (AckermannController, ControlMode, ControllerFile, ControllerInputs,
-                                            GainSchedule, StopReason, default_params_file, load_controller_file)
+                                            GainSchedule, Pid, StopReason, default_params_file,
+                                            load_controller_file)
 from planning_common.params import ParameterError, load_parameters
 from planning_common.resampling import from_kinematic_rollout, state_at
 from planning_common.scene import EgoState, Pose2D
@@ -369,6 +371,44 @@ def test_missing_ego_dead_reckons_the_speed_to_standstill():
 def test_trajectory_age_threshold(age, mode):
     c = controller()
     assert c.step(ControllerInputs(NOW, trajectory(stamp=NOW - age), ego(stamp=NOW)), DT).mode is mode
+
+
+@pytest.mark.parametrize("which", ["ego", "trajectory"])
+@pytest.mark.parametrize("factor, mode", [(0.95, ControlMode.ACTIVE), (1.05, ControlMode.CONTROLLED_STOP)])
+def test_an_input_stamped_ahead_of_the_clock_beyond_the_tolerance_stops_with_its_reason(which, factor, mode):
+    c = controller()
+    ahead = NOW + factor * c.params.inputs.future_tolerance
+    stamps = {"ego": (NOW, ahead), "trajectory": (ahead, NOW)}[which]
+    out = c.step(ControllerInputs(NOW, trajectory(stamp=stamps[0]), ego(stamp=stamps[1])), DT)
+    assert out.mode is mode
+    if mode is ControlMode.CONTROLLED_STOP:
+        assert out.reason is {"ego": StopReason.EGO_FROM_FUTURE, "trajectory": StopReason.TRAJECTORY_FROM_FUTURE}[which]
+        assert "in the future" in out.detail
+
+
+def test_a_clock_jump_integrates_one_capped_cycle_not_the_jump():
+    """After 5 s of no cycle (a paused process), the jerk limit allows only max_dt's worth of change."""
+    def first_command_after(gap: float) -> float:
+        c = controller()
+        c.step(ControllerInputs(NOW, trajectory(v0=10.0, stamp=NOW), ego(stamp=NOW, v=5.0)), DT)  # far too slow
+        later = NOW + gap
+        return c.step(ControllerInputs(later, trajectory(v0=10.0, stamp=later), ego(stamp=later, v=5.0)), gap)
+    capped, jumped = first_command_after(controller().params.inputs.max_dt), first_command_after(5.0)
+    assert jumped.acceleration == pytest.approx(capped.acceleration) and jumped.jerk == pytest.approx(capped.jerk)
+    assert abs(jumped.jerk) <= max(abs(j) for j in VEHICLE.limits.controller.jerk) + 1e-9
+
+
+def test_the_derivative_term_is_low_passed():
+    """One noisy sample in the error moves a kd-only PID's output by dt / (tau + dt) of the raw quotient."""
+    params = controller().params.longitudinal.pid
+    tau = params.derivative_time_constant
+    pid = Pid(dataclasses.replace(params, gains=GainSchedule((0.0,), (0.0,), (0.0,), (1.0,)), output_limit=100.0),
+              controller().params.anti_windup)
+    pid.update(0.0, DT, 5.0)
+    out = pid.update(0.1, DT, 5.0)  # raw difference quotient 5 1/s
+    assert tau > 0.0 and out == pytest.approx(DT / (tau + DT) * 0.1 / DT)
+    steady = [pid.update(0.1, DT, 5.0) for _ in range(100)]
+    assert abs(steady[-1]) < 1e-6  # and it decays once the error is constant
 
 
 def test_resume_after_a_stop_is_active_again():

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import planning_msgs.msg as pm
 
 from planning_common.ros import conversions as cv
 from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList, Pose2D, PredictedPath, Route,
@@ -116,7 +117,8 @@ def test_time_conversion_refuses_unrepresentable_times(bad):
 def _report(**changes):
     from planning_common.supervision import Initialization, SupervisionReport
 
-    values = dict(stamp=12.5, reference_sequence_number=41, output_sequence_number=2**40, success=True,
+    values = dict(stamp=12.5, reference_sequence_number=41, reference_source=TrajectorySource.LEARNED_REFERENCE,
+                  output_sequence_number=2**40, success=True,
                   solver_status="Solve_Succeeded", iterations=17, solve_time=0.0123, realtime_budget_exceeded=True,
                   initialization=Initialization.PREVIOUS_PLAN,
                   max_violation={"corridor": 1e-7, "obstacles": math.nan, "steering": 0.25},
@@ -134,8 +136,10 @@ def test_supervision_report_round_trip_keeps_every_field_and_the_group_order():
     assert list(msg.constraint_groups) == ["corridor", "obstacles", "steering"]
     assert list(msg.max_slack) == [0.003, 0.0, 0.0] and msg.max_violation[2] == 0.25
     assert msg.initialization == msg.INIT_FROM_PREVIOUS_PLAN and msg.output_sequence_number == 2**40
+    assert msg.reference_source == pm.Trajectory.SOURCE_LEARNED_REFERENCE
     back = cv.supervision_report_from_msg(msg)
     assert back.initialization is Initialization.PREVIOUS_PLAN
+    assert back.reference_source is TrajectorySource.LEARNED_REFERENCE
     assert list(back.max_violation) == list(original.max_violation) and math.isnan(back.max_violation["obstacles"])
     nan_free = {"max_violation": {**original.max_violation, "obstacles": 0.0}}
     assert cv.supervision_report_from_msg(cv.supervision_report_to_msg(_report(**nan_free))) == _report(**nan_free)
@@ -159,6 +163,10 @@ def test_supervision_status_with_unusable_fields_is_refused():
         cv.supervision_report_from_msg(msg)
     msg = cv.supervision_report_to_msg(_report())
     msg.initialization = 7
+    with pytest.raises(ValueError):
+        cv.supervision_report_from_msg(msg)
+    msg = cv.supervision_report_to_msg(_report())
+    msg.reference_source = 99
     with pytest.raises(ValueError):
         cv.supervision_report_from_msg(msg)
     with pytest.raises(ValueError, match="max_slack groups"):

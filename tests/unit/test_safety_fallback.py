@@ -387,6 +387,8 @@ BAD_INPUTS = {
     "objects NaN": lambda i: dataclasses.replace(i, objects=ObjectList(i.now, (car(1, math.nan, 0.0, EAST),))),
     "lights missing": lambda i: dataclasses.replace(i, lights=None),
     "lights stale": lambda i: dataclasses.replace(i, lights=_stale(i.lights, 1.5)),
+    "objects from the future": lambda i: dataclasses.replace(i, objects=_stale(i.objects, -1.05 * PARAMS.future_tolerance)),
+    "lights from the future": lambda i: dataclasses.replace(i, lights=_stale(i.lights, -1.05 * PARAMS.future_tolerance)),
     "route missing": lambda i: dataclasses.replace(i, route=None),
     "route empty": lambda i: dataclasses.replace(i, route=dataclasses.replace(i.route, lanelet_ids=())),
     "route NaN": lambda i: dataclasses.replace(i, route=dataclasses.replace(i.route, goal=Pose2D(math.nan, 0, 0))),
@@ -412,6 +414,16 @@ def test_an_input_just_inside_its_timeout_is_not_stale(track):
     fresh = inputs(ego, straight_route(track))
     aged = dataclasses.replace(fresh, objects=_stale(fresh.objects, 0.9), lights=_stale(fresh.lights, 0.9))
     assert FallbackPlanner(track, PARAMS).plan(aged).state == FallbackState.FOLLOW_ROUTE
+    ahead = dataclasses.replace(fresh, objects=_stale(fresh.objects, -0.95 * PARAMS.future_tolerance),
+                                lights=_stale(fresh.lights, -0.95 * PARAMS.future_tolerance))
+    assert FallbackPlanner(track, PARAMS).plan(ahead).state == FallbackState.FOLLOW_ROUTE  # clock lag tolerated
+
+
+def test_an_ego_state_from_the_future_gives_no_trajectory_with_the_reason(track):
+    ego = ego_at(50.0, 0.0, EAST, 12.0, stamp=5.0 + 1.05 * PARAMS.future_tolerance)
+    out = FallbackPlanner(track, PARAMS).plan(inputs(ego, straight_route(track), now=5.0))
+    assert out.trajectory is None and out.state == FallbackState.NO_PUBLISH
+    assert "ego state stamped" in out.reason and "in the future" in out.reason
 
 
 def test_without_any_path_the_safe_stop_runs_straight_ahead(urban):

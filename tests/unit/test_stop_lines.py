@@ -130,7 +130,7 @@ def test_a_vehicle_that_crept_over_the_red_line_stays(urban, route):
 def test_without_recent_lights_a_line_on_the_route_cannot_be_checked(urban, route):
     ego = ego_front_at(LINE_X - 20.0, 5.0, 1.0)
     result = Cycle(urban, route).stop_line(ego, None, reaching(ego, LINE_X - 1.0))
-    assert not result.passed and "no recent traffic lights" in result.message
+    assert not result.passed and "no traffic lights" in result.message
 
 
 # --------------------------------------------------------------------------- the rule alone

@@ -8,6 +8,8 @@ import pytest
 from builtin_interfaces.msg import Time
 from visualization_msgs.msg import Marker
 
+from planning_common.trajectory import TrajectorySource
+
 from trajectory_supervision_node.markers import CIRCLE_STAGES, circle_stages, supervision_markers
 
 STAMP = Time(sec=12, nanosec=500_000_000)
@@ -16,7 +18,8 @@ STAMP = Time(sec=12, nanosec=500_000_000)
 def _result(success: bool, **changes):
     from trajectory_supervision_node.core import Initialization, SupervisionReport, SupervisionResult
 
-    report = SupervisionReport(stamp=12.5, reference_sequence_number=3, output_sequence_number=9 if success else 0,
+    report = SupervisionReport(stamp=12.5, reference_sequence_number=3, reference_source=TrajectorySource.FALLBACK,
+                               output_sequence_number=9 if success else 0,
                                success=success, solver_status="Solve_Succeeded" if success else "Infeasible",
                                iterations=12, solve_time=0.02, realtime_budget_exceeded=False,
                                initialization=Initialization.VEHICLE_STATE, max_violation={}, max_slack={},

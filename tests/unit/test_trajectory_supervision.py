@@ -344,8 +344,24 @@ BAD_INPUTS = {
     "missing_objects": (lambda i: dataclasses.replace(i, objects=None), "no objects"),
     "missing_route": (lambda i: dataclasses.replace(i, route=None), "no route"),
     "stale_objects": (lambda i: dataclasses.replace(i, objects=ObjectList(i.now - 1.5, ())), "objects stale"),
+    "future_reference": (lambda i: dataclasses.replace(i, reference=dataclasses.replace(
+        i.reference, stamp=i.now + 1.05 * PARAMS.future_tolerance)), "reference stamped"),
+    "future_ego": (lambda i: dataclasses.replace(i, ego=dataclasses.replace(
+        i.ego, stamp=i.now + 1.05 * PARAMS.future_tolerance)), "ego state stamped"),
+    "future_objects": (lambda i: dataclasses.replace(i, objects=ObjectList(i.now + 1.05 * PARAMS.future_tolerance,
+                                                                           ())), "objects stamped"),
     "nan_ego": (lambda i: dataclasses.replace(i, ego=dataclasses.replace(i.ego, velocity=float("nan"))), "NaN"),
 }
+
+
+def test_the_output_is_stamped_with_the_ego_state_it_starts_from_not_the_clock(supervisors, straight_route):
+    sup = fresh(supervisors(SolverKind.fatrop))
+    now, measured = 3.0, 2.9  # the ego state is 0.1 s old when the cycle runs
+    result = sup.plan(PlanningInput(now=now, reference=straight_reference(100.0, 10.0, stamp=measured),
+                                    ego=ego_at(101.0, stamp=measured), objects=ObjectList(measured, ()),
+                                    route=straight_route, lockstep=True))
+    assert result.report.success, result.report.reason
+    assert result.trajectory.stamp == measured and result.trajectory.x[0] == pytest.approx(101.0)
 
 
 @pytest.mark.parametrize("kind", KINDS)

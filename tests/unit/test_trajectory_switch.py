@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -172,6 +173,17 @@ def test_diagnostics_stay_ok_before_the_first_trajectory():
     assert switch.step(SwitchInputs(now=1.2)).level == Level.ERROR
 
 
+@pytest.mark.parametrize("factor, reason", [(0.95, Reason.SUPERVISED_OK), (1.05, Reason.STATUS_MISSING)])
+def test_a_status_stamped_ahead_of_the_clock_beyond_the_tolerance_confirms_nothing(factor, reason):
+    now, switch = 1000.0, make_switch(hysteresis_cycles=1)
+    inputs = good_inputs(now)
+    ahead = dataclasses.replace(inputs.status, stamp=now + factor * switch.params.future_tolerance)
+    decision = switch.step(dataclasses.replace(inputs, status=ahead))
+    assert decision.reason_code == reason, decision.reason
+    if reason == Reason.STATUS_MISSING:
+        assert "in the future" in decision.reason and decision.trajectory is inputs.fallback
+
+
 def test_leaving_the_supervised_plan_is_flagged_once():
     switch = make_switch(hysteresis_cycles=1)
     flags = [switch.step(good_inputs(10.0 + k * PERIOD, supervised=kind)).left_supervised
@@ -184,6 +196,19 @@ def test_rules_run_in_order_and_the_first_veto_is_reported():
     switch.rules = [RULES["competence_low"](), RULES["geofence_elsewhere"]()]
     decision = switch.step(good_inputs(10.0))
     assert decision.reason_code == Reason.RULE and "rule competence" in decision.reason
+
+
+@pytest.mark.parametrize("source, vetoed", [(TrajectorySource.LEARNED_REFERENCE, True),
+                                            (TrajectorySource.UNKNOWN, True),  # not stated: judged, cautiously
+                                            (TrajectorySource.FALLBACK, False)])
+def test_the_learned_planner_rules_judge_only_a_plan_supervised_from_a_learned_reference(source, vetoed):
+    switch = make_switch(hysteresis_cycles=1)
+    switch.rules = [RULES["competence_low"](), RULES["geofence_elsewhere"]()]
+    inputs = good_inputs(10.0)
+    decision = switch.step(dataclasses.replace(inputs, status=dataclasses.replace(inputs.status,
+                                                                                  reference_source=source)))
+    assert (decision.reason_code == Reason.RULE) is vetoed, decision.reason
+    assert decision.trajectory is (inputs.fallback if vetoed else inputs.supervised)
 
 
 def test_points_in_polygon():
@@ -235,9 +260,10 @@ def test_event_bag_holds_the_inputs_from_pre_before_to_post_after(tmp_path):
     recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=1.0, post=0.5, min_interval=0.0), serialize_message)
     feed(recorder, 0.0, 3.0)
     assert recorder.trigger(3 * NS, "supervised missing")
-    assert recorder.poll(round(3.4 * NS)) == []  # post window still open
+    assert recorder.poll(round(3.4 * NS)) == 0  # post window still open
     feed(recorder, 3.1, 4.0)
-    (bag,) = recorder.poll(round(3.5 * NS))
+    assert recorder.poll(round(3.5 * NS)) == 1 and recorder.drain()
+    (bag,) = recorder.written
     with BagReader(bag) as reader:
         times = [m.log_time_ns / NS for m in reader.messages()]
     assert times == pytest.approx(np.arange(2.0, 3.5 + 1e-9, 0.1))
@@ -257,7 +283,58 @@ def test_events_respect_the_disk_budget(tmp_path):
                                          max_disk_mb=0.001), serialize_message)  # about 1 kB: room for one small event at most
     feed(recorder, 0.0, 0.1)
     recorder.trigger(round(0.1 * NS), "small")
-    assert len(recorder.poll(round(0.1 * NS))) == 1
+    recorder.poll(round(0.1 * NS))
+    assert recorder.drain() and len(recorder.written) == 1
     feed(recorder, 0.2, 5.0)
     recorder.trigger(5 * NS, "large")
-    assert recorder.poll(5 * NS) == [] and recorder.dropped_disk == 1
+    recorder.poll(5 * NS)
+    assert recorder.drain() and len(recorder.written) == 1 and recorder.dropped_disk == 1
+
+
+def test_an_unwritable_folder_is_counted_and_reported_and_the_recorder_goes_on(tmp_path):
+    """The folder lies below a regular file, so it cannot be created (a read-only mount fails alike; this
+    also fails as root, who may write to a read-only directory)."""
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    recorder = EventRecorder(EventParams(folder=str(blocker / "events"), pre=0.5, post=0.0, min_interval=0.0),
+                             serialize_message)
+    for k in range(3):
+        feed(recorder, k, k + 0.5)
+        assert recorder.trigger(round((k + 0.5) * NS), "supervised missing")
+        assert recorder.poll(round((k + 0.5) * NS)) == 1  # handed over: the cycle never sees the disk
+    assert recorder.drain()
+    assert recorder.failed == 3 and not recorder.written and "not_a_directory" in recorder.last_error
+    recorder.close()
+
+
+def test_a_full_writer_queue_drops_and_counts_events_without_blocking_the_cycle(tmp_path):
+    entered, release = threading.Event(), threading.Event()
+
+    def stalled_serializer(message):  # a disk that hangs: the writer thread stalls on the first event
+        entered.set()
+        release.wait(10.0)
+        return serialize_message(message)
+
+    params = EventParams(folder=str(tmp_path), pre=0.2, post=0.0, min_interval=0.0, queue_size=2)
+    recorder = EventRecorder(params, stalled_serializer)
+    accepted = []
+    for k in range(6):
+        feed(recorder, k, k + 0.2)
+        recorder.trigger(round((k + 0.2) * NS), f"event {k}")
+        accepted.append(recorder.poll(round((k + 0.2) * NS)))
+        if k == 0:
+            assert entered.wait(10.0)  # the writer holds the first event
+    # One in the writer's hands (stalled), two waiting; the other three dropped at once.
+    assert sum(accepted) == 3 and recorder.dropped_queue == 3
+    release.set()
+    assert recorder.drain() and len(recorder.written) == 3 and recorder.failed == 0
+    recorder.close()
+
+
+def test_close_writes_the_pending_event_and_stops_the_writer(tmp_path):
+    recorder = EventRecorder(EventParams(folder=str(tmp_path), pre=1.0, post=5.0, min_interval=0.0),
+                             serialize_message)
+    feed(recorder, 0.0, 1.0)
+    recorder.trigger(1 * NS, "shutdown mid-window")
+    recorder.close()
+    assert len(recorder.written) == 1 and not recorder._writer.is_alive()

@@ -155,6 +155,10 @@ CASES = [
      lambda f: (nominal(), context(ego=ego_at(velocity=SPEED + f * P.velocity_deviation.max_deviation)))),
     ("forward_length", "forward_length", False, lambda f: (short_ahead(f * STOPPING_NEED), context())),
     ("age", "age", True, lambda f: (nominal(), context(now=STAMP + f * P.age.max_age))),
+    ("age_future", "age", True,  # the trajectory stamped ahead of the clock
+     lambda f: (nominal(), context(now=STAMP - f * P.age.future_tolerance, object_stamp=STAMP - f * P.age.future_tolerance))),
+    ("objects_future", "collision", True,
+     lambda f: (nominal(), context(object_stamp=STAMP + f * P.age.future_tolerance))),
     ("shift", "shift", True,
      lambda f: (nominal(), context(previous=nominal().with_points(y=full(f * P.shift.max_shift))))),
     ("collision_margin", "collision", False, lambda f: (nominal(), context(objects=(beside(f * P.collision.margin),)))),

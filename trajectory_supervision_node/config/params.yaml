@@ -12,6 +12,7 @@
       reference_timeout: 0.5            # s, [0.01, 10]: a reference older than this is stale
       ego_timeout: 0.2                  # s, [0.01, 5]: an ego state older than this is stale
       objects_timeout: 1.0              # s, [0.01, 10]: objects older than this are stale
+      future_tolerance: 0.1             # s, [0, 1]: an input stamped further ahead of the clock is refused
       standstill_reference_speed: 0.05  # m/s, [0, 1]: a reference never faster than this is a standstill
       weights:
         lateral: 0.02                   # -, [0, 1000]: lateral deviation from the reference

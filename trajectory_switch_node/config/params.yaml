@@ -11,6 +11,7 @@
     switch:
       hysteresis_cycles: 5        # cycles, [1, 1000]: good supervised cycles before returning to it
       status_max_age: 0.3         # s, [0.01, 10]: an older SupervisionStatus counts as missing
+      future_tolerance: 0.1       # s, [0, 1]: a SupervisionStatus stamped further ahead of the clock too
       warn_after: 1               # cycles, [1, 1000]: consecutive cycles without the supervised plan -> WARN
       error_after: 20             # cycles, [1, 10000]: ... -> ERROR (both invalid is ERROR at once)
     validator:                    # every check: enable, is_critical (non-critical failures are only reported)
@@ -47,7 +48,11 @@
         deceleration: 5.0         # m/s^2, [0.5, 15]
         time_margin: 1.0          # s, [0, 10]: plus this long at the current speed
         standstill_velocity: 0.05 # m/s, [0, 1]: a last point this slow is at rest
-      age: {enable: true, is_critical: true, max_age: 0.25}                   # s, [0.01, 10]
+      age:                        # also the future tolerance of the objects and lights the checks below use
+        enable: true
+        is_critical: true
+        max_age: 0.25             # s, [0.01, 10]
+        future_tolerance: 0.1     # s, [0, 1]: stamped further ahead of the node clock -> refused
       shift:                      # non-critical: switching planners legitimately shifts the plan
         enable: true
         is_critical: false
@@ -80,8 +85,9 @@
         max_speed: 20.0           # m/s, [0, 100]
     events:                       # data-collection bags around each switch to the fallback
       enable: true
-      folder: out/switch_events   # relative to the working directory
+      folder: out/switch_events   # on a vehicle an absolute path; a relative one is relative to the working directory
       pre: 10.0                   # s, [0, 60]
       post: 5.0                   # s, [0, 60]
       min_interval: 30.0          # s, [0, 3600]: rate limit
       max_disk_mb: 512.0          # MiB, [0, 1e6]: disk budget of the folder
+      queue_size: 4               # events, [1, 100]: waiting for the writer thread; more are dropped and counted
