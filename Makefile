@@ -10,7 +10,7 @@ PYTEST := $(VENV)/bin/python -m pytest
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: setup demo test test-long lock clean
+.PHONY: setup demo test test-long test-under-load lock clean
 
 setup:
 	@$(PYTHON) tools/setup_env.py
@@ -27,6 +27,10 @@ test-long: setup
 	@$(HPLAN) isolate -- $(PYTEST) tests -m long; status=$$?; \
 	if [ $$status -eq 5 ]; then echo "make test-long: the slow tier holds no tests yet (nothing to run)"; exit 0; fi; \
 	exit $$status
+
+# `make test` twice in a row while busy loops keep every core occupied (hplan under-load).
+test-under-load: setup
+	@$(HPLAN) under-load --runs 2 -- $(MAKE) --no-print-directory test
 
 lock:
 	@$(PYTHON) tools/setup_env.py --lock

@@ -12,6 +12,7 @@ ROS parameters:
 * ``can_interface`` (str): ``udp_multicast`` (default, host-only), ``virtual`` (tests) or ``socketcan``;
 * ``can_channel`` (str): bus channel; empty for the interface's default;
 * ``lockstep`` (bool, default false): answer the simulator's lock-step protocol;
+* ``lockstep_after`` (string array): nodes whose cycle at the same time runs first (``planning_common.ros.lockstep``);
 * ``use_sim_time`` (bool): ROS's own; the cycle runs on the node clock either way.
 
 Ports (``planning_common.interfaces.NODE_PORTS["ackermann_controller"]``):
@@ -41,7 +42,7 @@ from planning_common.ros.runner import StartupError, run_node
 from planning_common.interfaces import T
 from planning_common.params import ParameterError
 from planning_common.ros.conversions import ego_state_from_msg, trajectory_from_msg
-from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.lockstep import LockstepAnnouncer, declare_lockstep
 from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
 from planning_common.vehicle import load_vehicle
@@ -67,7 +68,7 @@ class ControllerNode:
         vehicle_file = node.declare_parameter("vehicle_file", "").value
         self._interface = node.declare_parameter("can_interface", "udp_multicast").value
         self._channel = node.declare_parameter("can_channel", "").value or None
-        lockstep = node.declare_parameter("lockstep", False).value
+        lockstep = declare_lockstep(node)
         try:
             loaded = load_controller_file(params_file)
             vehicle = load_vehicle(vehicle_file or None)
@@ -102,7 +103,7 @@ class ControllerNode:
         self._diagnostics_publisher = create_topic_publisher(node, T.DIAGNOSTICS)
         self.timer = node.create_timer(self._period, self.cycle)
         # Last: the announcement lists the subscriptions made above.
-        self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+        self.lockstep = LockstepAnnouncer(node, self.timer, lockstep.after) if lockstep.enabled else None
 
     # -------------------------------------------------------------- inputs
 

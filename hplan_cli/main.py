@@ -105,6 +105,41 @@ def isolate(command: tuple[str, ...]) -> None:
     sys.exit(result.returncode)
 
 
+@cli.command("under-load", context_settings={"ignore_unknown_options": True, "allow_interspersed_args": False})
+@click.option("--runs", default=2, show_default=True, type=click.IntRange(min=1), help="run COMMAND this many times")
+@click.option("--workers", default=None, type=click.IntRange(min=1),
+              help="busy processes (default: one per CPU, so every core is kept busy)")
+@click.argument("command", nargs=-1, required=True, type=click.UNPROCESSED)
+def under_load(runs: int, workers: int | None, command: tuple[str, ...]) -> None:
+    """Run COMMAND RUNS times in a row while busy loops keep every CPU core occupied; fails unless every run
+    passed. `make test-under-load` runs `make test` twice this way: timing that only holds on an idle
+    machine shows up here, not on a vehicle PC doing other work. Example: hplan under-load -- make test
+    """
+    import time
+
+    count = workers or os.cpu_count() or 1
+    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    click.echo(f"[under-load] {count} busy process(es) started", err=True)
+    statuses = []
+    try:
+        for run in range(1, runs + 1):
+            started = time.monotonic()
+            try:
+                result = subprocess.run(list(command))
+            except FileNotFoundError:
+                raise click.UsageError(f"command not found: {command[0]}") from None
+            statuses.append(result.returncode)
+            click.echo(f"[under-load] run {run}/{runs}: exit status {result.returncode} after "
+                       f"{time.monotonic() - started:.0f} s", err=True)
+    finally:
+        for process in load:
+            process.kill()
+        for process in load:
+            process.wait()
+    if any(statuses):
+        raise JobFailed(f"{sum(1 for s in statuses if s)} of {runs} run(s) failed under load")
+
+
 @cli.command()
 @click.option("--scenario", "scenario_name", default="test_track_demo", show_default=True,
               help="shipped scenario (or .yaml file) to drive")

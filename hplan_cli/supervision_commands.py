@@ -50,25 +50,29 @@ def bench() -> None:
 @click.option("--jit/--no-jit", "jit", default=None,
               help="compiled (cached) NLP functions, or the SX virtual machine; default: solver.jit of the "
                    "parameters. A cold cache compiles each problem first (minutes; counted in build s)")
+@click.option("--wall", is_flag=True,
+              help="run outside lock-step, as on the vehicle: the budget caps each cycle's solves; prints the "
+                   "longest cycle against the budget plus the longest single solver iteration")
 def bench_supervision(solvers: tuple[str, ...], obstacles: tuple[int, ...], cycles: int, json_path: Path | None,
-                      quick: bool, jit: bool | None) -> None:
+                      quick: bool, jit: bool | None, wall: bool) -> None:
     """Solve time (median, p95, p99, max), iterations and success rate of the supervision's OCP
     per solver, obstacle count, cold and warm start, over one fixed replanning sequence on the
     test track (the safety fallback's references, recorded once)."""
     import json
 
-    from planning_bench.supervision import TABLE_HEADER, machine, run_bench, table_row
+    from planning_bench.supervision import TABLE_HEADER, WALL_HEADER, machine, run_bench, table_row, wall_row
 
     if quick:
         cycles = QUICK_CYCLES
     m = machine()
     click.echo(f"machine: {m['cpu_count']} CPUs, {m['platform']}, Python {m['python']}")
-    click.echo(f"sequence: test track from (300, 0) at 10 m/s, {cycles} cycles of 0.1 s, lock-step "
-               f"(the budget is only counted), solvers {', '.join(solvers)}, obstacles "
+    timing = ("outside lock-step (the budget caps each cycle)" if wall
+              else "lock-step (the budget is only counted)")
+    click.echo(f"sequence: test track from (300, 0) at 10 m/s, {cycles} cycles of 0.1 s, {timing}, solvers {', '.join(solvers)}, obstacles "
                f"{', '.join(map(str, obstacles))}, JIT {'parameters' if jit is None else ('on' if jit else 'off')}\n")
     click.echo(TABLE_HEADER)
     click.echo("|" + "---|" * (TABLE_HEADER.count("|") - 1))
-    report = run_bench(solvers=solvers, obstacles=obstacles, cycles=cycles, jit=jit,
+    report = run_bench(solvers=solvers, obstacles=obstacles, cycles=cycles, jit=jit, wall=wall,
                        on_row=lambda row: click.echo(table_row(row)))
     failures = {}
     for row in report["rows"]:
@@ -80,6 +84,13 @@ def bench_supervision(solvers: tuple[str, ...], obstacles: tuple[int, ...], cycl
     budget = report["rows"][0]["time_budget_ms"] if report["rows"] else float("nan")
     click.echo(f"over budget: solves longer than the real-time budget ({budget:.0f} ms); times are the solver's "
                f"wall clock only")
+    if wall:
+        click.echo("\n" + WALL_HEADER)
+        click.echo("|" + "---|" * (WALL_HEADER.count("|") - 1))
+        for row in report["rows"]:
+            click.echo(wall_row(row))
+        click.echo("longest iteration: between Ipopt's iteration callbacks; fatrop reports none, so for its solves "
+                   "the mean iteration of the solve")
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(report, indent=2) + "\n")

@@ -16,7 +16,10 @@ Each configuration (solver kind, obstacle count, cold or warm) builds its own su
 
 Solves run with ``lockstep=True`` so that the wall-clock budget does not fail them; the
 report's ``solve_time`` (the solver's wall clock only) is what is measured, and the solves over
-``params.solver.time_budget`` are counted.
+``params.solver.time_budget`` are counted. With ``wall=True`` they run as on the vehicle, outside
+lock-step: the cycle's solves share the budget as a deadline, and each row also gives the
+longest whole cycle, the longest single solver iteration and whether the one stayed within the
+budget plus the other.
 """
 
 from __future__ import annotations
@@ -133,19 +136,22 @@ def _percentile(values: np.ndarray, q: float) -> float:
 
 
 def run_configuration(track: HDMap, params: SupervisionParams, vehicle: VehicleParams, sequence: Sequence,
-                      mode: str) -> dict:
-    """Step one freshly built supervisor through the sequence; one result row."""
+                      mode: str, wall: bool = False) -> dict:
+    """Step one freshly built supervisor through the sequence; one result row. ``wall``: outside
+    lock-step, so the wall-time budget caps each cycle."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     started = time.perf_counter()
     supervisor = TrajectorySupervisor(track, params, vehicle)
     build_time = time.perf_counter() - started
-    times, iterations, successes, over_budget, reasons = [], [], 0, 0, {}
+    times, iterations, successes, over_budget, reasons, cycle_times = [], [], 0, 0, {}, []
     for cycle in sequence.cycles:
         if mode == "cold":
             supervisor.forget()  # as after a failure: the next solve starts from the reference
+        cycle_started = time.perf_counter()
         report = supervisor.plan(PlanningInput(cycle.now, cycle.ego, cycle.objects, None, sequence.route,
-                                               reference=cycle.reference, lockstep=True)).report
+                                               reference=cycle.reference, lockstep=not wall)).report
+        cycle_times.append(time.perf_counter() - cycle_started)
         times.append(report.solve_time)
         iterations.append(report.iterations)
         successes += bool(report.success)
@@ -166,7 +172,11 @@ def run_configuration(track: HDMap, params: SupervisionParams, vehicle: VehicleP
         "iterations_max": int(its.max()) if n else 0,
         "success_rate": successes / n if n else float("nan"),
         "over_budget": over_budget, "time_budget_ms": params.solver.time_budget * 1e3,
-        "failure_reasons": reasons,
+        "failure_reasons": reasons, "wall": wall,
+        "cycle_ms_max": 1e3 * max(cycle_times, default=float("nan")),
+        "longest_iteration_ms": 1e3 * supervisor.longest_iteration,
+        "within_budget_plus_one_iteration": bool(max(cycle_times, default=0.0)
+                                                 <= params.solver.time_budget + supervisor.longest_iteration),
         "solve_times_ms": [float(v) for v in t_ms], "iterations": [int(v) for v in its],
     }
 
@@ -193,7 +203,7 @@ def solver_label(params: SupervisionParams) -> str:
 
 def run_bench(*, solvers=tuple(SOLVER_SETTINGS), obstacles=(0, 5, 15), cycles: int = 250, modes=MODES,
               params: SupervisionParams | None = None, vehicle: VehicleParams | None = None,
-              on_row=None, jit: bool | None = None) -> dict:
+              on_row=None, jit: bool | None = None, wall: bool = False) -> dict:
     """Every (solver, obstacle count, mode) configuration over the fixed sequence.
 
     ``solvers`` are keys of ``SOLVER_SETTINGS``. ``params`` defaults to the shipped supervision
@@ -216,7 +226,7 @@ def run_bench(*, solvers=tuple(SOLVER_SETTINGS), obstacles=(0, 5, 15), cycles: i
             p = dataclasses.replace(base, solver=dataclasses.replace(base.solver, kind=warm, cold_kind=cold),
                                     obstacles=dataclasses.replace(base.obstacles, max_objects=count))
             for mode in modes:
-                row = run_configuration(track, p, vehicle, sequences[count], mode)
+                row = run_configuration(track, p, vehicle, sequences[count], mode, wall)
                 rows.append(row)
                 if on_row is not None:
                     on_row(row)
@@ -236,3 +246,14 @@ def table_row(row: dict) -> str:
             f"| {row['solve_ms_median']:.1f} | {row['solve_ms_p95']:.1f} | {row['solve_ms_p99']:.1f} "
             f"| {row['solve_ms_max']:.1f} | {row['iterations_median']:g}/{row['iterations_max']} "
             f"| {100 * row['success_rate']:.0f} | {row['over_budget']}/{row['cycles']} |")
+
+
+WALL_HEADER = ("| solver | obstacles | mode | budget ms | longest cycle ms | longest iteration ms | overrun ms "
+               "| within budget + 1 iteration |")
+
+
+def wall_row(row: dict) -> str:
+    overrun = max(row["cycle_ms_max"] - row["time_budget_ms"], 0.0)
+    return (f"| {row['solver']} | {row['obstacles']} | {row['mode']} | {row['time_budget_ms']:.0f} "
+            f"| {row['cycle_ms_max']:.1f} | {row['longest_iteration_ms']:.2f} | {overrun:.1f} "
+            f"| {'yes' if row['within_budget_plus_one_iteration'] else 'NO'} |")

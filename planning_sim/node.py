@@ -33,12 +33,16 @@ from typing import Any, Callable, Iterable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from builtin_interfaces.msg import Time
+from planning_msgs.msg import StepAck
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
 
 from planning_common.interfaces import T
 from planning_common.params import parameter
 from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, route_to_msg, seconds_to_time,
                                              time_to_nanoseconds, traffic_lights_to_msg, trajectory_from_msg)
+from planning_common.ros.lockstep import NEVER_SECONDS
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
 from planning_common.trajectory import TrajectorySource
@@ -134,6 +138,8 @@ class Simulator:
         self.book = LockstepBook(params.participants) if params.lockstep else None
         if self.book is not None:
             create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)
+            # To answer for a participant whose process exited, so its successors stop waiting for it.
+            self._ack_publisher = create_topic_publisher(self.node, T.STEP_ACK)
         self.bus = open_bus(params.can_interface, params.can_channel or None, receive_ids=COMMAND_IDS)
         self.checker = FrameChecker(COMMAND_IDS)
         self.encoder = FrameEncoder()
@@ -261,6 +267,9 @@ class Simulator:
         for name in retired:
             self.node.get_logger().error(f"participant {name} exited at t = {now_ns / NS:.2f} s; "
                                          f"no longer waiting for it")
+            # Its answer, "done, next cycle never", releases the nodes ordered after it in a step.
+            self._ack_publisher.publish(StepAck(header=Header(stamp=seconds_to_time(now_ns / NS)), node_name=name,
+                                                next_due=Time(sec=NEVER_SECONDS)))
         return bool(retired)
 
     def _read_commands(self, now_ns: int) -> None:

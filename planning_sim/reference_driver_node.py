@@ -19,7 +19,7 @@ from planning_msgs.msg import ActuatorCommand
 
 from planning_common.interfaces import T
 from planning_common.ros.conversions import ego_state_from_msg, object_list_from_msg, traffic_lights_from_msg
-from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.lockstep import LockstepAnnouncer, declare_lockstep
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.ros.runner import StartupError, run_node
 from planning_common.vehicle_interface import STATUS_IDS, FrameEncoder, VehicleMode, open_bus, send_frame
@@ -36,7 +36,7 @@ class ReferenceDriverNode:
         scenario = node.declare_parameter("scenario", "").value
         if not scenario:
             raise StartupError("the parameter 'scenario' (a scenario file) is required")
-        lockstep = node.declare_parameter("lockstep", False).value
+        lockstep = declare_lockstep(node)
         interface = node.declare_parameter("can_interface", "udp_multicast").value
         spec = load_scenario(scenario)
         hdmap = load_map(spec.map)
@@ -51,7 +51,7 @@ class ReferenceDriverNode:
         self.command_publisher = create_topic_publisher(node, T.ACTUATOR_COMMAND)
         self.bus_failures = 0
         self.timer = node.create_timer(PERIOD, self.cycle)
-        self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+        self.lockstep = LockstepAnnouncer(node, self.timer, lockstep.after) if lockstep.enabled else None
 
     def close(self) -> None:
         self.bus.shutdown()

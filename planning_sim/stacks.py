@@ -4,6 +4,10 @@ A stack is a list of nodes, each started as its own process (as in the
 per-node containers on the car), with simulated time, lock-step answers,
 the interface table's remappings and its parameter file. ``hplan sim`` and
 ``hplan suite`` pick a stack by name; later issues add theirs to ``STACKS``.
+
+The list is also the order within a lock-step: each node's cycle at time t runs after those of
+the nodes listed before it (``lockstep_after``, see ``planning_common.ros.lockstep``), so the
+producer of a plan always answers before its consumer, and two runs see the same messages.
 """
 
 from __future__ import annotations
@@ -45,9 +49,11 @@ class NodeLaunch:
     def fully_qualified_name(self) -> str:
         return f"/{self.name}"
 
-    def command(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = ()) -> list[str]:
+    def command(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
+                after: tuple[str, ...] = ()) -> list[str]:
         """The node's command line; nodes declaring ``map`` or ``scenario`` parameters take them from
-        the scenario (a node on the car is given its map the same way)."""
+        the scenario (a node on the car is given its map the same way); ``after`` are the nodes whose
+        cycle at the same time runs first."""
         args = [sys.executable, "-m", self.module]
         args += ["--ros-args"]
         for rule in self.remap_rules():
@@ -58,6 +64,8 @@ class NodeLaunch:
                 args += ["-p", f"scenario:={scenario.source}"]
             if "map" in self.scenario_parameters:
                 args += ["-p", f"map:={scenario.map.label}"]
+        if after:
+            args += ["-p", "lockstep_after:=[" + ", ".join(f"'{name}'" for name in after) + "]"]
         for name, value in self.parameters:
             args += ["-p", f"{name}:={value}"]
         return args + list(extra)
@@ -72,6 +80,10 @@ class Stack:
     @property
     def participants(self) -> tuple[str, ...]:
         return tuple(node.fully_qualified_name for node in self.nodes)
+
+    def predecessors(self, node: NodeLaunch) -> tuple[str, ...]:
+        """The nodes listed before ``node``: its cycle at t runs after theirs."""
+        return self.participants[:self.nodes.index(node)]
 
 
 STACKS: dict[str, Stack] = {
@@ -126,7 +138,8 @@ class StackProcesses:
             else:
                 log = subprocess.DEVNULL
             self._logs[node.name] = log
-            self.processes[node.name] = subprocess.Popen(node.command(scenario=self._scenario), env=self._env,
+            command = node.command(scenario=self._scenario, after=self.stack.predecessors(node))
+            self.processes[node.name] = subprocess.Popen(command, env=self._env,
                                                          stdout=log, stderr=subprocess.STDOUT)
         return self
 

@@ -53,6 +53,7 @@ from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.object_motion import object_pose_hypotheses
 from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
     StopPoint
+from planning_common.maps.route_tracker import RouteTracker
 from planning_common.planning import Health, PlanningInput
 from planning_common.params import load_parameters, parameter
 from planning_common.scene import EgoState, Route, TrackedObject
@@ -155,8 +156,10 @@ class FallbackParams:
                                         description="hardest planned braking")
     stop_line_margin: float = parameter(0.15, unit="m", low=0.0, high=0.5,
                                         description="front bumper stops this far before a stop line")
+    # The corridor's lane-change rule (planning_common.maps.route_tracker); the supervision has the same
+    # parameter, and the two must agree (a test checks the shipped files).
     lane_change_time: float = parameter(6.0, unit="s", low=1.0, high=15.0,
-                                        description="lane-change blend length per m/s of route speed")
+                                        description="lane-change blend length per m/s of the route's top speed limit")
     max_lateral_offset: float = parameter(4.0, unit="m", low=0.5, high=20.0,
                                           description="ego farther than this from the reference is off the route")
     input_timeout: float = parameter(1.0, unit="s", low=0.05, high=10.0,
@@ -364,13 +367,6 @@ def _box_corners(poses: np.ndarray, length: float, width: float) -> np.ndarray:
 # --------------------------------------------------------------------------- the planner
 
 
-@dataclass
-class _RouteCache:
-    route: Route
-    corridor: Corridor
-    goal_s: float  # m, rear axle at the goal
-
-
 class FallbackPlanner:
     """The fallback's state across cycles: route corridor, last path, object hold, all-way stops."""
 
@@ -383,8 +379,7 @@ class FallbackPlanner:
         self._rear = dims.rear_axle_to_rear_bumper
         self._half_width = dims.width / 2.0
         self._wheelbase = dims.wheelbase
-        self._route: _RouteCache | None = None
-        self._s: float | None = None  # m, last ego arc length on the corridor
+        self.route_tracker = RouteTracker(hdmap, self.vehicle, self.params.lane_change_time)
         self._last_path: np.ndarray | None = None  # (K, 2), the last planned path, for a safe stop
         self._sequence = 0
         # (rear-axle target s m, reason) of the last object stop, held until release_cycles clear cycles.
@@ -454,44 +449,26 @@ class FallbackPlanner:
             return "objects hold NaN or infinity"
         return None
 
-    def _corridor_for(self, route: Route) -> tuple[_RouteCache | None, str | None]:
-        """The corridor of a route, built once per route."""
-        if self._route is not None and self._route.route == route:
-            return self._route, None
-        if route.map_id != self.hdmap.map_id:
-            return None, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}"
-        p, dims = self.params, self.vehicle.dimensions
-        try:
-            top = min(max(self.hdmap.speed_limit(i) for i in route.lanelet_ids), p.speed_cap)
-            corridor = self.hdmap.corridor(route.lanelet_ids,
-                                           lane_change_length=max(2.0 * dims.length, p.lane_change_time * top))
-        except (KeyError, ValueError) as error:
-            return None, f"route not drivable: {error}"
-        # The goal lies on the route's last lanelet: search only there, or on a loop (goal just behind
-        # the start) it would project onto the start and the plan would stop at once.
-        last_lanelet = self.hdmap.lane(route.lanelet_ids[-1]).length
-        window = (max(0.0, corridor.length - last_lanelet - 1.0), corridor.length)
-        goal_s = float(corridor.frenet((route.goal.x, route.goal.y), s_range=window).s[0])
-        self._route = _RouteCache(route, corridor, min(goal_s, corridor.length - self._front))
-        self._s = None  # a new route: search it whole
-        self._all_way.clear()
-        self._all_way_released.clear()
-        return self._route, None
+    def _corridor_for(self, route: Route) -> tuple[RouteTracker | None, str | None]:
+        """The route's corridor and goal (``planning_common.maps.RouteTracker``, built once per route)."""
+        new, problem = self.route_tracker.update(route)
+        if new:
+            self._all_way.clear()
+            self._all_way_released.clear()
+        return (None, problem) if problem else (self.route_tracker, None)
 
     def _locate(self, corridor: Corridor, ego: EgoState) -> tuple[float | None, str | None]:
         """The ego's arc length on the corridor, or why it is not on it."""
-        window = None if self._s is None else (self._s - 10.0, self._s + 60.0)
-        frenet = corridor.frenet((ego.pose.x, ego.pose.y), s_range=window)
-        s, lateral = float(frenet.s[0]), float(frenet.lateral[0])
-        if abs(lateral) > self.params.max_lateral_offset or not (-1.0 <= s <= corridor.length):
-            self._s = None
-            return None, f"route does not hold the ego ({lateral:.1f} m beside, s = {s:.1f} m)"
-        self._s = s
-        return s, None
+        at = self.route_tracker.locate(ego)
+        if abs(at.lateral) > self.params.max_lateral_offset or not (-1.0 <= at.s <= corridor.length):
+            self.route_tracker.accept(None)
+            return None, f"route does not hold the ego ({at.lateral:.1f} m beside, s = {at.s:.1f} m)"
+        self.route_tracker.accept(at)
+        return at.s, None
 
     # ------------------------------------------------------------------- route following
 
-    def _follow(self, inputs: PlanningInput, cache: _RouteCache, s0: float):
+    def _follow(self, inputs: PlanningInput, cache: RouteTracker, s0: float):
         p, ego = self.params, inputs.ego
         corridor = cache.corridor
         v0 = max(ego.velocity, 0.0)
@@ -751,7 +728,7 @@ class FallbackPlanner:
 
     # ------------------------------------------------------------------- safe stop
 
-    def _safe_stop(self, ego: EgoState, cache: _RouteCache | None, s_ego: float | None, reason: str) -> Trajectory:
+    def _safe_stop(self, ego: EgoState, cache: RouteTracker | None, s_ego: float | None, reason: str) -> Trajectory:
         """A stop at bounded deceleration and jerk along the corridor when it still holds the ego,
         else along the last planned path, else straight ahead."""
         p, stop = self.params, self.params.safe_stop

@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from planning_common.freshness import stamp_problem
 from planning_common.maps import Corridor, HDMap
+from planning_common.maps.route_tracker import RouteTracker
 from planning_common.planning import Health, PlanningInput
 from planning_common.supervision import Initialization, SupervisionReport, reference_source
 from planning_common.object_motion import object_pose_hypotheses
@@ -47,9 +49,6 @@ from trajectory_supervision_node.params import SupervisionParams
 #: Radius (m) of a parked object-circle slot.
 _PARKED_RADIUS = 0.1
 #: Lane-change blend of the route corridor per m/s of the route's top speed (as the fallback plans it).
-_LANE_CHANGE_TIME = 6.0
-
-
 @dataclass(frozen=True)
 class SupervisionResult:
     trajectory: Trajectory | None  # source SUPERVISED, only on success
@@ -88,20 +87,8 @@ class _Previous:
     stamp: float  # s, time of the solution's first point
 
 
-@dataclass
-class _RouteCache:
-    route: Route
-    corridor: Corridor
-
-
-def route_corridor(hdmap: HDMap, route: Route, vehicle: VehicleParams) -> Corridor:
-    """The drivable corridor of a route (lanes beside it where it changes lanes), as the OCP uses it.
-
-    Raises KeyError or ValueError when the route is not drivable on this map.
-    """
-    top = max(hdmap.speed_limit(i) for i in route.lanelet_ids)
-    return hdmap.corridor(route.lanelet_ids,
-                          lane_change_length=max(2.0 * vehicle.dimensions.length, _LANE_CHANGE_TIME * top))
+def _past(deadline: float | None) -> bool:
+    return deadline is not None and time.perf_counter() >= deadline
 
 
 def _zero_groups() -> dict[str, float]:
@@ -120,9 +107,9 @@ class TrajectorySupervisor:
         self.ego_offsets = self.ocp.ego.offsets
         self.ego_radius = self.ocp.ego.radius
         self._previous: _Previous | None = None
-        self._route: _RouteCache | None = None
-        self._s: float | None = None  # m, last ego arc length on the corridor
+        self.route_tracker = RouteTracker(hdmap, vehicle, params.lane_change_time)
         self._sequence = 0
+        self.longest_iteration = 0.0  # s, the longest single solver iteration of any solve so far
         # The object list (held, so compared by identity) and time the cached hypotheses are for.
         self._hypotheses_key: tuple[ObjectList, float] | None = None
         self._hypotheses_value: list = []
@@ -131,12 +118,21 @@ class TrajectorySupervisor:
         """Drop the warm start and the last corridor position: the next step starts as the first one
         (from the measured state, guessed from the reference, the corridor searched whole)."""
         self._previous = None
-        self._s = None
+        self.route_tracker.forget()
 
     # ------------------------------------------------------------------ the cycle
 
     def plan(self, inputs: PlanningInput) -> SupervisionResult:
-        """One cycle (``planning_common.planning.Planner``): the supervised reference, or why not."""
+        """One cycle (``planning_common.planning.Planner``): the supervised reference, or why not.
+
+        Outside lock-step the cycle's solves share one wall-clock deadline, ``solver.time_budget`` from
+        the call less ``solver.cycle_reserve`` (kept for the check and the output): an Ipopt solve stops
+        at its first iteration past it and no further solve starts after it, so a cycle overruns its
+        budget by at most one iteration. fatrop, which has no per-iteration hook, runs first and is
+        bounded by ``solver.fatrop_max_iterations``.
+        """
+        sp = self.params.solver
+        deadline = None if inputs.lockstep else time.perf_counter() + sp.time_budget - sp.cycle_reserve
         reference_sequence = inputs.reference.sequence_number if inputs.reference is not None else 0
         problem = self._input_problem(inputs)
         cache = None
@@ -166,24 +162,29 @@ class TrajectorySupervisor:
         attempts = self._warm_guess(inputs, x0)
         attempts.append((self._stop_before_blocked(reference_states, objects, now), reference_controls,
                          (None, None), True))
-        iterations, solve_time = 0, 0.0
-        for guess_states, guess_controls, lam, cold in attempts:
+        iterations, solve_time, spent = 0, 0.0, None
+        for attempt, (guess_states, guess_controls, lam, cold) in enumerate(attempts):
             # A warm start that fails or changes the order of passage (the scene changed under it)
             # gets one cold retry from the reference.
+            if attempt > 0 and _past(deadline):
+                spent = f"wall-time budget spent after {attempt} solve(s): no retry"
+                break
             parameters = self._parameters(reference, corridor, objects, guess_states, now)
             w_guess = self.ocp.pack(guess_states, guess_controls, terminal=self._extend(guess_states[-1]))
-            solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold, s_max=s_max)
+            solution = self.ocp.solve(x0, parameters, w_guess, *lam, cold=cold, s_max=s_max, deadline=deadline)
+            self._note(solution)
             iterations += solution.iterations
             solve_time += solution.solve_time
             trajectory = self._trajectory(solution, now, initialization)
             report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
                                       objects=objects, first_point=1, corridor_s_hint=self._s)
-            if solution.converged and report.violated(self.params.solver.check_tolerance):
+            if solution.converged and report.violated(self.params.solver.check_tolerance) and not _past(deadline):
                 # The corridor and the object pairs were matched on the guess; re-match them on the
                 # solution and solve once more from it (the iterate may have moved along a tangent).
                 parameters = self._parameters(reference, corridor, objects, solution.states, now)
                 solution = self.ocp.solve(x0, parameters, solution.w, solution.lam_w, solution.lam_g, cold=cold,
-                                          s_max=s_max)
+                                          s_max=s_max, deadline=deadline)
+                self._note(solution)
                 iterations += solution.iterations
                 solve_time += solution.solve_time
                 trajectory = self._trajectory(solution, now, initialization)
@@ -193,7 +194,10 @@ class TrajectorySupervisor:
             if solution.converged and intent is None:
                 break
         return self._verdict(inputs, reference_sequence, solution, trajectory, report, initialization,
-                             iterations, solve_time, corridor, intent)
+                             iterations, solve_time, corridor, "; ".join(r for r in (intent, spent) if r) or None)
+
+    def _note(self, solution: Solution) -> None:
+        self.longest_iteration = max(self.longest_iteration, solution.longest_iteration)
 
     def _verdict(self, inputs, reference_sequence, solution, trajectory, report, initialization, iterations,
                  solve_time, corridor, intent: str | None = None) -> SupervisionResult:
@@ -283,28 +287,23 @@ class TrajectorySupervisor:
             return "route invalid (empty or NaN goal)"
         return None
 
-    def _corridor_for(self, route: Route) -> tuple[_RouteCache | None, str | None]:
-        if self._route is not None and self._route.route == route:
-            return self._route, None
-        if route.map_id != self.hdmap.map_id:
-            return None, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}"
-        try:
-            corridor = route_corridor(self.hdmap, route, self.vehicle)
-        except (KeyError, ValueError) as error:
-            return None, f"route not drivable: {error}"
-        self._route = _RouteCache(route, corridor)
-        self._s = None
-        return self._route, None
+    def _corridor_for(self, route: Route) -> tuple[RouteTracker | None, str | None]:
+        """The route's corridor (``planning_common.maps.RouteTracker``, built once per route)."""
+        _, problem = self.route_tracker.update(route)
+        return (None, problem) if problem else (self.route_tracker, None)
 
     def _locate(self, corridor: Corridor, ego: EgoState) -> str | None:
-        window = None if self._s is None else (self._s - 10.0, self._s + 60.0)
-        frenet = corridor.frenet((ego.pose.x, ego.pose.y), s_range=window)
-        s, lateral = float(frenet.s[0]), float(frenet.lateral[0])
-        if not (frenet.right_bound[0] - 1.0 <= lateral <= frenet.left_bound[0] + 1.0) or not -5.0 <= s <= corridor.length:
-            self._s = None
-            return f"ego is not on the route corridor ({lateral:.1f} m beside, s = {s:.1f} m)"
-        self._s = s
+        at = self.route_tracker.locate(ego)
+        if not (at.right_bound - 1.0 <= at.lateral <= at.left_bound + 1.0) or not -5.0 <= at.s <= corridor.length:
+            self.route_tracker.accept(None)
+            return f"ego is not on the route corridor ({at.lateral:.1f} m beside, s = {at.s:.1f} m)"
+        self.route_tracker.accept(at)
         return None
+
+    @property
+    def _s(self) -> float | None:
+        """m, the ego's last arc length on the corridor (None before it was found)."""
+        return self.route_tracker.last_s
 
     # ------------------------------------------------------------------ initial state and guess
 

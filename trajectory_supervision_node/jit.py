@@ -244,16 +244,18 @@ def prepare_libraries(nlp: dict, requests: list[tuple[str, dict]], directory: Pa
     return [built[key] for key in keys]
 
 
-def compiled_nlpsol(name: str, plugin: str, nlp: dict, opts: dict, directory: Path) -> tuple[ca.Function, BuildInfo]:
+def compiled_nlpsol(name: str, plugin: str, nlp: dict, opts: dict, directory: Path, *,
+                    runtime_opts: dict | None = None) -> tuple[ca.Function, BuildInfo]:
     """``nlpsol(name, plugin, nlp, opts)`` with its functions compiled to C, cached in ``directory``
     (compiled first if the cache lacks it, see :func:`ensure_library`).
 
     ``opts`` are the options of the uncompiled solver; ``expand`` only applies to the SX problem
-    before code generation (the compiled functions need no expansion).
+    before code generation (the compiled functions need no expansion). ``runtime_opts`` (an
+    iteration callback) apply to the loaded solver only and are not part of the cache key.
     """
     info = ensure_library(plugin, nlp, opts, directory)
     started = time.perf_counter()
-    lib_opts = {k: v for k, v in opts.items() if k != "expand"}
+    lib_opts = {k: v for k, v in opts.items() if k != "expand"} | (runtime_opts or {})
     try:
         solver = ca.nlpsol(name, plugin, str(info.library), lib_opts)
     except RuntimeError as exc:

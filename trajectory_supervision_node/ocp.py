@@ -129,6 +129,52 @@ class Solution:
     iterations: int
     converged: bool
     solve_time: float  # s, wall clock inside the solver call
+    # s, the longest single iteration: measured between Ipopt's iteration callbacks; fatrop reports no
+    # iterations to a callback, so for it the solve's mean iteration (solve_time / iterations).
+    longest_iteration: float = 0.0
+
+
+class IterationDeadline(ca.Callback):
+    """Ipopt's iteration callback: stops the solve at the first iteration past ``deadline``
+    (``time.perf_counter()`` s; None = never) and measures the longest iteration.
+
+    This is how the supervision keeps a cycle inside its wall-time budget outside lock-step: a
+    solve ends within one iteration of the deadline ("User_Requested_Stop"), whatever remains of
+    the budget when it starts. Ipopt's own ``max_wall_time`` is fixed when the solver is built.
+    """
+
+    def __init__(self, n_w: int, n_g: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": n_w, "lam_x": n_w, "g": n_g, "lam_g": n_g, "lam_p": n_p, "f": 1}
+        self.deadline: float | None = None
+        self.longest_iteration = 0.0
+        self._last = 0.0
+        self.construct("iteration_deadline", {})
+
+    def start(self, deadline: float | None) -> None:
+        self.deadline, self.longest_iteration, self._last = deadline, 0.0, time.perf_counter()
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = self._sizes.get(ca.nlpsol_out(i), 0)
+        return ca.Sparsity.dense(n) if n else ca.Sparsity(0, 0)
+
+    def eval(self, arg) -> list[int]:
+        now = time.perf_counter()
+        self.longest_iteration = max(self.longest_iteration, now - self._last)
+        self._last = now
+        return [1 if self.deadline is not None and now >= self.deadline else 0]
 
 
 class SupervisionOCP:
@@ -152,9 +198,10 @@ class SupervisionOCP:
         # (Ipopt's filter line search recovers from poor guesses where fatrop gives up).
         sp = params.solver
         self._kinds = {False: sp.kind, True: sp.cold_kind}
+        self._deadlines: dict[bool, IterationDeadline] = {}  # per Ipopt instance (cold?), kept alive here
         self.jit_builds = self._prepare_jit() if sp.jit else ()
-        self._solvers = {False: self._make_solver(sp.kind, sp.mu_init, sp.bound_push),
-                         True: self._make_solver(sp.cold_kind, sp.cold_mu_init, sp.cold_bound_push)}
+        self._solvers = {False: self._make_solver(sp.kind, sp.mu_init, sp.bound_push, cold=False),
+                         True: self._make_solver(sp.cold_kind, sp.cold_mu_init, sp.cold_bound_push, cold=True)}
 
     # ------------------------------------------------------------------ model
 
@@ -282,13 +329,18 @@ class SupervisionOCP:
         self.n_g = self.lbg.size
         self.obstacle_rows = obstacle_rows
 
-    def _make_solver(self, kind: SolverKind, mu_init: float, bound_push: float) -> ca.Function:
+    def _make_solver(self, kind: SolverKind, mu_init: float, bound_push: float, cold: bool) -> ca.Function:
         plugin, opts = self._solver_options(kind, mu_init, bound_push)
+        runtime = {}
+        if kind is SolverKind.ipopt:  # fatrop ignores iteration callbacks
+            self._deadlines[cold] = IterationDeadline(self.n_w, self.n_g, self.P.numel())
+            runtime["iteration_callback"] = self._deadlines[cold]
         if not self.params.solver.jit:
-            return ca.nlpsol("supervision", plugin, self.nlp, opts)
+            return ca.nlpsol("supervision", plugin, self.nlp, dict(opts, **runtime))
         from trajectory_supervision_node.jit import cache_dir, compiled_nlpsol
 
-        solver, _ = compiled_nlpsol("supervision", plugin, self.nlp, opts, cache_dir(self.params.solver.jit_cache_dir))
+        solver, _ = compiled_nlpsol("supervision", plugin, self.nlp, opts, cache_dir(self.params.solver.jit_cache_dir),
+                                    runtime_opts=runtime)
         return solver
 
     def _prepare_jit(self):
@@ -307,7 +359,8 @@ class SupervisionOCP:
         common = {"expand": True, "print_time": False, "error_on_fail": False}
         if kind is SolverKind.fatrop:
             return "fatrop", dict(common, structure_detection="auto", equality=self.equality, debug=False,
-                                  fatrop={"print_level": 0, "max_iter": sp.max_iterations, "tol": sp.tolerance,
+                                  fatrop={"print_level": 0, "max_iter": min(sp.max_iterations, sp.fatrop_max_iterations),
+                                          "tol": sp.tolerance,
                                           "mu_init": mu_init, "bound_push": bound_push})
         return "ipopt", dict(common, ipopt={"print_level": 0, "sb": "yes", "max_iter": sp.max_iterations,
                                             "tol": sp.tolerance, "mu_strategy": "adaptive", "mu_init": mu_init,
@@ -339,10 +392,12 @@ class SupervisionOCP:
 
     def solve(self, x0: np.ndarray, parameters: np.ndarray, w_guess: np.ndarray,
               lam_w: np.ndarray | None = None, lam_g: np.ndarray | None = None, *, cold: bool = False,
-              s_max: float = math.inf) -> Solution:
+              s_max: float = math.inf, deadline: float | None = None) -> Solution:
         """Solve from the fixed initial state ``x0`` (7,) with a primal (and, for Ipopt, dual) guess;
         ``cold`` picks the solver settings for a guess that is not a previous solution; ``s_max``
-        (m) bounds the distance driven at every later node (the reference's standstill point)."""
+        (m) bounds the distance driven at every later node (the reference's standstill point);
+        ``deadline`` (``time.perf_counter()`` s) stops an Ipopt solve at its first iteration past it
+        (fatrop has no per-iteration hook: its ``max_iterations`` bounds it)."""
         lbw, ubw = self.lbw.copy(), self.ubw.copy()
         ubw[IS::self.stage_width][:self.steps + 1] = s_max  # a bound per solve: nothing is rebuilt
         ubw[(self.steps + 1) * self.stage_width + IS] = s_max
@@ -351,19 +406,25 @@ class SupervisionOCP:
         args = {"x0": guess, "p": parameters, "lbx": lbw, "ubx": ubw, "lbg": self.lbg, "ubg": self.ubg}
         if self._kinds[cold] is SolverKind.ipopt and lam_w is not None and lam_g is not None:
             args["lam_x0"], args["lam_g0"] = lam_w, lam_g
+        deadline_check = self._deadlines.get(cold)
+        if deadline_check is not None:
+            deadline_check.start(deadline)
         started = time.perf_counter()
         solver = self._solvers[cold]
         result = solver(**args)
         solve_time = time.perf_counter() - started
         stats = solver.stats()
+        iterations = int(stats.get("iter_count", -1))
+        longest = (deadline_check.longest_iteration if deadline_check is not None
+                   else solve_time / max(iterations, 1))
         w = np.asarray(result["x"]).ravel()
         states, controls, corridor_slack, obstacle_slack, _ = self.unpack(w)
         return Solution(states=states, controls=controls, corridor_slack=corridor_slack,
                         obstacle_slack=obstacle_slack, w=w, lam_w=np.asarray(result["lam_x"]).ravel(),
                         lam_g=np.asarray(result["lam_g"]).ravel(),
                         solver_status=_status_text(self._kinds[cold], stats),
-                        iterations=int(stats.get("iter_count", -1)), converged=bool(stats.get("success", False)),
-                        solve_time=solve_time)
+                        iterations=iterations, converged=bool(stats.get("success", False)),
+                        solve_time=solve_time, longest_iteration=longest)
 
 
 def _status_text(kind: SolverKind, stats: dict) -> str:

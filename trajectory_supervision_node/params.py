@@ -14,6 +14,7 @@ from pathlib import Path
 
 from planning_common.params import load_parameters, parameter
 from planning_common.freshness import future_tolerance_parameter
+from planning_common.maps.route_tracker import LANE_CHANGE_TIME
 
 
 class SolverKind(str, enum.Enum):
@@ -120,8 +121,16 @@ class SolverParams:
     jit: bool = parameter(False, unit="-", description="compile the problem's functions to C (cached by hash)")
     jit_cache_dir: str = parameter("", unit="-", description="JIT library cache; '' = $XDG_CACHE_HOME/hplan/supervision")
     max_iterations: int = parameter(100, unit="iterations", low=1, high=10000, description="per solve")
+    # fatrop has no per-iteration hook for the deadline (Ipopt has one): its iteration cap is what bounds
+    # its solve in wall time. About 1.5-3 ms an iteration on the bench here, so 20 fit the 70 ms budget;
+    # a warm start needs 5-7 (hplan bench supervision), one that needs more goes to the Ipopt retry.
+    fatrop_max_iterations: int = parameter(20, unit="iterations", low=1, high=10000,
+                                           description="per fatrop solve (at most max_iterations)")
     time_budget: float = parameter(0.07, unit="s", low=0.001, high=10.0,
                                    description="real-time budget per solve; beyond it the solve fails")
+    cycle_reserve: float = parameter(0.005, unit="s", low=0.0, high=1.0,
+                                     description="wall time kept after the last solve for the independent check "
+                                                 "and the output: the solves' deadline is time_budget minus this")
     lockstep_time_cap: float = parameter(0.5, unit="s", low=0.01, high=60.0,
                                          description="in lock-step simulation the solve is capped by iterations and "
                                                      "this generous wall time; budget misses are only reported")
@@ -151,6 +160,10 @@ class SupervisionParams:
     ego_timeout: float = parameter(0.2, unit="s", low=0.01, high=5.0, description="an ego state older than this is stale")
     objects_timeout: float = parameter(1.0, unit="s", low=0.01, high=10.0, description="objects older than this are stale")
     future_tolerance: float = future_tolerance_parameter()
+    # The corridor's lane-change rule (planning_common.maps.route_tracker): must equal the fallback's, whose
+    # lane changes this corridor bounds (a test checks the shipped files).
+    lane_change_time: float = parameter(LANE_CHANGE_TIME, unit="s", low=1.0, high=15.0,
+                                        description="lane-change blend length per m/s of the route's top speed limit")
     standstill_reference_speed: float = parameter(0.05, unit="m/s", low=0.0, high=1.0,
                                                   description="a reference never faster than this is a standstill")
     weights: CostWeights = field(default_factory=CostWeights)

@@ -29,7 +29,7 @@ from planning_common.interfaces import NODE_PORTS, TOPICS, T
 from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, route_from_msg,
                                              seconds_to_time, time_to_seconds, traffic_lights_from_msg,
                                              trajectory_from_msg)
-from planning_common.ros.lockstep import LockstepAnnouncer
+from planning_common.ros.lockstep import LockstepAnnouncer, declare_lockstep
 from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
 from planning_common.trajectory import TrajectorySource
@@ -58,7 +58,7 @@ class TrajectorySwitchNode:
     def __init__(self, node: Node, params: NodeParameters | None = None) -> None:
         self.node = node
         params_file = node.declare_parameter("params_file", "").value
-        lockstep = node.declare_parameter("lockstep", False).value
+        lockstep = declare_lockstep(node)
         map_name = node.declare_parameter("map", "").value
         if not map_name:
             raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required: "
@@ -93,7 +93,7 @@ class TrajectorySwitchNode:
         self.last_decision: Decision | None = None
         self.timer = node.create_timer(self.params.period, self.cycle)
         # Last: the announcement lists the subscriptions created above.
-        self.lockstep = LockstepAnnouncer(node, self.timer) if lockstep else None
+        self.lockstep = LockstepAnnouncer(node, self.timer, lockstep.after) if lockstep.enabled else None
 
     def _now_ns(self) -> int:
         return self.node.get_clock().now().nanoseconds

@@ -31,7 +31,7 @@ from planning_common.resampling import state_at
 from planning_common.braking import stopping_distance
 from planning_common.maps.stop_lines import RouteStopLines, StopLineRule, StopLineRuleParams
 from planning_common.scene import EgoState, ObjectList, Pose2D, TrafficLightStates
-from planning_common.trajectory import Trajectory
+from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import Dimensions, Limits
 
 # --------------------------------------------------------------------------- parameters
@@ -533,14 +533,12 @@ class TrajectoryValidator:
     def _check_collision(self, traj: Trajectory, context: ValidationContext) -> str:
         objects = context.objects
         p = self.params.collision
-        if objects is None:
-            return "no object list to check against"
-        problem = stamp_problem("object list", context.now, objects.stamp, p.max_object_age,
-                                self.params.age.future_tolerance)
-        if problem:
-            return problem
-        if not all(obj.is_finite() for obj in objects.objects):
-            return "object list holds NaN or infinity"
+        unusable = self._unusable_objects(objects, context.now)
+        if unusable:
+            # A plan cannot be confirmed free without objects, except the fallback's safe stop: it is the
+            # designed answer to exactly that fault (brake along the lane), and refusing it would leave the
+            # controller's stop with its steering held, which no object list makes safer either.
+            return "" if traj.source == TrajectorySource.SAFE_STOP else unusable
         d = self.dimensions
         end = min(traj.t[-1], traj.t[0] + p.horizon)
         times = np.arange(traj.t[0], end + 1e-9, p.time_step)
@@ -564,6 +562,18 @@ class TrajectoryValidator:
                         continue
                     if boxes_overlap(ego_box, box):
                         return f"collision with object {obj.id} at t = {t:.2f} s"
+        return ""
+
+    def _unusable_objects(self, objects: ObjectList | None, now: float) -> str:
+        """Why ``objects`` cannot confirm a trajectory free (missing, stale, from the future, NaN); "" if usable."""
+        if objects is None:
+            return "no object list to check against"
+        problem = stamp_problem("object list", now, objects.stamp, self.params.collision.max_object_age,
+                                self.params.age.future_tolerance)
+        if problem:
+            return problem
+        if not all(obj.is_finite() for obj in objects.objects):
+            return "object list holds NaN or infinity"
         return ""
 
     def _check_stop_line(self, traj: Trajectory, context: ValidationContext) -> str:

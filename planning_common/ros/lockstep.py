@@ -13,26 +13,135 @@ announcement lists them, and the simulator starts only once its publishers
 have matched every listed input, so no first message is lost to discovery --
 and call :meth:`cycle_done` as the last thing in the timer callback, also on
 cycles that publish nothing, since "nothing to publish" is an answer too.
+
+**Order within a step.** Nodes due at the same simulated time would otherwise race for each
+other's output: whether the switch at t sees the fallback's plan of t or of t - 0.1 would depend
+on the scheduler. A node therefore names its predecessors (``lockstep_after``, the nodes before it
+in the stack: fallback, then supervision, then switch, then controller). Its cycle at t runs only
+once every predecessor due at t has answered for t (its StepAck, published after its outputs, has
+arrived); one not due at t, or never announced, is not waited for. A predecessor's outputs reach
+the node before its answer does (written first, by one process, through one transport), and the
+executor takes a node's input callbacks before its answer subscription's, so the cycle sees them.
+The simulator answers for a predecessor whose process exited (next deadline: never), so nobody
+waits for a dead node.
+
+**Inputs first.** The simulator publishes a step's data before its ``/clock``, but the executor
+runs a due timer before the subscriptions of the same wait: when the clock's tick and the data
+land in two waits, a cycle would run on the step before's data (seen under load: the first
+command differed between two runs). So before each cycle the announcer takes whatever waits in
+the node's input subscriptions and hands it to their callbacks: the cycle sees everything
+delivered so far, whatever the executor's order.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from planning_msgs.msg import StepAck
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
 from planning_common.interfaces import T
-from planning_common.ros.qos import create_topic_publisher
+from planning_common.ros.conversions import time_to_nanoseconds
+from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+
+
+#: A deadline that never comes (the largest whole second a ROS time holds): the simulator's answer for a
+#: participant whose process exited.
+NEVER_SECONDS = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class LockstepSettings:
+    enabled: bool  # answer the simulator's lock-step protocol
+    after: tuple[str, ...]  # fully qualified names of the nodes whose cycle at t runs before this one's
+
+
+def declare_lockstep(node: Node) -> LockstepSettings:
+    """Declare ``lockstep`` (bool) and ``lockstep_after`` (string array of node names)."""
+    enabled = bool(node.declare_parameter("lockstep", False).value)
+    after = node.declare_parameter("lockstep_after", Parameter.Type.STRING_ARRAY).value or []
+    return LockstepSettings(enabled, tuple(str(name) for name in after))
 
 
 class LockstepAnnouncer:
-    def __init__(self, node: Node, timer: Timer) -> None:
+    """Answers for each cycle of ``timer``; with ``after``, runs a cycle only once those nodes have answered
+    for the same time (the timer's callback is wrapped for that)."""
+
+    def __init__(self, node: Node, timer: Timer, after: tuple[str, ...] = ()) -> None:
         self._node = node
         self._timer = timer
         self._publisher = create_topic_publisher(node, T.STEP_ACK)
         self._input_topics = sorted({subscription.topic_name for subscription in node.subscriptions})
+        # The node's own inputs (not the time source's /clock: the simulator does not advance it before every
+        # answer is in, and the clock is the time source's business).
+        self._inputs = [s for s in node.subscriptions if s.topic_name != T.CLOCK.value]
+        # predecessor -> (completed ns, next due ns) from its latest answer; absent: never announced
+        self._predecessors: dict[str, tuple[int, int]] = {}
+        self._after = tuple(name for name in after if name != node.get_fully_qualified_name())
+        self._pending = False
+        self._cycle = timer.callback
+        timer.callback = self._on_timer
+        if self._after:
+            # Created after the node's input subscriptions: the executor takes those first.
+            create_topic_subscription(node, T.STEP_ACK, self._on_ack, depth=50)
         self.cycle_done()  # announces the first deadline before any cycle ran
+
+    def _now_ns(self) -> int:
+        return self._node.get_clock().now().nanoseconds
+
+    def predecessors_done(self, now_ns: int) -> bool:
+        """Whether every predecessor due at ``now_ns`` has answered for it."""
+        for name in self._after:
+            state = self._predecessors.get(name)
+            if state is None:
+                continue  # never announced: not part of this run
+            completed, next_due = state
+            if completed < now_ns and next_due <= now_ns:
+                return False
+        return True
+
+    def _on_timer(self) -> None:
+        if self.predecessors_done(self._now_ns()):
+            self._pending = False
+            self._run_cycle()
+        else:
+            self._pending = True
+
+    def _run_cycle(self) -> None:
+        self.take_waiting_inputs()
+        self._cycle()
+
+    def take_waiting_inputs(self) -> int:
+        """Hand every message waiting in the node's input subscriptions to their callbacks; how many."""
+        taken = 0
+        for subscription in self._inputs:
+            while True:
+                with subscription.handle:
+                    message = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if message is None:
+                    break
+                if subscription._callback_type is Subscription.CallbackType.MessageOnly:  # noqa: SLF001
+                    subscription.callback(message[0])
+                else:
+                    subscription.callback(*message)
+                taken += 1
+        return taken
+
+    def _on_ack(self, message: StepAck) -> None:
+        if message.node_name not in self._after:
+            return
+        completed, next_due = time_to_nanoseconds(message.header.stamp), time_to_nanoseconds(message.next_due)
+        previous = self._predecessors.get(message.node_name)
+        if previous is not None and completed < previous[0]:
+            return  # an older, reordered answer
+        self._predecessors[message.node_name] = (completed, next_due)
+        if self._pending and self.predecessors_done(self._now_ns()):
+            self._pending = False
+            self._run_cycle()
 
     def cycle_done(self) -> None:
         """Report the cycle that just ran and when the next one is due (both in the node's clock)."""

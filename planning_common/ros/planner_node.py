@@ -97,7 +97,8 @@ class PlannerNode:
         self.max_compute_time = 0.0  # s, the longest planner call so far
         self._last_error_log = -float("inf")
         # Last: the announcement lists the subscriptions made above.
-        self.lockstep = LockstepAnnouncer(node, self.timer) if self.settings.lockstep else None
+        self.lockstep = (LockstepAnnouncer(node, self.timer, self.settings.lockstep_after)
+                         if self.settings.lockstep else None)
 
     # ------------------------------------------------------------------ what subclasses provide
 

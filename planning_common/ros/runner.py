@@ -20,6 +20,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from planning_common.ros.lockstep import declare_lockstep
+
 
 #: Exit status of a node that could not start.
 STARTUP_FAILED = 2
@@ -38,11 +40,13 @@ class PlannerNodeSettings:
     vehicle_file: str | None  # None: the shipped vehicle file
     period: float  # s, (0, 1]: the cycle, on the node clock
     lockstep: bool  # answer the simulator's lock-step protocol after every cycle
+    lockstep_after: tuple[str, ...]  # nodes whose cycle at t runs before this one's (planning_common.ros.lockstep)
 
 
 def declare_planner_parameters(node: Node) -> PlannerNodeSettings:
-    """Declare and check ``map`` (required), ``params_file``, ``vehicle_file``, ``period`` and ``lockstep``;
-    StartupError names a bad one."""
+    """Declare and check ``map`` (required), ``params_file``, ``vehicle_file``, ``period``, ``lockstep`` and
+    ``lockstep_after``; StartupError names a bad one."""
+
     map_name = node.declare_parameter("map", "").value
     if not map_name:
         raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required")
@@ -51,8 +55,8 @@ def declare_planner_parameters(node: Node) -> PlannerNodeSettings:
     period = node.declare_parameter("period", 0.1).value
     if not 0.0 < period <= 1.0:
         raise StartupError(f"period = {period} s is outside (0, 1]")
-    return PlannerNodeSettings(map_name, params_file, vehicle_file, period,
-                               bool(node.declare_parameter("lockstep", False).value))
+    lockstep = declare_lockstep(node)
+    return PlannerNodeSettings(map_name, params_file, vehicle_file, period, lockstep.enabled, lockstep.after)
 
 
 def run_node(name: str, build: Callable[[Node], Any], argv: list[str] | None = None, *,

@@ -65,11 +65,17 @@ def _series(bag_path):
     return series
 
 
-@pytest.mark.parametrize("kind", ["stop_ego_state", "nan_objects", "empty_route"])
-def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path, report_figure):
-    """Safe stop: the switch selects SAFE_STOP or the controller reports a controlled stop, within 0.5 s of
-    simulated time; then the commanded deceleration stays at least 0.5 m/s^2 until the car is slow (below
-    1 m/s the controlled-stop law -0.5 1/s * v asks for less) and the car all but stands."""
+#: Who must react to each fault (the designed reaction, not "whoever does"): without an ego state the
+#: fallback publishes nothing and the controller's controlled stop takes over; NaN objects and an empty
+#: route are the fallback's to answer, with its own SAFE_STOP trajectory.
+FAULT_REACTION = {"stop_ego_state": "controlled_stop", "nan_objects": "safe_stop", "empty_route": "safe_stop"}
+
+
+@pytest.mark.parametrize("kind", list(FAULT_REACTION))
+def test_a_fault_leads_to_its_designed_safe_stop_within_half_a_second(kind, tmp_path, report_figure):
+    """The designed reaction (FAULT_REACTION) within 0.5 s of simulated time: the switch selects the
+    fallback's SAFE_STOP, or the controller reports its controlled stop; then the commanded deceleration
+    stays at least 0.5 m/s^2 until the car is slow, and the car comes to a standstill. No node dies."""
     from planning_msgs.msg import ActuatorCommand, Trajectory
 
     scenario = dataclasses.replace(load_shipped_scenario("follow_slower_lead"), duration=FAULT_AT + 12.0,
@@ -78,9 +84,13 @@ def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path, repor
     assert summary["node_deaths"] == {}, "a node process died"
     assert summary["metrics"]["collisions"] == 0
     series = _series(summary["recording"])
-    reactions = [t for t, source in series["decisions"] if t >= FAULT_AT and source == Trajectory.SOURCE_SAFE_STOP]
-    reactions += [t for t, mode, _ in series["commands"] if t >= FAULT_AT and mode == ActuatorCommand.MODE_CONTROLLED_STOP]
-    assert reactions, "no safe stop after the fault"
+    if FAULT_REACTION[kind] == "safe_stop":
+        reactions = [t for t, source in series["decisions"]
+                     if t >= FAULT_AT and source == Trajectory.SOURCE_SAFE_STOP]
+    else:
+        reactions = [t for t, mode, _ in series["commands"]
+                     if t >= FAULT_AT and mode == ActuatorCommand.MODE_CONTROLLED_STOP]
+    assert reactions, f"no {FAULT_REACTION[kind]} after the fault"
     reacted = min(reactions)
     report_figure(f"fault {kind} at {FAULT_AT} s: safe stop after {reacted - FAULT_AT:.2f} s, "
                   f"final speed {summary['final_speed']:.2f} m/s, collisions {summary['metrics']['collisions']}")
@@ -97,5 +107,5 @@ def test_a_fault_leads_to_a_safe_stop_within_half_a_second(kind, tmp_path, repor
             assert mode == ActuatorCommand.MODE_CONTROLLED_STOP, t
         elif v >= 1.0:
             assert acceleration <= -0.5, (t, v, acceleration)
-    # The controlled-stop law -0.5 1/s * v decays exponentially: "standstill" within the run is < 0.5 m/s.
-    assert summary["final_speed"] < min(0.5, 0.1 * before[-1]), "the car did not come to a standstill"
+    # Both stops brake at least 1 m/s^2 down to rest and then hold the brake.
+    assert summary["final_speed"] < 0.05, "the car did not come to a standstill"

@@ -30,15 +30,20 @@ def _recorded(bag_path) -> dict[str, list]:
     return by_topic
 
 
-def test_two_runs_record_identical_messages_and_sim_stamps(tmp_path):
-    scenario = dataclasses.replace(load_shipped_scenario("test_track_demo"), duration=6.0)
+def _two_runs(tmp_path, stack_name: str, duration: float) -> tuple[dict, dict]:
+    """The recordings of two runs of the test-track demo with one stack; neither missed a deadline."""
+    scenario = dataclasses.replace(load_shipped_scenario("test_track_demo"), duration=duration)
     runs = []
     for name in ("first", "second"):
-        summary = run_scenario(scenario, stack=stack("reference-driver"), record=tmp_path / name,
+        summary = run_scenario(scenario, stack=stack(stack_name), record=tmp_path / name,
                                log_dir=tmp_path / f"{name}-logs")
         assert summary["missed_deadlines"] == [] and summary["node_deaths"] == {}
         runs.append(_recorded(tmp_path / name))
-    first, second = runs
+    return runs[0], runs[1]
+
+
+def test_two_runs_record_identical_messages_and_sim_stamps(tmp_path):
+    first, second = _two_runs(tmp_path, "reference-driver", 6.0)
     assert set(first) == set(second)
     for topic in ("/env/ego_state", "/env/objects", "/env/traffic_lights", "/env/route", "/clock",
                   "/control/actuator_command"):
@@ -53,6 +58,35 @@ def test_two_runs_record_identical_messages_and_sim_stamps(tmp_path):
     start, end = first["/env/ego_state"][0].pose.position, first["/env/ego_state"][-1].pose.position
     assert ((end.x - start.x) ** 2 + (end.y - start.y) ** 2) ** 0.5 > 40.0
     assert len({round(c.steering_angle, 6) for c in first["/control/actuator_command"]}) > 10
+
+
+#: The chained stack's topics compared between runs, and the fields that are wall-clock figures (the
+#: solver's time and whether it exceeded the real-time budget), which lock-step leaves free to differ.
+CHAINED_TOPICS = ("/env/ego_state", "/env/objects", "/clock", "/planning/fallback", "/planning/supervised",
+                  "/planning/supervision_status", "/planning/selected", "/planning/switch_decision",
+                  "/control/actuator_command")
+WALL_CLOCK_FIELDS = {"/planning/supervision_status": ("solve_time", "realtime_budget_exceeded")}
+
+
+def _without_wall_clock(topic: str, message):
+    for field in WALL_CLOCK_FIELDS.get(topic, ()):
+        setattr(message, field, type(getattr(message, field))())
+    return message
+
+
+def test_two_runs_of_the_chained_stack_see_the_same_messages_in_the_same_order(tmp_path):
+    """Fallback, supervision, switch and controller are due at the same simulated times; the stack's order
+    (planning_common.ros.lockstep) decides who runs first, so the switch sees the same plans in both runs."""
+    first, second = _two_runs(tmp_path, "supervised-fallback-ref", 4.0)
+    for topic in CHAINED_TOPICS:
+        assert first.get(topic), f"nothing recorded on {topic}"
+        assert len(first[topic]) == len(second[topic]), topic
+        for index, (a, b) in enumerate(zip(first[topic], second[topic])):
+            assert same_message(_without_wall_clock(topic, a), _without_wall_clock(topic, b)), \
+                f"{topic}[{index}] differs between the runs"
+    assert len(first["/planning/selected"]) >= 35  # the switch selected (nearly) every cycle of 4 s
+    sources = {m.selected_source for m in first["/planning/switch_decision"]}
+    assert 2 in sources  # SOURCE_SUPERVISED: the chain really ran through the supervision
 
 
 def test_a_slow_node_misses_exactly_the_deadlines_it_sleeps_through(ros_process):

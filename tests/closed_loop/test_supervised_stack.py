@@ -54,7 +54,7 @@ def check_recorded_outputs(bag_path, *, cycles: int) -> tuple[int, int, dict[str
     from planning_common.ros.conversions import object_list_from_msg, route_from_msg, trajectory_from_msg
     from planning_common.vehicle import load_vehicle
     from trajectory_supervision_node.checker import CONSTRAINT_GROUPS, check_trajectory
-    from trajectory_supervision_node.core import route_corridor
+    from planning_common.maps.route_tracker import route_corridor
     from trajectory_supervision_node.params import load_supervision_params
 
     vehicle, params = load_vehicle(), load_supervision_params()

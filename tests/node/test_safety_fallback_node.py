@@ -6,6 +6,7 @@ lock-step answers."""
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -98,10 +99,16 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
                                                               Pose2D(450.0, 0.0, EAST)).to_route(0.0)))
     sim_time = 1000.0  # far from the wall clock: a stamp from the wrong clock would be stale
 
+    last_step = [-math.inf]
+
     def step() -> None:
-        # The inputs are stamped at the clock published the step before: the node's clock may lag what was
+        # Simulated time runs at the wall clock's pace (spin_until calls this after every callback), and the
+        # inputs are stamped at the clock published the step before: the node's clock may lag what was
         # published last, and inputs stamped ahead of it beyond the tolerance are refused (future stamps).
         nonlocal sim_time
+        if time.monotonic() - last_step[0] < 0.05:
+            return
+        last_step[0] = time.monotonic()
         sim_time += 0.05
         publishers[T.CLOCK].publish(Clock(clock=seconds_to_time(sim_time)))
         stamp = sim_time - 0.05
@@ -113,7 +120,7 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
     assert ros.spin_until(lambda: step() or any(t.source == TrajectorySource.FALLBACK for t in trajectories),
                           timeout=10.0, step=0.05)
     plan = next(t for t in trajectories if t.source == TrajectorySource.FALLBACK)
-    assert 1000.0 < plan.stamp <= sim_time
+    assert 1000.0 <= plan.stamp <= sim_time  # on the simulated clock (inputs stamped a step behind it)
     assert ros.spin_until(lambda: step() or len(acks) >= 2, timeout=5.0, step=0.02)  # an answer per cycle
     assert acks[-1].next_due.sec >= 1000  # on the simulated clock
 

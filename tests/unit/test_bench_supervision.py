@@ -48,3 +48,11 @@ def test_cli_quick_writes_parseable_json(tmp_path, capsys):
 def test_cli_rejects_unknown_solver(capsys):
     assert main(["bench", "supervision", "--quick", "--solvers", "snopt"]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_cli_wall_mode_runs_outside_lockstep_and_prints_cycle_against_budget_plus_one_iteration(capsys):
+    assert main(["bench", "supervision", "--quick", "--wall", "--solvers", "ipopt", "--obstacles", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "outside lock-step" in out and "| longest cycle ms | longest iteration ms |" in out
+    rows = [line for line in out.splitlines() if line.startswith("| ipopt | 0 |") and line.count("|") == 9]
+    assert len(rows) == 2 and all(line.rstrip(" |").endswith(("yes", "NO")) for line in rows)

@@ -58,3 +58,38 @@ def test_isolate_runs_the_command_in_a_domain_of_its_own():
     import os
 
     assert domain != os.environ["ROS_DOMAIN_ID"]  # the wrapper claims its own, not the caller's
+
+
+def test_under_load_runs_the_command_beside_busy_cores_and_fails_when_a_run_fails(tmp_path):
+    """The command runs --runs times while the busy processes exist (the probe counts them); one failing
+    run fails the job, and no busy process outlives it."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "import sys, pathlib\n"
+        "def cmdline(p):\n"
+        "    try:\n"
+        "        return (p / 'cmdline').read_bytes()\n"
+        "    except OSError:\n"
+        "        return b''\n"
+        "busy = [p for p in pathlib.Path('/proc').iterdir() if p.name.isdigit() and b'while True: pass' in cmdline(p)]\n"
+        f"log = pathlib.Path({str(tmp_path / 'runs')!r})\n"
+        "log.write_text(log.read_text() + f'{len(busy)}\\n' if log.exists() else f'{len(busy)}\\n')\n"
+        "sys.exit(int(sys.argv[1]))\n")
+    ok = subprocess.run([sys.executable, "-m", "hplan_cli.main", "under-load", "--runs", "2", "--workers", "2", "--",
+                         sys.executable, str(probe), "0"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert [int(n) >= 2 for n in (tmp_path / "runs").read_text().split()] == [True, True]
+    failing = subprocess.run([sys.executable, "-m", "hplan_cli.main", "under-load", "--runs", "1", "--workers", "1",
+                              "--", sys.executable, str(probe), "3"], capture_output=True, text=True)
+    assert failing.returncode == 1 and "1 of 1 run(s) failed under load" in failing.stderr
+    import pathlib
+
+    left = [p for p in pathlib.Path("/proc").iterdir() if p.name.isdigit() and b"while True: pass" in _cmdline(p)]
+    assert not left, "a busy process outlived the job"
+
+
+def _cmdline(entry) -> bytes:
+    try:
+        return (entry / "cmdline").read_bytes()
+    except OSError:
+        return b""

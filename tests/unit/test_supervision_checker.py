@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
@@ -297,18 +296,18 @@ def test_unlikely_objects_are_ignored():
     assert check(straight(), objects=objects()).max_violation["obstacles"] == 0.0
 
 
-def test_many_objects_check_in_a_few_milliseconds(corridor):
-    items = [obj(110.0 + 6.0 * i, (-1) ** i * 4.0, vx=3.0, length=4.5, width=1.8, id=i,
+def test_many_objects_are_checked_as_each_one_alone(corridor):
+    """15 objects in one list: the worst obstacle violation is the worst of the objects checked one by one
+    (nothing is skipped or mixed up when the list is long; how fast is `hplan bench supervision`'s to say)."""
+    items = [obj(110.0 + 6.0 * i, (-1) ** i * (4.0 if i % 4 else 0.5), vx=3.0, length=4.5, width=1.8, id=i,
                  paths=(_path(0.7, [[110.0 + 6.0 * i + k, 4.0, 0.0] for k in range(12)]),) if i % 3 == 0 else ())
              for i in range(15)]
-    trajectory, scene = straight(), objects(*items)
-    check(trajectory, objects=scene, corridor=corridor, first_point=1)
-    best = math.inf
-    for _ in range(5):
-        start = time.perf_counter()
-        check(trajectory, objects=scene, corridor=corridor, first_point=1)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.02, f"{best * 1e3:.1f} ms"
+    trajectory = straight()
+    together = check(trajectory, objects=objects(*items), corridor=corridor, first_point=1)
+    alone = [check(trajectory, objects=objects(item), corridor=corridor, first_point=1).max_violation["obstacles"]
+             for item in items]
+    assert max(alone) > 0.0  # some objects are in the way
+    assert together.max_violation["obstacles"] == pytest.approx(max(alone))
 
 
 # --------------------------------------------------------------------------- non-finite input

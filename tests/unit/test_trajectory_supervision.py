@@ -141,7 +141,7 @@ def project(ref: Trajectory, xs, ys):
 
 def check(sup, result, objects=()):
     """The independent checker on the output, as the core runs it."""
-    return check_trajectory(result.trajectory, vehicle=VEHICLE, params=sup.params, corridor=sup._route.corridor,
+    return check_trajectory(result.trajectory, vehicle=VEHICLE, params=sup.params, corridor=sup.route_tracker.corridor,
                             objects=ObjectList(result.trajectory.stamp, tuple(objects)), first_point=1)
 
 
@@ -352,6 +352,26 @@ BAD_INPUTS = {
                                                                            ())), "objects stamped"),
     "nan_ego": (lambda i: dataclasses.replace(i, ego=dataclasses.replace(i.ego, velocity=float("nan"))), "NaN"),
 }
+
+
+def test_outside_lockstep_an_ipopt_solve_stops_at_the_deadline_and_no_retry_follows(track, straight_route):
+    """A budget far below one solve: Ipopt is stopped by the deadline check within its first iterations,
+    and the cold retry that a failed warm start would get is not started (lock-step runs both to the end)."""
+    tight = dataclasses.replace(PARAMS, solver=dataclasses.replace(PARAMS.solver, kind=SolverKind.ipopt,
+                                                                   cold_kind=SolverKind.ipopt, time_budget=0.001))
+    sup = TrajectorySupervisor(track, tight, VEHICLE)
+
+    def cycle(now: float, lockstep: bool):
+        return sup.plan(PlanningInput(now=now, reference=straight_reference(100.0 + 10.0 * (now - 3.0), 10.0, stamp=now),
+                                      ego=ego_at(100.0 + 10.0 * (now - 3.0), stamp=now), objects=ObjectList(now, ()),
+                                      route=straight_route, lockstep=lockstep)).report
+
+    unbounded = cycle(3.0, lockstep=True)
+    assert unbounded.success and unbounded.iterations > 3  # the problem needs more than the deadline allows
+    warm = cycle(3.1, lockstep=False)  # a warm start from the plan above, then the deadline
+    assert not warm.success and warm.solver_status == "User_Requested_Stop", warm.reason
+    assert warm.iterations <= 3 and "wall-time budget spent after 1 solve(s): no retry" in warm.reason
+    assert 0.0 < sup.longest_iteration
 
 
 def test_the_output_is_stamped_with_the_ego_state_it_starts_from_not_the_clock(supervisors, straight_route):

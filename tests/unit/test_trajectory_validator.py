@@ -264,3 +264,17 @@ def test_disabled_check_does_not_run():
 def test_shipped_parameter_file_matches_the_defaults():
     # The file is the documented configuration; drift from the code defaults would make the tests above lie.
     assert load_node_parameters().validator == P
+
+
+def test_a_safe_stop_passes_the_collision_check_without_usable_objects_and_nothing_else_does():
+    """NaN, missing or stale objects: no plan can be confirmed free, but the fallback's safe stop is the
+    designed answer to that fault and must reach the controller."""
+    safe_stop = dataclasses.replace(nominal(), source=TrajectorySource.SAFE_STOP)
+    follow = dataclasses.replace(nominal(), source=TrajectorySource.FALLBACK)
+    for ctx in (context(objects=(box_object(math.nan, 10.0),)),
+                ValidationContext(now=STAMP, ego=ego_at(), objects=None),
+                context(object_stamp=STAMP - 1.05 * P.collision.max_object_age)):
+        assert not validate(safe_stop, ctx).failed("collision")
+        assert validate(follow, ctx).failed("collision")
+    # With usable objects the safe stop is checked like any plan: one that runs into an object still fails.
+    assert validate(safe_stop, context(objects=(collision_ahead(0.5 * P.collision.horizon),))).failed("collision")

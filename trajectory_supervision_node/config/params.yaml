@@ -13,6 +13,7 @@
       ego_timeout: 0.2                  # s, [0.01, 5]: an ego state older than this is stale
       objects_timeout: 1.0              # s, [0.01, 10]: objects older than this are stale
       future_tolerance: 0.1             # s, [0, 1]: an input stamped further ahead of the clock is refused
+      lane_change_time: 6.0             # s, [1, 15]: lane-change blend per m/s of the route's top limit (= the fallback's)
       standstill_reference_speed: 0.05  # m/s, [0, 1]: a reference never faster than this is a standstill
       weights:
         lateral: 0.02                   # -, [0, 1000]: lateral deviation from the reference
@@ -63,7 +64,9 @@
         jit: false                      # -: compile the problem's functions to C (cached by hash)
         jit_cache_dir: ""               # -: JIT library cache; '' = $XDG_CACHE_HOME/hplan/supervision
         max_iterations: 100             # iterations, [1, 10000]: per solve
-        time_budget: 0.07               # s, [0.001, 10]: real-time budget per solve; beyond it the solve fails
+        fatrop_max_iterations: 20       # iterations, [1, 10000]: per fatrop solve, its only wall-time bound (no per-iteration hook)
+        time_budget: 0.07               # s, [0.001, 10]: real-time budget per cycle's solves; outside lock-step also their deadline
+        cycle_reserve: 0.005            # s, [0, 1]: kept after the last solve for the check and the output
         lockstep_time_cap: 0.5          # s, [0.01, 60]: in lock-step simulation the solve is capped by iterations and this generous wall time; budget misses are only reported
         tolerance: 1.0e-6               # -, [1.0e-12, 0.01]: NLP convergence tolerance
         mu_init: 1.0e-4                 # -, [1.0e-12, 10]: initial barrier parameter, warm start (from the previous solution)

@@ -1,0 +1,105 @@
+"""The one route tracker of the stack: the latched route's corridor and where the ego is on it.
+
+The fallback and the supervision both follow the route's corridor; they must agree on its shape,
+above all on how long a lane change is, or the supervision would bound the fallback's own
+lane change with a corridor that ends before the blend does. So both build it here, by one rule:
+a lane change blends over ``max(2 vehicle lengths, lane_change_time x the route's top speed
+limit)``. The tracker builds the corridor once per route (a ``Route`` is latched and compared by
+value), finds the goal on the route's last lanelet, and locates the ego with a search window
+around its last arc length, so a route that passes near itself (a loop, a hairpin) does not make
+it jump between the two branches. How far beside the corridor the ego may be is each planner's
+own judgement: it gets the Frenet position and decides.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from planning_common.maps.corridor import Corridor
+from planning_common.maps.hdmap import HDMap
+from planning_common.scene import EgoState, Route
+from planning_common.vehicle import VehicleParams
+
+#: Default lane-change blend time per m/s of the route's top speed limit, s.
+LANE_CHANGE_TIME = 6.0
+#: The ego is searched this far behind and ahead of its last arc length, m.
+SEARCH_BEHIND, SEARCH_AHEAD = 10.0, 60.0
+
+
+def route_corridor(hdmap: HDMap, route: Route, vehicle: VehicleParams,
+                   lane_change_time: float = LANE_CHANGE_TIME) -> Corridor:
+    """The drivable corridor of a route (lanes beside it where it changes lanes).
+
+    Raises KeyError or ValueError when the route is not drivable on this map.
+    """
+    top = max(hdmap.speed_limit(i) for i in route.lanelet_ids)
+    return hdmap.corridor(route.lanelet_ids,
+                          lane_change_length=max(2.0 * vehicle.dimensions.length, lane_change_time * top))
+
+
+@dataclass(frozen=True)
+class EgoOnRoute:
+    s: float  # m, rear axle's arc length on the corridor
+    lateral: float  # m, left of the reference line
+    left_bound: float  # m, the corridor's bounds at s
+    right_bound: float
+
+
+class RouteTracker:
+    """The corridor of the latest route and the ego's place on it, for one planner."""
+
+    def __init__(self, hdmap: HDMap, vehicle: VehicleParams, lane_change_time: float = LANE_CHANGE_TIME) -> None:
+        self.hdmap = hdmap
+        self.vehicle = vehicle
+        self.lane_change_time = lane_change_time
+        self.route: Route | None = None
+        self.corridor: Corridor | None = None
+        self.goal_s: float | None = None  # m, rear axle at the goal (clamped so the front stays on the corridor)
+        self._s: float | None = None  # m, the ego's last arc length
+
+    def update(self, route: Route) -> tuple[bool, str | None]:
+        """Follow ``route``: (whether it is a new route, why it cannot be followed or None).
+        The corridor is built only when the route changed; an unusable route leaves no corridor."""
+        if self.route is not None and self.corridor is not None and self.route == route:
+            return False, None
+        self.route, self.corridor, self.goal_s, self._s = route, None, None, None
+        if route.map_id != self.hdmap.map_id:
+            return True, f"route for map {route.map_id!r}, this is {self.hdmap.map_id!r}"
+        try:
+            corridor = route_corridor(self.hdmap, route, self.vehicle, self.lane_change_time)
+            # The goal lies on the route's last lanelet: search only there, or on a loop (goal just behind
+            # the start) it would project onto the start and the plan would stop at once.
+            last_lanelet = self.hdmap.lane(route.lanelet_ids[-1]).length
+            window = (max(0.0, corridor.length - last_lanelet - 1.0), corridor.length)
+            goal_s = float(corridor.frenet((route.goal.x, route.goal.y), s_range=window).s[0])
+        except (KeyError, ValueError) as error:
+            return True, f"route not drivable: {error}"
+        self.corridor = corridor
+        self.goal_s = min(goal_s, corridor.length - self.vehicle.dimensions.rear_axle_to_front_bumper)
+        return True, None
+
+    def locate(self, ego: EgoState) -> EgoOnRoute:
+        """The ego's Frenet position, searched around its last arc length (whole corridor at first)."""
+        if self.corridor is None:
+            raise RuntimeError("locate() before a route was followed")
+        window = None if self._s is None else (self._s - SEARCH_BEHIND, self._s + SEARCH_AHEAD)
+        frenet = self.corridor.frenet((ego.pose.x, ego.pose.y), s_range=window)
+        return EgoOnRoute(float(frenet.s[0]), float(frenet.lateral[0]), float(frenet.left_bound[0]),
+                          float(frenet.right_bound[0]))
+
+    def accept(self, position: EgoOnRoute | None) -> None:
+        """Keep ``position`` as the ego's last place (the planner found it on the route), or forget it
+        (None: the next search covers the whole corridor)."""
+        self._s = None if position is None else position.s
+
+    @property
+    def last_s(self) -> float | None:
+        """m, the ego's last accepted arc length; None before one (or after ``forget``)."""
+        return self._s
+
+    def forget(self) -> None:
+        """Search the whole corridor next time (a new start)."""
+        self._s = None
+
+
+__all__ = ["EgoOnRoute", "LANE_CHANGE_TIME", "RouteTracker", "route_corridor"]

@@ -1,0 +1,97 @@
+"""planning_common.ros.lockstep in-process: the order within a step, and inputs taken before a cycle.
+
+Two nodes on simulated time with 0.1 s timers, both due at the same times; the test plays the
+simulator (it publishes /clock and never advances it before both answered). ``downstream`` names
+``upstream`` in ``lockstep_after`` and is created first, so the executor would run its timer first."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from planning_msgs.msg import StepAck
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+
+from planning_common.interfaces import T
+from planning_common.ros.conversions import ego_state_to_msg, seconds_to_time
+from planning_common.ros.lockstep import NEVER_SECONDS, LockstepAnnouncer, declare_lockstep
+from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
+from planning_common.scene import EgoState, Pose2D
+
+PERIOD = 0.1
+
+
+class Participant:
+    """A lock-step node whose cycle logs (name, sim time) and the latest ego stamp it has seen."""
+
+    def __init__(self, ros, name: str, log: list, after: tuple[str, ...] = ()) -> None:
+        overrides = [Parameter("use_sim_time", value=True), Parameter("lockstep", value=True)]
+        if after:
+            overrides.append(Parameter("lockstep_after", value=list(after)))
+        self.node = ros.node(name, parameter_overrides=overrides)
+        self.name, self.log, self.ego_stamp = name, log, None
+        create_topic_subscription(self.node, T.EGO_STATE, self._on_ego)
+        settings = declare_lockstep(self.node)
+        self.timer = self.node.create_timer(PERIOD, self.cycle)
+        self.lockstep = LockstepAnnouncer(self.node, self.timer, settings.after)
+
+    def _on_ego(self, msg) -> None:
+        self.ego_stamp = round(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, 3)
+
+    def cycle(self) -> None:
+        self.log.append((self.name, round(self.node.get_clock().now().nanoseconds * 1e-9, 3), self.ego_stamp))
+        self.lockstep.cycle_done()
+
+
+def _simulator(ros):
+    node = ros.node("test_simulator")
+    return node, create_topic_publisher(node, T.CLOCK), create_topic_publisher(node, T.STEP_ACK)
+
+
+def test_a_node_runs_its_cycle_after_the_nodes_it_is_ordered_after(ros):
+    log: list = []
+    downstream = Participant(ros, "downstream", log, after=("/upstream",))
+    Participant(ros, "upstream", log)
+    _, clock, _ = _simulator(ros)
+    assert ros.spin_until(lambda: len(downstream.lockstep._predecessors) == 1, timeout=5.0)  # noqa: SLF001
+    for k in range(1, 6):
+        t = round(k * PERIOD, 3)
+        clock.publish(Clock(clock=seconds_to_time(t)))
+        assert ros.spin_until(lambda: sum(1 for _, at, _ in log if at == t) == 2, timeout=5.0), log
+    for k in range(1, 6):
+        t = round(k * PERIOD, 3)
+        assert [name for name, at, _ in log if at == t] == ["upstream", "downstream"], log
+
+
+def test_a_predecessor_never_announced_or_answered_for_as_dead_is_not_waited_for(ros):
+    log: list = []
+    downstream = Participant(ros, "downstream", log, after=("/upstream",))
+    _, clock, acks = _simulator(ros)
+    clock.publish(Clock(clock=seconds_to_time(PERIOD)))
+    assert ros.spin_until(lambda: log, timeout=5.0)  # never announced: not part of this run
+    # Announced and due, then dead: the simulator's answer for it ("next cycle never") releases the cycle.
+    acks.publish(StepAck(header=Header(stamp=seconds_to_time(PERIOD)), node_name="/upstream",
+                         next_due=seconds_to_time(2 * PERIOD)))
+    assert ros.spin_until(lambda: "/upstream" in downstream.lockstep._predecessors, timeout=5.0)  # noqa: SLF001
+    clock.publish(Clock(clock=seconds_to_time(2 * PERIOD)))
+    ros.spin_for(0.3)
+    assert len(log) == 1, "the cycle at 0.2 s ran before its due predecessor answered"
+    acks.publish(StepAck(header=Header(stamp=seconds_to_time(2 * PERIOD)), node_name="/upstream",
+                         next_due=Time(sec=NEVER_SECONDS)))
+    assert ros.spin_until(lambda: len(log) == 2, timeout=5.0)
+
+
+def test_a_cycle_sees_the_input_that_arrived_with_its_clock_tick(ros):
+    """The data of step t is published before /clock(t); the cycle at t must see it even when the executor
+    would take the timer first."""
+    log: list = []
+    Participant(ros, "solo", log)
+    sim, clock, _ = _simulator(ros)
+    ego = create_topic_publisher(sim, T.EGO_STATE)
+    ros.spin_for(0.2)
+    for k in range(1, 6):
+        t = round(k * PERIOD, 3)
+        ego.publish(ego_state_to_msg(EgoState(t, Pose2D(0.0, 0.0, 0.0), 1.0, 0.0, 0.0, 0.0)))
+        clock.publish(Clock(clock=seconds_to_time(t)))
+        assert ros.spin_until(lambda: len(log) == k, timeout=5.0)
+    assert [(at, seen) for _, at, seen in log] == [(round(k * PERIOD, 3), round(k * PERIOD, 3)) for k in range(1, 6)]
