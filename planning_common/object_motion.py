@@ -1,8 +1,8 @@
-"""Where an object's box will be: its predicted paths, else constant velocity.
+"""Where an object's box will be, and how big it is: its predicted paths, else constant velocity.
 
 One definition shared by everything that checks future clearance against objects
-(the supervision OCP's obstacle parameters and its independent checker), so
-that both place the same box at the same time.
+(the fallback, the supervision OCP's obstacle parameters and its independent checker,
+the switch's validator), so that all place the same box at the same time.
 """
 
 from __future__ import annotations
@@ -11,6 +11,16 @@ import numpy as np
 
 from planning_common.geometry import wrap_angle
 from planning_common.scene import TrackedObject
+
+
+#: Smallest box side (m) an object is given: one reported without extent (0, -0.0) still holds an object.
+MIN_OBJECT_EXTENT = 0.1
+
+
+def object_extent(obj: TrackedObject) -> tuple[float, float]:
+    """The object's (length, width), m, each at least ``MIN_OBJECT_EXTENT`` (a box of zero size is an
+    object of unknown size, not no object)."""
+    return max(obj.length, MIN_OBJECT_EXTENT), max(obj.width, MIN_OBJECT_EXTENT)
 
 
 def object_pose_hypotheses(obj: TrackedObject, list_stamp: float, times, *,

@@ -50,7 +50,8 @@ import numpy as np
 from planning_common.geometry import cumulative_arc_length, polyline_curvature, polyline_heading, project_point, \
     wrap_angle
 from planning_common.freshness import future_tolerance_parameter, stamp_problem
-from planning_common.object_motion import object_pose_hypotheses
+from planning_common.object_motion import object_extent, object_pose_hypotheses
+from planning_common.plausibility import implausible_ego
 from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
     StopPoint
 from planning_common.maps.route_tracker import RouteTracker
@@ -62,11 +63,6 @@ from planning_common.vehicle import VehicleParams, load_vehicle
 
 #: Speeds below this (m/s) count as standing still.
 STANDSTILL_SPEED = 0.05
-
-#: An ego state beyond these (m/s, m/s^2) is a measurement fault, not a car: no plan is anchored on it.
-MAX_PLAUSIBLE_SPEED = 100.0
-MAX_PLAUSIBLE_ACCELERATION = 50.0
-
 
 #: Light states that let the route through; every other state (red, red-yellow,
 #: yellow, unknown, off) is treated as red, as the issue asks.
@@ -408,9 +404,9 @@ class FallbackPlanner:
             return None, FallbackState.NO_PUBLISH, "no ego state received", None
         if not ego.is_finite():
             return None, FallbackState.NO_PUBLISH, "ego state holds NaN or infinity", None
-        if not (abs(ego.velocity) <= MAX_PLAUSIBLE_SPEED and abs(ego.acceleration) <= MAX_PLAUSIBLE_ACCELERATION):
-            return (None, FallbackState.NO_PUBLISH, f"ego state implausible (speed {ego.velocity:.3g} m/s, "
-                    f"acceleration {ego.acceleration:.3g} m/s^2)", None)
+        problem = implausible_ego(ego)  # a measurement fault, not a car: no plan is anchored on it
+        if problem:
+            return None, FallbackState.NO_PUBLISH, problem, None
         problem = stamp_problem("ego state", inputs.now, ego.stamp, p.ego_timeout, p.future_tolerance)
         if problem:
             return None, FallbackState.NO_PUBLISH, problem, None
@@ -700,7 +696,7 @@ class FallbackPlanner:
         first conflicting box and whether it is a vehicle ahead driving along the path (followed,
         not waited for); None when it does not conflict (see ``_object_conflict``)."""
         p, rules = self.params, self.params.objects
-        corners = _box_corners(poses, obj.length, obj.width)
+        corners = _box_corners(poses, *object_extent(obj))
         frenet = corridor.frenet(corners, s_range=(grid[0] - 10.0, grid[-1] + 10.0))
         s_lo = frenet.s.reshape(-1, 4).min(axis=1) - rules.longitudinal_margin
         s_hi = frenet.s.reshape(-1, 4).max(axis=1) + rules.longitudinal_margin

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from planning_common.geometry import covering_circles_local, wrap_angle
-from planning_common.object_motion import object_pose_hypotheses
+from planning_common.object_motion import object_extent, object_pose_hypotheses
 from planning_common.trajectory import POINT_FIELDS
 
 CONSTRAINT_GROUPS: tuple[str, ...] = (
@@ -194,7 +194,7 @@ def _object_circles(objects, trajectory, obstacle_params, index: np.ndarray):
         if ahead < -obstacle_params.behind_distance:  # NaN compares False: kept, and flagged below
             continue
         try:
-            local, radius = covering_circles_local(obj.length, obj.width)
+            local, radius = covering_circles_local(*object_extent(obj))
         except ValueError:
             invalid = True
             continue

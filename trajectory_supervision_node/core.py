@@ -33,7 +33,8 @@ from planning_common.maps import Corridor, HDMap
 from planning_common.maps.route_tracker import RouteTracker
 from planning_common.planning import Health, PlanningInput
 from planning_common.supervision import Initialization, SupervisionReport, reference_source
-from planning_common.object_motion import object_pose_hypotheses
+from planning_common.object_motion import object_extent, object_pose_hypotheses
+from planning_common.plausibility import implausible_ego, implausible_objects, implausible_trajectory
 from planning_common.geometry import covering_circles_local, wrap_angle
 from planning_common.scene import EgoState, ObjectList, Route
 from planning_common.resampling import states_at
@@ -43,7 +44,7 @@ from trajectory_supervision_node.checker import CONSTRAINT_GROUPS, check_traject
 from trajectory_supervision_node.intent import changed_order, passage_order
 from trajectory_supervision_node.matching import circle_centres, match_reference
 from trajectory_supervision_node.ocp import IA, IDELTA, IPSI, IS, IV, IX, IY, NX, PARK_DISTANCE, Solution, \
-    SupervisionOCP
+    SupervisionOCP, UnsolvableInput
 from trajectory_supervision_node.params import SupervisionParams
 
 #: Radius (m) of a parked object-circle slot.
@@ -147,8 +148,15 @@ class TrajectorySupervisor:
         # state, so the output is stamped with its stamp (the stack's convention, as the fallback does) and
         # the reference, the objects' predictions and the warm start are all taken at those same times.
         inputs = dataclasses.replace(inputs, now=inputs.ego.stamp)
-        ego, reference, corridor = inputs.ego, inputs.reference, cache.corridor
+        try:
+            return self._supervise(inputs, cache.corridor, reference_sequence, deadline)
+        except UnsolvableInput as error:
+            return self._failure(inputs, reference_sequence, str(error), "rejected_input")
 
+    def _supervise(self, inputs: PlanningInput, corridor: Corridor, reference_sequence: int,
+                   deadline: float | None) -> SupervisionResult:
+        """The solves of one cycle on checked inputs, and their verdict."""
+        ego, reference = inputs.ego, inputs.reference
         if (float(np.max(reference.velocity)) <= self.params.standstill_reference_speed
                 and abs(ego.velocity) <= self.params.replan.standstill_speed):
             return self._standstill(inputs, corridor)
@@ -262,6 +270,9 @@ class TrajectorySupervisor:
             return "reference holds NaN or infinity"
         if np.any(np.diff(ref.t) <= 0.0):
             return "reference time goes backwards (time_from_start not strictly increasing)"
+        problem = implausible_trajectory(ref, "reference")  # finite but absurd values make the solver loop
+        if problem:
+            return problem
         problem = stamp_problem("reference", now, ref.stamp, p.reference_timeout, p.future_tolerance)
         if problem:
             return problem
@@ -270,6 +281,9 @@ class TrajectorySupervisor:
             return "no ego state received"
         if not ego.is_finite():
             return "ego state holds NaN or infinity"
+        problem = implausible_ego(ego)
+        if problem:
+            return problem
         problem = stamp_problem("ego state", now, ego.stamp, p.ego_timeout, p.future_tolerance)
         if problem:
             return problem
@@ -281,6 +295,9 @@ class TrajectorySupervisor:
             return problem
         if not all(obj.is_finite() for obj in objects.objects):
             return "objects hold NaN or infinity"
+        problem = implausible_objects(objects)
+        if problem:
+            return problem
         if inputs.route is None:
             return "no route received"
         if not inputs.route.is_valid():
@@ -464,7 +481,7 @@ class TrajectorySupervisor:
         """Circle centres ``(K, C, 2)`` and radii ``(C,)`` of the nearest objects ahead over the stages."""
         centres, radii = [], []
         for obj, poses in self._objects_ahead(objects, states, now):
-            local, radius = covering_circles_local(obj.length, obj.width)
+            local, radius = covering_circles_local(*object_extent(obj))
             for pose in poses:
                 cos_h, sin_h = np.cos(pose[:, 2]), np.sin(pose[:, 2])
                 for cx in local[:, 0]:
@@ -547,7 +564,7 @@ class TrajectorySupervisor:
             for obj, poses in self._objects_ahead(objects, states, now):
                 seen.setdefault(obj.id, (obj, poses))
         for obj, poses in seen.values():
-            _, radius = covering_circles_local(obj.length, obj.width)
+            _, radius = covering_circles_local(*object_extent(obj))
             distance = self.ego_radius + radius + obs.lateral_margin
             for hypothesis in poses:
                 expected = passage_order(reference_states[:, :2], self.times, hypothesis[:, :2], self.times, distance)

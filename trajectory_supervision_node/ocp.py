@@ -134,6 +134,15 @@ class Solution:
     longest_iteration: float = 0.0
 
 
+#: No number the problem is built from may exceed this (m, m/s, rad, ...): far beyond any drive, far inside
+#: what the solvers' arithmetic survives.
+SOLVER_INPUT_BOUND = 1e7
+
+
+class UnsolvableInput(ValueError):
+    """The solver was handed a non-finite or absurd number; nothing was solved."""
+
+
 class IterationDeadline(ca.Callback):
     """Ipopt's iteration callback: stops the solve at the first iteration past ``deadline``
     (``time.perf_counter()`` s; None = never) and measures the longest iteration.
@@ -398,6 +407,11 @@ class SupervisionOCP:
         (m) bounds the distance driven at every later node (the reference's standstill point);
         ``deadline`` (``time.perf_counter()`` s) stops an Ipopt solve at its first iteration past it
         (fatrop has no per-iteration hook: its ``max_iterations`` bounds it)."""
+        for name, values in (("initial state", x0), ("parameters", parameters), ("initial guess", w_guess)):
+            # Last line of defence: a non-finite or absurd number reaching the solver can make it loop for
+            # ever (fatrop did, on a NaN gradient), and nothing can interrupt it from here.
+            if not np.all(np.abs(values) <= SOLVER_INPUT_BOUND):
+                raise UnsolvableInput(f"{name} not finite or beyond {SOLVER_INPUT_BOUND:g}: refused before the solve")
         lbw, ubw = self.lbw.copy(), self.ubw.copy()
         ubw[IS::self.stage_width][:self.steps + 1] = s_max  # a bound per solve: nothing is rebuilt
         ubw[(self.steps + 1) * self.stage_width + IS] = s_max

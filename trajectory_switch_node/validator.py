@@ -25,7 +25,7 @@ import numpy as np
 
 from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.geometry import angle_difference, boxes_overlap, to_local, vehicle_box, OrientedBox
-from planning_common.object_motion import object_pose_hypotheses
+from planning_common.object_motion import object_extent, object_pose_hypotheses
 from planning_common.params import parameter
 from planning_common.resampling import state_at
 from planning_common.braking import stopping_distance
@@ -317,9 +317,6 @@ def _malformation(traj: Trajectory) -> str:
     return ""
 
 
-#: m, the smallest box side the collision check gives an object (perception may report 0).
-MIN_OBJECT_EXTENT = 0.1
-
 #: Most chords the geometry check measures curvature over.
 _MAX_KNOTS = 10_000
 
@@ -553,9 +550,7 @@ class TrajectoryValidator:
                                   d.width + 2.0 * p.margin)
             for obj, poses in hypotheses:
                 for x, y, heading in poses[:, step]:
-                    # A box reported without extent still holds an object: the smallest box, not none.
-                    box = OrientedBox(float(x), float(y), float(heading), max(obj.length, MIN_OBJECT_EXTENT),
-                                      max(obj.width, MIN_OBJECT_EXTENT))
+                    box = OrientedBox(float(x), float(y), float(heading), *object_extent(obj))
                     # Boxes farther apart than their half-diagonals cannot touch: skip the exact test.
                     reach = 0.5 * (math.hypot(ego_box.length, ego_box.width) + math.hypot(box.length, box.width))
                     if math.hypot(box.x - ego_box.x, box.y - ego_box.y) > reach:

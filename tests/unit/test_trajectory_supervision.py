@@ -351,6 +351,14 @@ BAD_INPUTS = {
     "future_objects": (lambda i: dataclasses.replace(i, objects=ObjectList(i.now + 1.05 * PARAMS.future_tolerance,
                                                                            ())), "objects stamped"),
     "nan_ego": (lambda i: dataclasses.replace(i, ego=dataclasses.replace(i.ego, velocity=float("nan"))), "NaN"),
+    # Finite but absurd (the fuzz test found fatrop looping for ever on one reference point at 1e308 m/s).
+    "implausible_reference": (lambda i: dataclasses.replace(i, reference=i.reference.with_points(
+        velocity=np.where(np.arange(len(i.reference)) == 8, 1e308, i.reference.velocity))),
+        "reference implausible: velocity 1e+308 at point 8"),
+    "implausible_ego": (lambda i: dataclasses.replace(i, ego=dataclasses.replace(i.ego, velocity=1e308)),
+                        "ego state implausible"),
+    "implausible_objects": (lambda i: dataclasses.replace(i, objects=ObjectList(i.now, (car(3, 1e300, 0.0),))),
+                            "object 3 implausible"),
 }
 
 
@@ -372,6 +380,34 @@ def test_outside_lockstep_an_ipopt_solve_stops_at_the_deadline_and_no_retry_foll
     assert not warm.success and warm.solver_status == "User_Requested_Stop", warm.reason
     assert warm.iterations <= 3 and "wall-time budget spent after 1 solve(s): no retry" in warm.reason
     assert 0.0 < sup.longest_iteration
+
+
+def test_an_object_reported_without_extent_is_kept_clear_of_not_an_internal_error(supervisors, straight_route):
+    """Perception may report a box of 0 (or -0.0) m: it is an object of unknown size (the smallest box,
+    planning_common.object_motion.object_extent), as in the fallback and the validator."""
+    sup = fresh(supervisors(SolverKind.fatrop))
+    now = 3.0
+    sized = dataclasses.replace(car(7, 130.0, 0.0), length=-0.0, width=0.0)
+    result = sup.plan(PlanningInput(now=now, reference=straight_reference(100.0, 10.0, stamp=now),
+                                    ego=ego_at(100.0, stamp=now), objects=ObjectList(now, (sized,)),
+                                    route=straight_route, lockstep=True))
+    assert result.report.solver_status != "internal_error" and "box extents" not in result.report.reason
+    if result.report.success:  # a plan past the point must not go through it
+        reached = result.trajectory.x[-1]
+        assert reached < 130.0 - VEHICLE.dimensions.rear_axle_to_front_bumper
+
+
+def test_the_solver_refuses_a_non_finite_or_absurd_number_before_solving(supervisors):
+    from trajectory_supervision_node.ocp import UnsolvableInput
+
+    ocp = supervisors(SolverKind.fatrop).ocp
+    x0 = np.zeros(7)
+    parameters = np.zeros(ocp.P.numel())
+    guess = np.zeros(ocp.n_w)
+    for bad_x0, bad_parameters, bad_guess in ((x0, parameters + np.nan, guess), (x0 + 1e300, parameters, guess),
+                                              (x0, parameters, guess + np.inf)):
+        with pytest.raises(UnsolvableInput, match="refused before the solve"):
+            ocp.solve(bad_x0, bad_parameters, bad_guess)
 
 
 def test_the_output_is_stamped_with_the_ego_state_it_starts_from_not_the_clock(supervisors, straight_route):
