@@ -62,7 +62,9 @@ def test_isolate_runs_the_command_in_a_domain_of_its_own():
 
 def test_under_load_runs_the_command_beside_busy_cores_and_fails_when_a_run_fails(tmp_path):
     """The command runs --runs times while the busy processes exist (the probe counts them); one failing
-    run fails the job, and no busy process outlives it."""
+    run fails the job, and no busy process outlives it (those that existed before, e.g. the load of an outer
+    `make test-under-load`, are not the job's)."""
+    before = _busy_pids()
     probe = tmp_path / "probe.py"
     probe.write_text(
         "import sys, pathlib\n"
@@ -82,10 +84,13 @@ def test_under_load_runs_the_command_beside_busy_cores_and_fails_when_a_run_fail
     failing = subprocess.run([sys.executable, "-m", "hplan_cli.main", "under-load", "--runs", "1", "--workers", "1",
                               "--", sys.executable, str(probe), "3"], capture_output=True, text=True)
     assert failing.returncode == 1 and "1 of 1 run(s) failed under load" in failing.stderr
+    assert not _busy_pids() - before, "a busy process outlived the job"
+
+
+def _busy_pids() -> set[str]:
     import pathlib
 
-    left = [p for p in pathlib.Path("/proc").iterdir() if p.name.isdigit() and b"while True: pass" in _cmdline(p)]
-    assert not left, "a busy process outlived the job"
+    return {p.name for p in pathlib.Path("/proc").iterdir() if p.name.isdigit() and b"while True: pass" in _cmdline(p)}
 
 
 def _cmdline(entry) -> bytes:
