@@ -185,7 +185,7 @@ class TrajectorySupervisor:
             solve_time += solution.solve_time
             trajectory = self._trajectory(solution, now, initialization)
             report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
-                                      objects=objects, first_point=1, corridor_s_hint=self._s)
+                                      objects=objects, first_point=1, corridor_s_hint=self.route_tracker.last_s)
             if solution.converged and report.violated(self.params.solver.check_tolerance) and not _past(deadline):
                 # The corridor and the object pairs were matched on the guess; re-match them on the
                 # solution and solve once more from it (the iterate may have moved along a tangent).
@@ -197,7 +197,7 @@ class TrajectorySupervisor:
                 solve_time += solution.solve_time
                 trajectory = self._trajectory(solution, now, initialization)
                 report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
-                                          objects=objects, first_point=1, corridor_s_hint=self._s)
+                                          objects=objects, first_point=1, corridor_s_hint=self.route_tracker.last_s)
             intent = self._changed_intent(reference_states, solution.states, objects, now) if solution.converged else None
             if solution.converged and intent is None:
                 break
@@ -317,11 +317,6 @@ class TrajectorySupervisor:
         self.route_tracker.accept(at)
         return None
 
-    @property
-    def _s(self) -> float | None:
-        """m, the ego's last arc length on the corridor (None before it was found)."""
-        return self.route_tracker.last_s
-
     # ------------------------------------------------------------------ initial state and guess
 
     def _measured_state(self, ego: EgoState) -> np.ndarray:
@@ -434,7 +429,8 @@ class TrajectorySupervisor:
                                         matched.lateral_acceleration))
 
         centres = circle_centres(states, self.ego_offsets)  # (K, n, 2)
-        window = (self._s - 10.0, self._s + 20.0 + float(np.max(states[:, IS]) + 2 * max(self.ego_offsets)))
+        s = self.route_tracker.last_s
+        window = (s - 10.0, s + 20.0 + float(np.max(states[:, IS]) + 2 * max(self.ego_offsets)))
         frenet = corridor.frenet(centres.reshape(-1, 2), s_range=window)
         profile = corridor.at(frenet.s)
         guess_heading = np.repeat(states[:, IPSI], len(self.ego_offsets))
@@ -592,7 +588,8 @@ class TrajectorySupervisor:
                           s=states[:, IS], jerk=controls[:, 0], steering_rate=controls[:, 1])
 
     def _corridor_edges(self, corridor: Corridor, states: np.ndarray):
-        span = np.linspace(self._s - 2.0, self._s + float(states[-1, IS]) + 2 * max(self.ego_offsets), 60)
+        s = self.route_tracker.last_s
+        span = np.linspace(s - 2.0, s + float(states[-1, IS]) + 2 * max(self.ego_offsets), 60)
         profile = corridor.at(span)
         normal = np.column_stack((-np.sin(profile.heading), np.cos(profile.heading)))
         centre = np.column_stack((profile.x, profile.y))
@@ -611,7 +608,7 @@ class TrajectorySupervisor:
                             converged=True, solve_time=0.0)
         trajectory = self._trajectory(solution, inputs.now, Initialization.VEHICLE_STATE)
         report = check_trajectory(trajectory, vehicle=self.vehicle, params=self.params, corridor=corridor,
-                                  objects=inputs.objects, first_point=1, corridor_s_hint=self._s)
+                                  objects=inputs.objects, first_point=1, corridor_s_hint=self.route_tracker.last_s)
         result = self._verdict(inputs, inputs.reference.sequence_number, solution, trajectory, report,
                                Initialization.VEHICLE_STATE, 0, 0.0, corridor)
         self._previous = None  # after a standstill the next plan starts from the measured state
