@@ -180,6 +180,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hplan_cli.sim_commands",
     "hplan_cli.supervision_commands",
     "hplan_cli.data_commands",
+    "hplan_cli.learning_commands",
 )
 
 

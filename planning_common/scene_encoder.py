@@ -14,7 +14,9 @@ Agents (ego first, then the others nearest first, within ``radius``; at most ``m
 all zero with ``valid`` 0. ``agent_class`` holds ``ObjectClass`` values, ``agent_is_ego``
 marks row 0.
 
-Map polylines (nearest first within ``radius``; at most ``max_polylines``), each a piece of at
+Map polylines (within ``radius``; at most ``max_polylines``, nearest first, where a polyline
+behind the ego counts ``behind_weight`` times as far: in a dense junction just passed, the
+pieces behind would otherwise crowd out the stop line ahead), each a piece of at
 most ``polyline_length`` m resampled to ``points_per_polyline`` points ``[x, y, dx, dy]``
 (position and unit direction), with attributes (``MAP_ATTRIBUTES``):
 
@@ -81,6 +83,9 @@ class SceneEncoderParams:
                                          description="route_order attribute per route lanelet ahead")
     speed_scale: float = parameter(0.1, unit="s/m", low=0.0, high=1.0,
                                    description="speed_limit attribute per m/s")
+    behind_weight: float = parameter(2.0, unit="-", low=1.0, high=10.0,
+                                     description="a map polyline's distance behind the ego counts this many "
+                                                 "times when choosing the nearest")
 
 
 def load_encoder_params(path: str | Path = DEFAULT_CONFIG) -> SceneEncoderParams:
@@ -294,11 +299,14 @@ class SceneEncoder:
         ids = np.full(m, -1, dtype=np.int64)
         if len(e.points) == 0:
             return points, attributes, mask, ids
-        distance = np.min(np.hypot(e.points[..., 0] - x0, e.points[..., 1] - y0), axis=1)
+        everything = to_ego(e.points.reshape(-1, 2)).reshape(e.points.shape)
+        distance = np.min(np.hypot(everything[..., 0], everything[..., 1]), axis=1)
+        ahead_x = np.where(everything[..., 0] < 0.0, p.behind_weight * everything[..., 0], everything[..., 0])
+        ranking = np.min(np.hypot(ahead_x, everything[..., 1]), axis=1)
         near = np.flatnonzero(distance <= p.radius)
-        chosen = near[np.lexsort((near, distance[near]))][:m]  # nearest first, ties by index
+        chosen = near[np.lexsort((near, ranking[near]))][:m]  # nearest first (behind weighted), ties by index
         n = len(chosen)
-        local = to_ego(e.points[chosen].reshape(-1, 2)).reshape(n, p.points_per_polyline, 2)
+        local = everything[chosen]
         step = np.diff(local, axis=1)
         step = np.concatenate((step, step[:, -1:]), axis=1)
         norm = np.maximum(np.linalg.norm(step, axis=2, keepdims=True), 1e-9)

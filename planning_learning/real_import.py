@@ -33,7 +33,7 @@ import yaml
 
 from planning_common.maps.hdmap import DEFAULT_ORIGIN, HDMap, MAP_ID_SUFFIX
 from planning_common.maps.routing import OffMapError, UnreachableGoalError
-from planning_common.scene import ObjectClass, Pose2D
+from planning_common.scene import Pose2D
 from planning_learning.coverage import route_coverage
 from planning_learning.driving_log import DrivingLog, Track, save_log
 from planning_learning.importers import SourceError

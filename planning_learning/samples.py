@@ -2,7 +2,10 @@
 
 A sample is the encoded scene at time t (``planning_common.scene_encoder``) and the ego's
 future: ``FUTURE_STEPS`` steps of ``FUTURE_STEP`` s, each ``[x, y, heading, speed]`` in the
-ego frame of t. Samples are taken every ``stride`` s of a log where 2 s of history and the whole
+ego frame of t. Each agent row of the scene carries its own recorded future too
+(``agent_future``: ``AGENT_FUTURE_STEPS`` positions ``[x, y]`` in that frame, and
+``agent_future_valid``; the ego's row and padding are invalid), the target of the network's
+auxiliary object prediction. Samples are taken every ``stride`` s of a log where 2 s of history and the whole
 future exist. With ``pseudo_ego`` every moving vehicle of a log with that much history and
 future also serves as an ego (marked ``pseudo_ego``; the recording car is then one of its agents).
 
@@ -44,8 +47,12 @@ from planning_learning.lanes import end_heading, start_heading
 
 FUTURE_STEPS = 16
 FUTURE_STEP = 0.5  # s
+#: The agents' recorded futures (the network's auxiliary prediction target): 3 s at FUTURE_STEP.
+AGENT_FUTURE_STEPS = 6
 ROUTE_BEYOND = 150.0  # m
 SHARD_SIZE = 2048
+#: Version 2 added the agents' futures (version 1 datasets also predate traffic lights in samples).
+DATASET_FORMAT_VERSION = 2
 #: Plausibility bounds of the filter.
 MAX_SPEED = 45.0  # m/s
 MAX_YAW_RATE = 1.5  # rad/s (while faster than 2 m/s)
@@ -75,9 +82,10 @@ def find_logs(roots) -> list[Path]:
     return sorted(found)
 
 
-def _interp(track: Track, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``track`` at ``times``: (len, 5) x, y, heading, vx, vy and which exist (inside its span)."""
-    return history_at(track.t, np.column_stack((track.x, track.y, track.heading, track.vx, track.vy)), times)
+def _columns(track: Track) -> np.ndarray:
+    """``track``'s samples as history_at takes them: (len, 5) x, y, heading unwrapped (so that it
+    turns the short way across +-pi), vx, vy."""
+    return np.column_stack((track.x, track.y, np.unwrap(track.heading), track.vx, track.vy))
 
 
 @dataclass
@@ -113,6 +121,7 @@ class LogSampler:
         self.pseudo_ego = pseudo_ego
         self.simulated = self.log.source_format == "expert"
         self._lanelet_cache: dict[int, tuple[np.ndarray, tuple[int, ...]]] = {}
+        self._column_cache: dict[int, np.ndarray] = {}
         # A generated episode's cycles where the fallback drove (expert_data): not the expert's driving.
         self._fallback_times = np.zeros(0)
         episode = folder / "episode.json"
@@ -159,12 +168,25 @@ class LogSampler:
                 route.append(int(lanelet_id))
         return tuple(route) + tuple(e for e in extension if e not in route) if route else ()
 
+    def _interp(self, track: Track, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``track`` at ``times``: (len, 5) x, y, heading, vx, vy and which exist (inside its span)."""
+        columns = self._column_cache.get(id(track))
+        if columns is None:
+            columns = self._column_cache[id(track)] = _columns(track)
+        return history_at(track.t, columns, times)
+
     def _history(self, track: Track, t: float, as_id: int) -> AgentHistory:
         times = t + (np.arange(self.params.history_steps) - (self.params.history_steps - 1)) * self.params.history_step
-        states, valid = _interp(track, times)
+        states, valid = self._interp(track, times)
         return AgentHistory(as_id, track.object_class, track.length, track.width, states, valid)
 
     def samples(self, report: FilterReport) -> Iterator[dict]:
+        for _, sample in self.windows(report):
+            yield sample
+
+    def windows(self, report: FilterReport) -> Iterator[tuple[int, dict]]:
+        """Each sample with the index of the track it is the ego of (0: the log's ego, else the
+        pseudo-ego's index in ``(log.ego, *log.agents)``)."""
         tracks = (self.log.ego, *self.log.agents)
         egos = [0]
         if self.pseudo_ego:
@@ -184,7 +206,7 @@ class LogSampler:
                     sample = self._sample(tracks, ego_index, t, future_times, report)
                     if sample is not None:
                         report.kept += 1
-                        yield sample
+                        yield ego_index, sample
                 t = round(t + self.stride, 6)
 
     def _sample(self, tracks, ego_index: int, t: float, future_times: np.ndarray,
@@ -208,7 +230,7 @@ class LogSampler:
                 (self._fallback_times >= t - 1e-6) & (self._fallback_times <= t + FUTURE_STEPS * FUTURE_STEP + 1e-6)):
             report.remove("fallback_in_future")  # its label would teach the fallback's driving
             return None
-        now, _ = _interp(ego, np.array([t]))
+        now, _ = self._interp(ego, np.array([t]))
         x0, y0, h0 = now[0, :3]
         if not self.hdmap.match(Pose2D(x0, y0, h0), max_distance=2.0, max_heading_error=math.pi):
             report.remove("off_map")
@@ -228,16 +250,29 @@ class LogSampler:
                 # an agent keeps its object id where the log has one (as the node's live scene does)
                 nearby.append((distance, int(tr.id) if tr.id.isdigit() else k, tr))
         nearby.sort(key=lambda entry: entry[:2])
-        agents = [self._history(tr, t, as_id) for _, as_id, tr in nearby[: self.params.max_agents - 1]]
+        kept = nearby[: self.params.max_agents - 1]
+        agents = [self._history(tr, t, as_id) for _, as_id, tr in kept]
         scene = self.encoder.encode(SceneInput(self._history(ego, t, -1 if ego_index else 0), agents,
                                                self.log.lights_at(t), route, goal))
-        future, _ = _interp(ego, t + future_times)
+        future, _ = self._interp(ego, t + future_times)
         c, s = math.cos(h0), math.sin(h0)
-        dx, dy = future[:, 0] - x0, future[:, 1] - y0
-        target = np.column_stack((c * dx + s * dy, -s * dx + c * dy,
+
+        def to_frame(xy: np.ndarray) -> np.ndarray:
+            dx, dy = xy[..., 0] - x0, xy[..., 1] - y0
+            return np.stack((c * dx + s * dy, -s * dx + c * dy), axis=-1)
+
+        target = np.column_stack((to_frame(future[:, :2]),
                                   np.array([math.remainder(h - h0, 2 * math.pi) for h in future[:, 2]]),
                                   np.hypot(future[:, 3], future[:, 4])))
-        return {**scene.arrays(), "future": target.astype(np.float32), "time": np.float64(t),
+        agent_future = np.zeros((self.params.max_agents, AGENT_FUTURE_STEPS, 2), dtype=np.float32)
+        agent_future_valid = np.zeros((self.params.max_agents, AGENT_FUTURE_STEPS), dtype=bool)
+        by_id = {as_id: tr for _, as_id, tr in kept}
+        for row in np.flatnonzero(scene.agent_mask & ~scene.agent_is_ego):
+            states, valid = self._interp(by_id[int(scene.agent_ids[row])], t + future_times[:AGENT_FUTURE_STEPS])
+            agent_future[row] = np.where(valid[:, None], to_frame(states[:, :2]), 0.0)
+            agent_future_valid[row] = valid
+        return {**scene.arrays(), "future": target.astype(np.float32), "agent_future": agent_future,
+                "agent_future_valid": agent_future_valid, "time": np.float64(t),
                 "pseudo_ego": np.bool_(ego_index != 0)}
 
 
@@ -278,10 +313,11 @@ def build_dataset(roots, out: str | Path, *, stride: float = 0.1, pseudo_ego: bo
         shards.append(_write_shard(out / f"shard_{len(shards):05d}.npz", rows, row_logs))
     wall = time.perf_counter() - started
     params = load_encoder_params()
-    index = {"format_version": 1, "samples": report.kept, "shards": shards, "logs": manifest,
+    index = {"format_version": DATASET_FORMAT_VERSION, "samples": report.kept, "shards": shards, "logs": manifest,
              "skipped_logs": skipped, "filter": {"kept": report.kept, "removed": report.removed},
              "splits": {name: [m["uid"] for m in manifest if m["split"] == name] for name, _ in SPLITS},
              "stride_s": stride, "pseudo_ego": pseudo_ego, "future": {"steps": FUTURE_STEPS, "step_s": FUTURE_STEP},
+             "agent_future": {"steps": AGENT_FUTURE_STEPS, "step_s": FUTURE_STEP},
              "encoder": params.__dict__, "build_wall_s": round(wall, 1),
              "samples_per_s": round(report.kept / wall, 1) if wall else None}
     (out / "index.json").write_text(json.dumps(index, indent=1) + "\n")
@@ -293,6 +329,9 @@ def load_shards(dataset: str | Path, split: str | None = None, echo: Callable[[s
     checksum or content is wrong is reported and skipped."""
     dataset = Path(dataset)
     index = json.loads((dataset / "index.json").read_text())
+    if index.get("format_version") != DATASET_FORMAT_VERSION:
+        raise ValueError(f"{dataset / 'index.json'}: dataset format_version {index.get('format_version')!r}, "
+                         f"this code reads {DATASET_FORMAT_VERSION}; rebuild it with hplan data build")
     wanted = None if split is None else {m["index"] for m in index["logs"] if m["split"] == split}
     parts: dict[str, list] = {}
     damaged = []
@@ -344,4 +383,4 @@ def augment(batch: dict, rng: np.random.Generator, *, position_noise: float = 0.
     return {**batch, "agents": agents, "agent_mask": mask}
 
 
-__all__ = ["FUTURE_STEP", "FUTURE_STEPS", "augment", "build_dataset", "find_logs", "load_shards", "split_of"]
+__all__ = ["AGENT_FUTURE_STEPS", "FUTURE_STEP", "FUTURE_STEPS", "augment", "build_dataset", "find_logs", "load_shards", "split_of"]

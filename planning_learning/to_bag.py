@@ -34,37 +34,69 @@ SPAN_TOLERANCE = 1e-6
 def _at(track: Track, t: float) -> tuple[float, float, float, float, float] | None:
     if t < track.t[0] - SPAN_TOLERANCE or t > track.t[-1] + SPAN_TOLERANCE:
         return None
-    return tuple(float(np.interp(t, track.t, getattr(track, f))) for f in ("x", "y", "heading", "vx", "vy"))
+    x, y, vx, vy = (float(np.interp(t, track.t, getattr(track, f))) for f in ("x", "y", "vx", "vy"))
+    # unwrapped: between samples either side of +-pi the heading turns the short way, not through 0
+    heading = math.remainder(float(np.interp(t, track.t, np.unwrap(track.heading))), 2.0 * math.pi)
+    return x, y, heading, vx, vy
+
+
+def _rates(track: Track) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A track's speed, acceleration and yaw rate at its samples (differences of speed and heading)."""
+    speed = track.speed
+    if len(track.t) < 2:
+        return speed, np.zeros(len(track.t)), np.zeros(len(track.t))
+    return speed, np.gradient(speed, track.t), np.gradient(np.unwrap(track.heading), track.t)
+
+
+def _ego_state(t: float, x: float, y: float, heading: float, speed: float, acceleration: float,
+               yaw_rate: float) -> EgoState:
+    wheelbase = load_vehicle().dimensions.wheelbase
+    steering = math.atan(wheelbase * yaw_rate / speed) if speed > 0.5 else 0.0
+    return EgoState(t, Pose2D(x, y, heading), speed, acceleration, yaw_rate, steering)
 
 
 def ego_states(log: DrivingLog) -> list[EgoState]:
     """The log's ego as EgoStates (rear axle), one per sample."""
     ego = log.ego
-    wheelbase = load_vehicle().dimensions.wheelbase
-    speed = ego.speed
-    acceleration = np.gradient(speed, ego.t) if len(ego.t) > 1 else np.zeros(1)
-    yaw_rate = np.gradient(np.unwrap(ego.heading), ego.t) if len(ego.t) > 1 else np.zeros(1)
-    states = []
-    for k in range(len(ego.t)):
-        steering = math.atan(wheelbase * yaw_rate[k] / speed[k]) if speed[k] > 0.5 else 0.0
-        states.append(EgoState(float(ego.t[k]), Pose2D(float(ego.x[k]), float(ego.y[k]), float(ego.heading[k])),
-                               float(speed[k]), float(acceleration[k]), float(yaw_rate[k]), steering))
-    return states
+    speed, acceleration, yaw_rate = _rates(ego)
+    return [_ego_state(float(ego.t[k]), float(ego.x[k]), float(ego.y[k]), float(ego.heading[k]), float(speed[k]),
+                       float(acceleration[k]), float(yaw_rate[k])) for k in range(len(ego.t))]
+
+
+def ego_state_at(log: DrivingLog, t: float) -> EgoState:
+    """The log's ego at ``t``, interpolated between its samples (heading the short way)."""
+    return track_state_at(log.ego, t)
+
+
+def track_state_at(track: Track, t: float) -> EgoState:
+    """A track at ``t`` as an EgoState of its reference point, interpolated between its samples
+    (heading the short way; acceleration and yaw rate from differences)."""
+    rates = _rates(track)
+    heading = math.remainder(float(np.interp(t, track.t, np.unwrap(track.heading))), 2.0 * math.pi)
+    return _ego_state(t, float(np.interp(t, track.t, track.x)), float(np.interp(t, track.t, track.y)), heading,
+                      *(float(np.interp(t, track.t, values)) for values in rates))
+
+
+def objects_at(tracks: Sequence[Track], t: float) -> ObjectList:
+    """The tracks there at ``t`` (box centres), interpolated, numbered from 1 in the given order."""
+    objects = []
+    for number, agent in enumerate(tracks, start=1):
+        state = _at(agent, t)
+        if state is None:
+            continue
+        x, y, heading, vx, vy = state
+        objects.append(TrackedObject(number, agent.object_class, Pose2D(x, y, heading), (vx, vy), (0.0, 0.0),
+                                     agent.length, agent.width, agent.height, 1.0, ()))
+    return ObjectList(t, tuple(objects))
+
+
+def object_list_at(log: DrivingLog, t: float) -> ObjectList:
+    """The log's agents at ``t``, numbered from 1 in the log's order."""
+    return objects_at(log.agents, t)
 
 
 def object_lists(log: DrivingLog) -> list[ObjectList]:
-    lists = []
-    for t in log.ego.t:
-        objects = []
-        for number, agent in enumerate(log.agents, start=1):
-            state = _at(agent, float(t))
-            if state is None:
-                continue
-            x, y, heading, vx, vy = state
-            objects.append(TrackedObject(number, agent.object_class, Pose2D(x, y, heading), (vx, vy), (0.0, 0.0),
-                                         agent.length, agent.width, agent.height, 1.0, ()))
-        lists.append(ObjectList(float(t), tuple(objects)))
-    return lists
+    return [object_list_at(log, float(t)) for t in log.ego.t]
 
 
 def light_states(log: DrivingLog) -> list[TrafficLightStates]:
@@ -112,4 +144,5 @@ def write_env_bag(log_folder: str | Path, out: str | Path) -> Path:
                                                 **map_note(str(scenario.map.path), scenario.map.origin)})
 
 
-__all__ = ["ego_states", "env_records", "light_states", "object_lists", "write_env_bag"]
+__all__ = ["ego_state_at", "ego_states", "env_records", "light_states", "object_list_at", "object_lists", "objects_at",
+           "track_state_at", "write_env_bag"]

@@ -3,42 +3,20 @@
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
-import yaml
 
-from planning_common.scene import ObjectClass
-from planning_learning.driving_log import DrivingLog, Track, save_log
-from planning_learning.samples import FUTURE_STEPS, augment, build_dataset, load_shards, split_of
-from planning_sim.scenario import load_shipped_scenario
-
-
-def _lap_log(folder, uid: str, teleport_at: float | None = None) -> None:
-    """A 30 s drive along the test track's straight at 10 m/s with one car ahead, as an expert log."""
-    t = np.arange(0.0, 30.0, 0.1)
-    scenario = load_shipped_scenario("test_track_lap")
-    x0, y0 = scenario.ego.start.x, scenario.ego.start.y
-    x = x0 + 10.0 * t
-    if teleport_at is not None:
-        x = np.where(t >= teleport_at, x + 50.0, x)
-    ego = Track("ego", ObjectClass.CAR, 4.8, 1.9, 1.5, t, x, np.full_like(t, y0), np.zeros_like(t),
-                np.full_like(t, 10.0), np.zeros_like(t))
-    lead = Track("7", ObjectClass.CAR, 4.5, 1.8, 1.5, t, x + 20.0, np.full_like(t, y0), np.zeros_like(t),
-                 np.full_like(t, 10.0), np.zeros_like(t))
-    save_log(DrivingLog("sim/test_track/unit", uid, "expert", "unit test", ego, (lead,)), folder)
-    (folder / "scenario.yaml").write_text(yaml.safe_dump({
-        "name": "unit", "description": "unit", "map": "test_track", "duration": 30.0,
-        "ego": {"start": {"x": x0, "y": y0, "heading": 0.0}, "goal": {"x": x0 + 400.0, "y": y0, "heading": 0.0}}}))
+from planning_learning.samples import AGENT_FUTURE_STEPS, FUTURE_STEPS, augment, build_dataset, load_shards, split_of
+from tests.fixtures.driving_logs.make_logs import lap_log
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("logs")
     for k in range(3):
-        _lap_log(root / f"log{k}", f"{k:03d}")
-    _lap_log(root / "jump", "jump", teleport_at=20.0)
+        lap_log(root / f"log{k}", f"{k:03d}")
+    lap_log(root / "jump", "jump", teleport_at=20.0)
     out = tmp_path_factory.mktemp("dataset")
     return build_dataset([root], out, stride=0.5, shard_size=40, echo=lambda _: None), out
 
@@ -57,6 +35,27 @@ def test_samples_are_the_windows_with_history_and_future_and_the_future_is_in_th
     assert np.all(data["goal"][:, 4] == 1.0)  # a generated episode has its destination
 
 
+def test_each_agent_row_carries_its_own_recorded_future_in_the_ego_frame(dataset):
+    index, out = dataset
+    data = load_shards(out, echo=lambda _: None)
+    clean = data["log_index"] < 3
+    future, valid = data["agent_future"][clean], data["agent_future_valid"][clean]
+    assert future.shape[1:] == (data["agents"].shape[1], AGENT_FUTURE_STEPS, 2)
+    assert not valid[:, 0].any() and not valid[:, 2:].any()  # the ego's row and padding have none
+    assert valid[:, 1].all()  # the lead, 20 m ahead at the ego's speed, for the whole log
+    expected_x = 20.0 + 10.0 * 0.5 * np.arange(1, AGENT_FUTURE_STEPS + 1)
+    assert np.allclose(future[:, 1, :, 0], expected_x, atol=1e-3) and np.allclose(future[:, 1, :, 1], 0.0, atol=1e-3)
+
+
+def test_a_dataset_of_another_format_version_is_refused_naming_the_file(dataset, tmp_path):
+    index, out = dataset
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "index.json").write_text(json.dumps({**index, "format_version": 1}))
+    with pytest.raises(ValueError, match=r"old/index.json: dataset format_version 1.*rebuild"):
+        load_shards(old, echo=lambda _: None)
+
+
 def test_a_teleport_is_filtered_and_counted(dataset):
     index, _ = dataset
     jump = next(m for m in index["logs"] if m["uid"].endswith("jump"))
@@ -64,7 +63,7 @@ def test_a_teleport_is_filtered_and_counted(dataset):
 
 
 def test_no_sample_has_a_future_the_fallback_drove(tmp_path):
-    _lap_log(tmp_path / "logs" / "a", "a")
+    lap_log(tmp_path / "logs" / "a", "a")
     (tmp_path / "logs" / "a" / "episode.json").write_text(json.dumps({"fallback_times": [15.0, 15.1]}))
     index = build_dataset([tmp_path / "logs"], tmp_path / "ds", stride=0.5, echo=lambda _: None)
     samples = load_shards(tmp_path / "ds", echo=lambda _: None)

@@ -95,7 +95,9 @@ def test_the_ego_is_the_origin_facing_x_and_others_are_in_its_frame(tmp_path):
     assert list(scene.agent_ids[:2]) == [0, 3] and scene.agent_is_ego[0] and not scene.agent_is_ego[1]
 
 
-def test_light_states_and_the_route_land_on_their_tokens():
+def _before_the_red_light(distance: float):
+    """The urban map, the red-light scenario, its route, its light, and the pose ``distance`` m
+    before that light's stop line on the route."""
     hdmap = HDMap.load_shipped("urban")
     scenario = load_shipped_scenario("red_light_stop_and_go")
     plan = hdmap.plan_route(scenario.ego.start, scenario.ego.goal)
@@ -103,8 +105,12 @@ def test_light_states_and_the_route_land_on_their_tokens():
     lanelet = next(i for i in plan.lanelet_ids if light.stops(i))
     corridor = hdmap.corridor(plan)
     line_s = float(corridor.frenet(light.stop_line_for(lanelet).mean(axis=0)).s[0])
-    at = corridor.at(line_s - 20.0)  # 20 m before the light's stop line
-    start = Pose2D(float(at.x[0]), float(at.y[0]), float(at.heading[0]))
+    at = corridor.at(line_s - distance)
+    return hdmap, scenario, plan, light, Pose2D(float(at.x[0]), float(at.y[0]), float(at.heading[0]))
+
+
+def test_light_states_and_the_route_land_on_their_tokens():
+    hdmap, scenario, plan, light, start = _before_the_red_light(20.0)
     lights = {r.id: LightState.GREEN for r in hdmap.regulatory_elements(TrafficLightRule)}
     lights[light.id] = LightState.RED
     params = load_encoder_params()
@@ -153,3 +159,19 @@ def test_non_finite_input_is_refused(tmp_path):
     other.states[-1, 3] = math.inf
     with pytest.raises(ValueError, match="agent 2"):
         encoder.encode(SceneInput(history(0, 20.0, 0.0, 0.0, 5.0), [other]))
+
+
+def test_a_junction_just_passed_does_not_crowd_out_the_stop_line_ahead():
+    """Leaving J9 eastbound, 44 m before J10's stop line: the pieces of J9 behind count twice as
+    far, so the line ahead is among the 64 polylines (nearest-first alone left it out)."""
+    import dataclasses
+
+    hdmap, scenario, plan, light, start = _before_the_red_light(44.0)
+    ego = history(0, start.x, start.y, start.heading, 10.0)
+    for weight, seen in ((1.0, False), (PARAMS.behind_weight, True)):
+        encoder = SceneEncoder(hdmap, dataclasses.replace(PARAMS, behind_weight=weight))
+        scene = encoder.encode(SceneInput(ego, (), {light.id: LightState.GREEN}, plan.lanelet_ids, scenario.ego.goal))
+        lines = scene.map_mask & (scene.map_attributes[:, A["rule_traffic_light"]] == 1.0) \
+            & np.isin(scene.map_lanelet_id, light.lanelet_ids) & (scene.map_points[:, :, 0].mean(axis=1) > 0)
+        assert bool(lines.any()) is seen, weight
+        assert scene.map_mask.sum() == PARAMS.max_polylines  # a full scene: the choice matters

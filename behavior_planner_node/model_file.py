@@ -1,0 +1,106 @@
+"""The planner's model file: safetensors weights with their configuration in the metadata.
+
+``model.safetensors`` holds the network's tensors (no pickle anywhere) and, as metadata,
+``format`` (``MODEL_FORMAT``), ``format_version``, the network configuration, the scene-encoder
+configuration it was trained with, the model's name and version, and the training data
+manifest's hash. ``load_model`` refuses a missing, truncated or foreign file and a model whose
+format version or encoder configuration differs from the one the caller encodes with, naming
+the file and the mismatch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+from planning_common.params import from_mapping
+from planning_common.scene_encoder import SceneEncoderParams
+
+MODEL_FORMAT = "hplan-behavior-planner"
+MODEL_FORMAT_VERSION = 1
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be used; the message names the file and the reason."""
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    network: object  # behavior_planner_node.network.PlannerNetwork, in eval mode
+    metadata: Mapping[str, str]
+    sha256: str
+    path: Path
+
+    @property
+    def name(self) -> str:
+        return self.metadata.get("name", "")
+
+    @property
+    def version(self) -> str:
+        return self.metadata.get("version", "")
+
+
+def file_sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def save_model(path: str | Path, network, *, name: str, version: str, extra: Mapping[str, str] | None = None) -> str:
+    """Write ``network`` with its configuration; returns the file's SHA-256."""
+    from safetensors.torch import save_file
+
+    metadata = {"format": MODEL_FORMAT, "format_version": str(MODEL_FORMAT_VERSION), "name": name,
+                "version": version, "network": json.dumps(dataclasses.asdict(network.config)),
+                "encoder": json.dumps(dataclasses.asdict(network.scene)), **(extra or {})}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {key: value.detach().contiguous() for key, value in network.state_dict().items()}
+    tmp = path.with_suffix(".tmp")
+    save_file(state, str(tmp), metadata=metadata)
+    tmp.replace(path)
+    return file_sha256(path)
+
+
+def load_model(path: str | Path, encoder: SceneEncoderParams | None = None) -> LoadedModel:
+    """The network of ``path``, in eval mode; ``encoder``: the configuration the caller encodes with."""
+    from safetensors import SafetensorError, safe_open
+
+    from behavior_planner_node.network import NetworkConfig, PlannerNetwork
+
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"model file {path} does not exist")
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            metadata = dict(handle.metadata() or {})
+            state = {key: handle.get_tensor(key) for key in handle.keys()}
+    except (SafetensorError, OSError, ValueError) as error:
+        raise ModelFileError(f"{path}: not a readable safetensors file ({error})") from None
+    if metadata.get("format") != MODEL_FORMAT:
+        raise ModelFileError(f"{path}: format {metadata.get('format')!r}, expected {MODEL_FORMAT!r}")
+    if metadata.get("format_version") != str(MODEL_FORMAT_VERSION):
+        raise ModelFileError(f"{path}: format_version {metadata.get('format_version')!r}, this code reads "
+                             f"{MODEL_FORMAT_VERSION}")
+    try:
+        network_config = from_mapping(NetworkConfig, json.loads(metadata["network"]))
+        trained_encoder = SceneEncoderParams(**json.loads(metadata["encoder"]))
+    except (KeyError, TypeError, ValueError) as error:
+        raise ModelFileError(f"{path}: unusable configuration metadata ({error})") from None
+    if encoder is not None and trained_encoder != encoder:
+        differs = [f"{f.name} {getattr(trained_encoder, f.name)} (model) vs {getattr(encoder, f.name)} (encoder)"
+                   for f in dataclasses.fields(SceneEncoderParams)
+                   if getattr(trained_encoder, f.name) != getattr(encoder, f.name)]
+        raise ModelFileError(f"{path}: trained with another scene-encoder configuration: {'; '.join(differs)}")
+    network = PlannerNetwork(network_config, trained_encoder)
+    try:
+        network.load_state_dict(state, strict=True)
+    except RuntimeError as error:
+        raise ModelFileError(f"{path}: weights do not fit the configured network ({error})") from None
+    return LoadedModel(network.eval(), metadata, file_sha256(path), path)
+
+
+__all__ = ["LoadedModel", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "ModelFileError", "file_sha256", "load_model",
+           "save_model"]

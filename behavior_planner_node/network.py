@@ -1,0 +1,310 @@
+"""The learned planner's network: an encoded scene in, an 8 s reference out (PyTorch).
+
+In the spirit of vectorised planners (VectorNet, PlanTF, Wayformer), on the arrays of
+``planning_common.scene_encoder`` (ego-centric, x along the ego's heading, rear axle at the
+origin):
+
+Encoders
+    * agents (the ego in row 0): each agent's whole history (``history_steps`` samples of
+      ``AGENT_FEATURES``, invalid samples zero with their flag 0) through an MLP, plus a class
+      embedding and a type embedding (ego or other);
+    * map and route polylines: a PointNet (per-point MLP, max over the points) joined with the
+      polyline's attributes (kind, width, speed limit, route flag and order, goal lanelet,
+      boundary and rule kinds, light state), plus a type embedding per polyline kind;
+    * the goal as one token (direction, log distance, heading), masked where there is none.
+
+Fusion
+    A pre-norm transformer encoder over all tokens. Padded tokens are zeroed after every block
+    (a fully padded polyline must not spread anything); the ego token is never padded, so no
+    attention row is empty.
+
+Decoder (stepwise)
+    A GRU cell runs ``steps`` times. At each step it reads its kinematic state and attends to
+    the fused tokens (that attention is the decoder's interpretability output), then predicts a
+    velocity and a heading change, both bounded by tanh scaling:
+    ``v = v_low + (v_high - v_low) (tanh(a) + 1) / 2`` and
+    ``Δψ = tanh(b) · min(κ_max, a_lat,max / v̄²) · v̄ · dt`` with ``v̄`` the step's mean speed,
+    i.e. the curvature within the vehicle's curvature and lateral-acceleration limits
+    (``DecoderLimits``, checked against the vehicle file's validator limits by
+    ``check_limits``). A kinematic model (midpoint rule) integrates them into positions;
+    positions are never regressed.
+
+Auxiliary heads
+    (a) a separate decoder on the fused agent tokens predicts each agent's next
+    ``agent_prediction_steps`` positions; (b) from the ego decoder's per-step state, the lateral
+    offset to the route and the distance to the drivable corridor at each step.
+
+Outputs (``OUTPUT_NAMES``, in this order also from ONNX): ``positions`` (B, T, 2), ``heading``
+(B, T), ``velocity`` (B, T), ``heading_change`` (B, T), ``agent_prediction`` (B, A, S, 2),
+``route_offset`` (B, T), ``corridor_distance`` (B, T), ``fusion_attention`` (B, N): the ego
+token's attention over all tokens in the last fusion block, and ``decoder_attention`` (B, T, N);
+tokens are the agent rows, then the map rows, then the goal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from planning_common.params import load_parameters, parameter
+from planning_common.scene_encoder import AGENT_FEATURES, MAP_ATTRIBUTES, POINT_FEATURES, SceneEncoderParams
+from planning_common.vehicle import VehicleParams
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "config" / "network.yaml"
+
+INPUT_NAMES = ("agents", "agent_mask", "agent_class", "map_points", "map_attributes", "map_mask", "goal")
+OUTPUT_NAMES = ("positions", "heading", "velocity", "heading_change", "agent_prediction", "route_offset",
+                "corridor_distance", "fusion_attention", "decoder_attention")
+OBJECT_CLASSES = 8  # planning_common.scene.ObjectClass values 0..7
+POLYLINE_KIND_COLUMNS = slice(0, 4)  # MAP_ATTRIBUTES starts with the kind one-hot
+# Input scales: positions in tens of metres and speeds in m/s become O(1) features.
+POSITION_SCALE = 20.0  # m
+SPEED_SCALE = 10.0  # m/s
+SIZE_SCALE = 5.0  # m
+
+
+@dataclass(frozen=True)
+class DecoderLimits:
+    velocity: tuple[float, float] = parameter((0.0, 20.8), unit="m/s", low=0.0, high=60.0,
+                                              description="range of the predicted velocity")
+    curvature: float = parameter(0.2, unit="1/m", low=0.01, high=1.0,
+                                 description="largest curvature a heading change may imply")
+    lateral_acceleration: float = parameter(3.0, unit="m/s^2", low=0.1, high=20.0,
+                                            description="largest lateral acceleration a heading change may imply")
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    d_model: int = parameter(128, unit="-", low=8, high=1024, description="token width")
+    heads: int = parameter(4, unit="-", low=1, high=32, description="attention heads (divide d_model)")
+    encoder_layers: int = parameter(3, unit="-", low=1, high=16, description="fusion transformer blocks")
+    feedforward: int = parameter(256, unit="-", low=8, high=8192, description="fusion feed-forward width")
+    dropout: float = parameter(0.1, unit="-", low=0.0, high=0.9, description="dropout while training")
+    steps: int = parameter(16, unit="-", low=1, high=100, description="trajectory steps")
+    step: float = parameter(0.5, unit="s", low=0.05, high=2.0, description="time between trajectory steps")
+    agent_prediction_steps: int = parameter(6, unit="-", low=1, high=100,
+                                            description="steps of the auxiliary agent prediction (at step)")
+    limits: DecoderLimits = field(default_factory=DecoderLimits)
+
+    def __post_init__(self) -> None:
+        if self.d_model % self.heads:
+            raise ValueError(f"d_model {self.d_model} is not divisible by heads {self.heads}")
+        low, high = self.limits.velocity
+        if not low < high:
+            raise ValueError(f"limits.velocity [{low}, {high}] is empty")
+
+
+def load_network_config(path: str | Path = DEFAULT_CONFIG) -> NetworkConfig:
+    return load_parameters(NetworkConfig, path)
+
+
+def check_limits(limits: DecoderLimits, vehicle: VehicleParams) -> list[str]:
+    """Where the decoder's ranges exceed what the trajectory validator accepts (empty: none)."""
+    v = vehicle.limits.validator
+    problems = []
+    if limits.velocity[0] < v.velocity[0] or limits.velocity[1] > v.velocity[1]:
+        problems.append(f"velocity {list(limits.velocity)} is not inside the validator's {list(v.velocity)}")
+    if limits.curvature > min(-v.curvature[0], v.curvature[1]):
+        problems.append(f"curvature {limits.curvature} exceeds the validator's {list(v.curvature)}")
+    if limits.lateral_acceleration > min(-v.lateral_acceleration[0], v.lateral_acceleration[1]):
+        problems.append(f"lateral_acceleration {limits.lateral_acceleration} exceeds the validator's "
+                        f"{list(v.lateral_acceleration)}")
+    return problems
+
+
+def _mlp(width_in: int, width: int, width_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(width_in, width), nn.GELU(), nn.Linear(width, width_out))
+
+
+class _Attention(nn.Module):
+    """Multi-head scaled dot-product attention that also returns its weights (averaged over the
+    heads). Keys and values are projected by ``memory`` once, so a decoder that queries the same
+    memory at every step does not project it again; written out (not ``nn.MultiheadAttention``,
+    whose fused inference kernel has no ONNX export)."""
+
+    def __init__(self, d: int, heads: int) -> None:
+        super().__init__()
+        self.heads, self.head_width = heads, d // heads
+        self.query = nn.Linear(d, d)
+        self.key_value = nn.Linear(d, 2 * d)
+        self.out = nn.Linear(d, d)
+
+    def memory(self, memory: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        batch, tokens, _ = memory.shape
+        keys, values = self.key_value(memory).reshape(batch, tokens, 2, self.heads, self.head_width).unbind(2)
+        return keys.transpose(1, 2), values.transpose(1, 2)  # (B, heads, N, w)
+
+    def forward(self, query: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, padded: torch.Tensor):
+        """``query`` (B, Q, d) over the memory, ``padded`` (B, N) keys left out -> (B, Q, d), (B, Q, N)."""
+        batch, queries, _ = query.shape
+        q = self.query(query).reshape(batch, queries, self.heads, self.head_width).transpose(1, 2)
+        scores = (q @ keys.transpose(-1, -2)) / self.head_width ** 0.5  # (B, heads, Q, N)
+        scores = scores.masked_fill(padded[:, None, None, :], float("-inf"))
+        weights = torch.softmax(scores, dim=-1)
+        context = (weights @ values).transpose(1, 2).reshape(batch, queries, -1)
+        return self.out(context), weights.mean(dim=1)
+
+
+class _GRUCell(nn.Module):
+    """A GRU cell written out: ``nn.GRUCell`` does not export to ONNX with a dynamic batch."""
+
+    def __init__(self, width_in: int, d: int) -> None:
+        super().__init__()
+        self.d = d
+        self.input = nn.Linear(width_in, 3 * d)
+        self.hidden = nn.Linear(d, 3 * d)
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        d = self.d
+        gi, gh = self.input(x), self.hidden(h)
+        reset = torch.sigmoid(gi[:, :d] + gh[:, :d])
+        update = torch.sigmoid(gi[:, d:2 * d] + gh[:, d:2 * d])
+        candidate = torch.tanh(gi[:, 2 * d:] + reset * gh[:, 2 * d:])
+        return (1.0 - update) * candidate + update * h
+
+
+class _FusionBlock(nn.Module):
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        d = config.d_model
+        self.norm_attention = nn.LayerNorm(d)
+        self.attention = _Attention(d, config.heads)
+        self.norm_feedforward = nn.LayerNorm(d)
+        self.feedforward = nn.Sequential(nn.Linear(d, config.feedforward), nn.GELU(), nn.Dropout(config.dropout),
+                                         nn.Linear(config.feedforward, d))
+        self.dropout = nn.Dropout(config.dropout)
+
+    def forward(self, tokens: torch.Tensor, padded: torch.Tensor, keep: torch.Tensor):
+        h = self.norm_attention(tokens)
+        attended, weights = self.attention(h, *self.attention.memory(h), padded)
+        tokens = tokens + self.dropout(attended)
+        tokens = tokens + self.dropout(self.feedforward(self.norm_feedforward(tokens)))
+        return tokens * keep, weights
+
+
+class PlannerNetwork(nn.Module):
+    def __init__(self, config: NetworkConfig, scene: SceneEncoderParams) -> None:
+        super().__init__()
+        self.config, self.scene = config, scene
+        d = config.d_model
+        self.agent_encoder = _mlp(scene.history_steps * len(AGENT_FEATURES), d, d)
+        self.agent_class = nn.Embedding(OBJECT_CLASSES, d)
+        self.agent_type = nn.Embedding(2, d)  # 0: the ego, 1: another agent
+        self.point_encoder = _mlp(len(POINT_FEATURES), d // 2, d)
+        self.polyline_encoder = _mlp(d + len(MAP_ATTRIBUTES), d, d)
+        self.polyline_type = nn.Linear(POLYLINE_KIND_COLUMNS.stop - POLYLINE_KIND_COLUMNS.start, d, bias=False)
+        self.goal_encoder = _mlp(6, d, d)
+        self.token_norm = nn.LayerNorm(d)
+        self.fusion = nn.ModuleList(_FusionBlock(config) for _ in range(config.encoder_layers))
+        self.memory_norm = nn.LayerNorm(d)
+        # the stepwise ego decoder
+        self.decoder_start = nn.Linear(d, d)
+        self.decoder_query = nn.Linear(6, d)
+        self.decoder_attention = _Attention(d, config.heads)
+        self.decoder_cell = _GRUCell(d + 6, d)
+        self.control_head = _mlp(d, d, 2)  # velocity and heading-change pre-activations
+        self.grounding_head = _mlp(d, d // 2, 2)  # route offset and corridor distance (m)
+        # the auxiliary agent-prediction decoder
+        self.agent_decoder = _mlp(d, d, config.agent_prediction_steps * 2)
+
+    def forward(self, agents, agent_mask, agent_class, map_points, map_attributes, map_mask, goal):
+        config, limits = self.config, self.config.limits
+        batch, agent_rows = agents.shape[0], agents.shape[1]
+        # ------------------------------------------------------------------ tokens
+        scale = agents.new_tensor([POSITION_SCALE, POSITION_SCALE, 1.0, 1.0, SPEED_SCALE, SPEED_SCALE,
+                                   SIZE_SCALE, SIZE_SCALE, 1.0])
+        agent_tokens = self.agent_encoder((agents / scale).reshape(batch, agent_rows, -1))
+        is_other = (torch.arange(agent_rows, device=agents.device) > 0).long().expand(batch, agent_rows)
+        agent_tokens = agent_tokens + self.agent_class(agent_class.clamp(0, OBJECT_CLASSES - 1)) \
+            + self.agent_type(is_other)
+        point_scale = map_points.new_tensor([POSITION_SCALE, POSITION_SCALE, 1.0, 1.0])
+        per_point = self.point_encoder(map_points / point_scale)
+        polyline = torch.cat((per_point.max(dim=2).values, map_attributes), dim=-1)
+        map_tokens = self.polyline_encoder(polyline) + self.polyline_type(map_attributes[..., POLYLINE_KIND_COLUMNS])
+        distance = torch.linalg.vector_norm(goal[:, 0:2], dim=-1, keepdim=True)
+        direction = goal[:, 0:2] / distance.clamp(min=1.0)
+        goal_features = torch.cat((direction, torch.log1p(distance) / 3.0, goal[:, 2:5]), dim=-1)
+        goal_token = self.goal_encoder(goal_features).unsqueeze(1)
+        tokens = self.token_norm(torch.cat((agent_tokens, map_tokens, goal_token), dim=1))
+        valid = torch.cat((agent_mask, map_mask, goal[:, 4:5] > 0.5), dim=1)
+        valid = valid | (torch.arange(valid.shape[1], device=valid.device) == 0)  # the ego token is always there
+        padded = ~valid
+        keep = valid.unsqueeze(-1).to(tokens.dtype)
+        tokens = tokens * keep
+        # ------------------------------------------------------------------ fusion
+        weights = tokens.new_zeros(batch, tokens.shape[1], tokens.shape[1])
+        for block in self.fusion:
+            tokens, weights = block(tokens, padded, keep)
+        memory = self.memory_norm(tokens) * keep
+        fusion_attention = weights[:, 0, :]
+        # ------------------------------------------------------------------ stepwise ego decoder
+        v_low, v_high = limits.velocity
+        dt = config.step
+        hidden = torch.tanh(self.decoder_start(memory[:, 0]))
+        keys, values = self.decoder_attention.memory(memory)
+        x = agents.new_zeros(batch)
+        y = agents.new_zeros(batch)
+        psi = agents.new_zeros(batch)
+        speed = torch.linalg.vector_norm(agents[:, 0, -1, 4:6], dim=-1).clamp(v_low, v_high)
+        outputs = {name: [] for name in ("positions", "heading", "velocity", "heading_change", "hidden",
+                                         "decoder_attention")}
+        for k in range(config.steps):
+            state = torch.stack((x / POSITION_SCALE, y / POSITION_SCALE, torch.cos(psi), torch.sin(psi),
+                                 speed / SPEED_SCALE, torch.full_like(x, (k + 1) / config.steps)), dim=-1)
+            query = (self.decoder_query(state) + hidden).unsqueeze(1)
+            context, attention = self.decoder_attention(query, keys, values, padded)
+            hidden = self.decoder_cell(torch.cat((context.squeeze(1), state), dim=-1), hidden)
+            control = self.control_head(hidden)
+            new_speed = v_low + (v_high - v_low) * 0.5 * (torch.tanh(control[:, 0]) + 1.0)
+            mean_speed = 0.5 * (speed + new_speed)
+            curvature_bound = torch.clamp(limits.lateral_acceleration / mean_speed.square().clamp(min=1e-3),
+                                          max=limits.curvature)
+            turn = torch.tanh(control[:, 1]) * curvature_bound * mean_speed * dt
+            heading_mid = psi + 0.5 * turn
+            x = x + mean_speed * dt * torch.cos(heading_mid)
+            y = y + mean_speed * dt * torch.sin(heading_mid)
+            psi = psi + turn
+            speed = new_speed
+            outputs["positions"].append(torch.stack((x, y), dim=-1))
+            outputs["heading"].append(psi)
+            outputs["velocity"].append(speed)
+            outputs["heading_change"].append(turn)
+            outputs["hidden"].append(hidden)
+            outputs["decoder_attention"].append(attention.squeeze(1))
+        result = {name: torch.stack(values, dim=1) for name, values in outputs.items()}
+        grounding = self.grounding_head(result.pop("hidden"))  # from each step's decoder state, at once
+        result["route_offset"], result["corridor_distance"] = grounding[..., 0], grounding[..., 1]
+        # ------------------------------------------------------------------ auxiliary agent prediction
+        now = agents[:, :, -1, 0:2].unsqueeze(2)  # (B, A, 1, 2)
+        offsets = self.agent_decoder(memory[:, :agent_rows]).reshape(batch, agent_rows,
+                                                                     config.agent_prediction_steps, 2)
+        result["agent_prediction"] = now + offsets * POSITION_SCALE
+        result["fusion_attention"] = fusion_attention
+        return tuple(result[name] for name in OUTPUT_NAMES)
+
+
+def outputs_by_name(outputs) -> dict[str, torch.Tensor]:
+    return dict(zip(OUTPUT_NAMES, outputs))
+
+
+def parameter_count(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+def dummy_inputs(scene: SceneEncoderParams, batch: int = 1) -> tuple[torch.Tensor, ...]:
+    """Zero inputs of the right shapes (the ego present, nothing else): for export and benchmarks."""
+    agents = torch.zeros(batch, scene.max_agents, scene.history_steps, len(AGENT_FEATURES))
+    agents[:, 0, :, 8] = 1.0
+    agent_mask = torch.zeros(batch, scene.max_agents, dtype=torch.bool)
+    agent_mask[:, 0] = True
+    return (agents, agent_mask, torch.zeros(batch, scene.max_agents, dtype=torch.int64),
+            torch.zeros(batch, scene.max_polylines, scene.points_per_polyline, len(POINT_FEATURES)),
+            torch.zeros(batch, scene.max_polylines, len(MAP_ATTRIBUTES)),
+            torch.zeros(batch, scene.max_polylines, dtype=torch.bool), torch.zeros(batch, 5))
+
+
+__all__ = ["DecoderLimits", "INPUT_NAMES", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork", "check_limits",
+           "dummy_inputs", "load_network_config", "outputs_by_name", "parameter_count"]

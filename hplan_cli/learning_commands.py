@@ -1,0 +1,109 @@
+"""``hplan train``, ``hplan export`` and ``hplan evaluate``: the learned planner's training, ONNX
+export and open-loop evaluation.
+
+torch is imported inside the commands so ``hplan --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import click
+
+
+@click.command("train")
+@click.argument("config", type=click.Path(exists=True, dir_okay=False))
+@click.option("--processes", default=1, show_default=True, type=click.IntRange(min=1),
+              help="data-parallel processes (torchrun, rendezvous on 127.0.0.1)")
+@click.option("--max-minutes", default=None, type=click.FloatRange(min=0.0),
+              help="stop after this long (after a checkpoint); the next start resumes")
+@click.option("--max-steps", default=None, type=click.IntRange(min=1), help="stop after this many steps")
+def train(config: str, processes: int, max_minutes: float | None, max_steps: int | None) -> None:
+    """Train the learned planner from CONFIG (planning_learning/configs/*.yaml). A run folder that
+    holds a checkpoint of the same config resumes; the result equals an uninterrupted run."""
+    extra = [*(["--max-minutes", str(max_minutes)] if max_minutes is not None else []),
+             *(["--max-steps", str(max_steps)] if max_steps is not None else [])]
+    if processes > 1:
+        from planning_learning.train import free_loopback_port, torchrun_command
+
+        command, env = torchrun_command(processes, free_loopback_port(), ["-m", "planning_learning.train", config, *extra])
+        status = subprocess.run(command, env=env).returncode
+        if status:
+            raise click.ClickException(f"torchrun exited with status {status}")
+        return
+    from planning_learning.train import main
+
+    if main([config, *extra]):
+        sys.exit(1)
+
+
+@click.command("export")
+@click.argument("model", type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="ONNX file to write")
+def export(model: str, out: str) -> None:
+    """Export MODEL (a model.safetensors) to ONNX and check ONNX Runtime against PyTorch."""
+    from planning_learning.export import export_onnx
+
+    report = export_onnx(model, out)
+    click.echo(f"wrote {out}; largest |onnxruntime - torch| on {report['scenes']} scenes: "
+               f"{report['max_abs_difference']:.2e}")
+
+
+@click.command("evaluate")
+@click.option("--model", "model", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="a model.safetensors; without it only the baselines are evaluated")
+@click.option("--data", "sources", required=True, multiple=True, type=click.Path(exists=True),
+              help="a dataset (hplan data build), folders of logs, or raw recordings (imported first); repeatable")
+@click.option("--split", default="val", show_default=True, type=click.Choice(["train", "val", "test", "all"]),
+              help="a dataset's split to evaluate (folders of logs and recordings: all of them)")
+@click.option("--stride", default=0.5, show_default=True, type=click.FloatRange(min=0.05), help="s between samples")
+@click.option("--domain-depth", default=2, show_default=True, type=click.IntRange(min=1),
+              help="domains are the logs' domains cut to this many parts (sim/urban/traffic -> sim/urban)")
+@click.option("--agents", default="ego", show_default=True, type=click.Choice(["ego", "all"]),
+              help="all: also every pseudo-ego window (other vehicles as the ego), reported separately")
+@click.option("--json", "json_path", default=None, type=click.Path(dir_okay=False), help="write every number here")
+@click.option("--figures", "figures", default=None, type=click.Path(file_okay=False),
+              help="write BEV figures of a few samples per domain here")
+def evaluate_command(model: str | None, sources: tuple[str, ...], split: str, stride: float, domain_depth: int,
+                     agents: str, json_path: str | None, figures: str | None) -> None:
+    """Open-loop evaluation: the planner and its baselines (constant velocity, route following, the
+    fallback run open loop) on the same samples, per domain; prints a markdown table."""
+    import json
+    from pathlib import Path
+
+    from planning_learning.evaluate import evaluate, markdown_table
+
+    report = evaluate(model, sources, split=split, stride=stride, domain_depth=domain_depth, echo=click.echo,
+                      figures=figures, agents=agents)
+    for entry in report["provenance"]["skipped"]:
+        click.echo(f"SKIPPED {entry['source']}: {entry['reason']}")
+    click.echo(markdown_table(report))
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(report, indent=1) + "\n")
+        click.echo(f"wrote {json_path}")
+
+
+@click.group()
+def bench() -> None:
+    """Benchmarks that print their figures."""
+
+
+@bench.command("planner")
+@click.option("--model", "model", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="a model.safetensors (default: an untrained network of the shipped configuration)")
+@click.option("--calls", default=500, show_default=True, type=click.IntRange(min=10), help="forward passes timed")
+@click.option("--threads", default=1, show_default=True, type=click.IntRange(min=1), help="inference threads")
+def bench_planner_command(model: str | None, calls: int, threads: int) -> None:
+    """The learned planner's forward-pass time on a dense urban scene, PyTorch against ONNX Runtime
+    (target: well under 10 ms on one thread)."""
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    from planning_bench.planner import bench_planner
+
+    bench_planner(model, calls, threads, echo=click.echo)
+
+
+COMMANDS = (train, export, evaluate_command, bench)

@@ -1,0 +1,127 @@
+"""Training the learned planner: the loss as specified, a resumed run equal to an uninterrupted
+one, checkpoints that load with weights_only and refuse another config, data-parallel gradients
+equal to one process's, and the ONNX export matching PyTorch on real scenes."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from safetensors.torch import load_file
+
+from planning_learning.loss import LossWeights, imitation_loss
+from planning_learning.train import CHECKPOINT, MODEL, Trainer, free_loopback_port, load_train_config, \
+    torchrun_command
+from tests.fixtures.driving_logs.make_logs import small_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL_NETWORK = {"d_model": 32, "heads": 2, "encoder_layers": 1, "feedforward": 64, "dropout": 0.1, "steps": 16,
+                 "step": 0.5, "agent_prediction_steps": 6}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("training")
+    small_dataset(root / "logs", root / "dataset")
+    return root
+
+
+def _config(root: Path, name: str, **overrides) -> Path:
+    network = root / "network.yaml"
+    network.write_text(yaml.safe_dump({"/**": {"ros__parameters": {**SMALL_NETWORK, **overrides.pop("network", {})}}}))
+    values = {"name": name, "out": str(root / name), "seed": 5, "threads": 1, "network": str(network),
+              "data": {"datasets": [str(root / "dataset")]}, "validation_samples": 64,
+              "optimisation": {"batch_size": 16, "epochs": 2, "warmup_steps": 2}, "checkpoint_every": 1000,
+              "log_every": 1, **overrides}
+    path = root / f"{name}.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": values}}))
+    return path
+
+
+def test_the_loss_is_the_specified_weighted_sum_with_wrapped_headings_over_moving_steps():
+    future = torch.zeros(1, 2, 4)
+    future[0, :, 0] = torch.tensor([1.0, 2.0])
+    future[0, :, 2] = torch.tensor([-3.1, 0.0])  # step 0 near -pi
+    future[0, :, 3] = torch.tensor([2.0, 0.2])  # step 1 stands: no heading terms there
+    outputs = {"positions": torch.tensor([[[1.5, 0.0], [2.0, 1.0]]]), "velocity": torch.tensor([[2.0, 0.7]]),
+               "heading": torch.tensor([[3.1, 2.0]]), "heading_change": torch.tensor([[3.1, 0.0]])}
+    weights = LossWeights(position=1.0, velocity=2.0, heading=1.0, heading_change=10.0, agent_prediction=0.0,
+                          route_offset=0.0, corridor_distance=0.0)
+    total, terms = imitation_loss(outputs, {"future": future}, weights)
+    wrapped = 2 * math.pi - 6.2  # |wrap(3.1 - (-3.1))|
+    assert terms["position"] == pytest.approx((0.5 + 1.0) / 2)
+    assert terms["velocity"] == pytest.approx(0.5 / 2)
+    assert terms["heading"] == pytest.approx(wrapped, rel=1e-5)
+    assert terms["heading_change"] == pytest.approx(wrapped, rel=1e-5)  # the target's change is from 0
+    assert float(total) == pytest.approx(0.75 + 2 * 0.25 + wrapped + 10 * wrapped, rel=1e-5)
+    with pytest.raises(ValueError, match="must exceed"):
+        LossWeights(position=1.0, velocity=1.0).check()
+
+
+def test_a_resumed_run_ends_exactly_where_an_uninterrupted_one_does(dataset):
+    whole = Trainer(load_train_config(_config(dataset, "whole")), echo=lambda _: None)
+    state = whole.run()
+    assert state["finished"] and (dataset / "whole" / MODEL).is_file()
+    card = (dataset / "whole" / "model_card.md").read_text()
+    assert "Apache-2.0" in card and "sim/test_track/unit" in card  # generated data only
+    first = Trainer(load_train_config(_config(dataset, "split")), echo=lambda _: None)
+    interrupted = first.run(max_steps=3)
+    assert interrupted["step"] == 3 and not interrupted["finished"] and not (dataset / "split" / MODEL).exists()
+    torch.load(dataset / "split" / CHECKPOINT, weights_only=True)  # plain tensors and built-ins only
+    second = Trainer(load_train_config(_config(dataset, "split")), echo=lambda _: None)
+    assert second.run()["finished"] and second.step == whole.step
+    a, b = load_file(str(dataset / "whole" / MODEL)), load_file(str(dataset / "split" / MODEL))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    steps = [entry["step"] for entry in map(yaml.safe_load, (dataset / "split" / "history.jsonl").read_text()
+                                            .splitlines()) if "loss" in entry and "epoch" not in entry]
+    assert steps == list(range(1, whole.total_steps + 1))  # the resumed steps are logged once
+
+
+def test_training_lowers_the_loss(dataset):
+    trainer = Trainer(load_train_config(_config(dataset, "learns", optimisation={
+        "batch_size": 16, "epochs": 6, "warmup_steps": 2, "learning_rate": 3e-3})), echo=lambda _: None)
+    losses = []
+    while trainer.step < trainer.total_steps:
+        losses.append(trainer.train_step()[0])
+    assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:5])
+
+
+def test_a_checkpoint_of_another_config_is_refused_with_what_differs(dataset):
+    Trainer(load_train_config(_config(dataset, "changed")), echo=lambda _: None).run(max_steps=1)
+    other = Trainer(load_train_config(_config(dataset, "changed", seed=6)), echo=lambda _: None)
+    with pytest.raises(ValueError, match=r"checkpoint.pt: a checkpoint of another config \(differs in seed\)"):
+        other.run()
+    (dataset / "changed" / CHECKPOINT).write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="unreadable checkpoint"):
+        Trainer(load_train_config(_config(dataset, "changed")), echo=lambda _: None).run()
+
+
+def test_two_data_parallel_processes_take_the_gradient_of_one_process_on_the_same_batch(dataset, tmp_path):
+    # no dropout: each process draws its own masks; augmentation is drawn for the whole batch
+    config = _config(dataset, "ddp", network={"dropout": 0.0})
+    single = Trainer(load_train_config(config), echo=lambda _: None)
+    single.backward(0)
+    out = tmp_path / "gradients.safetensors"
+    command, env = torchrun_command(2, free_loopback_port(),
+                                    [str(ROOT / "tests/fixtures/driving_logs/ddp_gradients.py"), str(config), str(out)])
+    done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    parallel = load_file(str(out))
+    for name, parameter in single.network.named_parameters():
+        assert torch.allclose(parallel[name], parameter.grad, rtol=1e-4, atol=1e-6), name
+    assert any(float(g.abs().max()) > 0 for g in parallel.values())
+
+
+def test_the_data_licence_follows_the_training_domains():
+    from planning_learning.train import data_licence
+
+    assert data_licence(["sim/urban/traffic", "sim/test_track/lead"]).startswith("Apache-2.0")
+    mixed = data_licence(["sim/urban/lead", "nuscenes_mini", "av2/sensor_logs"])
+    assert mixed.startswith("non-commercial, share-alike: the model inherits CC BY-NC-SA 4.0")
+    assert "nuScenes" in mixed and "Argoverse 2" in mixed
+    assert "own data, its owner's terms: fleet/berlin" in data_licence(["fleet/berlin", "sim/urban"])
