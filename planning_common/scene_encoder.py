@@ -299,14 +299,16 @@ class SceneEncoder:
         ids = np.full(m, -1, dtype=np.int64)
         if len(e.points) == 0:
             return points, attributes, mask, ids
-        everything = to_ego(e.points.reshape(-1, 2)).reshape(e.points.shape)
-        distance = np.min(np.hypot(everything[..., 0], everything[..., 1]), axis=1)
-        ahead_x = np.where(everything[..., 0] < 0.0, p.behind_weight * everything[..., 0], everything[..., 0])
-        ranking = np.min(np.hypot(ahead_x, everything[..., 1]), axis=1)
+        distance = np.min(np.hypot(e.points[..., 0] - x0, e.points[..., 1] - y0), axis=1)
         near = np.flatnonzero(distance <= p.radius)
-        chosen = near[np.lexsort((near, ranking[near]))][:m]  # nearest first (behind weighted), ties by index
+        # only the polylines within the radius move into the ego frame to be ranked (a 10 Hz path)
+        near_local = to_ego(e.points[near].reshape(-1, 2)).reshape(len(near), p.points_per_polyline, 2)
+        ahead_x = np.where(near_local[..., 0] < 0.0, p.behind_weight * near_local[..., 0], near_local[..., 0])
+        ranking = np.min(np.hypot(ahead_x, near_local[..., 1]), axis=1)
+        order = np.lexsort((near, ranking))[:m]  # nearest first (behind weighted), ties by index
+        chosen = near[order]
         n = len(chosen)
-        local = everything[chosen]
+        local = near_local[order]
         step = np.diff(local, axis=1)
         step = np.concatenate((step, step[:, -1:]), axis=1)
         norm = np.maximum(np.linalg.norm(step, axis=2, keepdims=True), 1e-9)
