@@ -45,7 +45,10 @@ def export(model: str, out: str) -> None:
     """Export MODEL (a model.safetensors) to ONNX and check ONNX Runtime against PyTorch."""
     from planning_learning.export import export_onnx
 
-    report = export_onnx(model, out)
+    try:
+        report = export_onnx(model, out)
+    except (ValueError, RuntimeError) as error:  # an unusable model file, or a parity failure
+        raise click.ClickException(str(error)) from None
     click.echo(f"wrote {out}; largest |onnxruntime - torch| on {report['scenes']} scenes: "
                f"{report['max_abs_difference']:.2e}")
 
@@ -74,8 +77,11 @@ def evaluate_command(model: str | None, sources: tuple[str, ...], split: str, st
 
     from planning_learning.evaluate import evaluate, markdown_table
 
-    report = evaluate(model, sources, split=split, stride=stride, domain_depth=domain_depth, echo=click.echo,
-                      figures=figures, agents=agents)
+    try:
+        report = evaluate(model, sources, split=split, stride=stride, domain_depth=domain_depth, echo=click.echo,
+                          figures=figures, agents=agents)
+    except ValueError as error:  # an unusable model file or dataset, worded with the file
+        raise click.ClickException(str(error)) from None
     for entry in report["provenance"]["skipped"]:
         click.echo(f"SKIPPED {entry['source']}: {entry['reason']}")
     click.echo(markdown_table(report))

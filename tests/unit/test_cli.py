@@ -98,3 +98,13 @@ def _cmdline(entry) -> bytes:
         return (entry / "cmdline").read_bytes()
     except OSError:
         return b""
+
+
+@pytest.mark.parametrize("command", [["evaluate", "--data", "."], ["export", "--out", "x.onnx"]])
+def test_an_unusable_model_file_is_one_line_naming_it(tmp_path, capsys, command):
+    bad = tmp_path / "model.safetensors"
+    bad.write_bytes(b"not a model")
+    name, *rest = command
+    assert main([name, "--model", str(bad), *rest] if name == "evaluate" else [name, str(bad), *rest]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"{bad}: not a readable safetensors file" in err
