@@ -22,7 +22,7 @@ from importlib import import_module
 
 import pytest
 
-NODE_PACKAGES = ("safety_fallback_node", "trajectory_supervision_node", "trajectory_switch_node",
+NODE_PACKAGES = ("behavior_planner_node", "safety_fallback_node", "trajectory_supervision_node", "trajectory_switch_node",
                  "ackermann_controller_node")
 TOOLING = ("planning_sim", "planning_bench", "planning_learning", "hplan_cli")
 #: planning_common modules that are ROS adapters by design (they need an rclpy node).
@@ -71,7 +71,8 @@ def test_the_layering_is_what_the_module_docstring_says():
     assert "rclpy" in _forbidden("trajectory_switch_node.events")
     assert "rclpy" not in _forbidden("trajectory_switch_node.node")
     assert "safety_fallback_node" in _forbidden("trajectory_supervision_node.core")
-    assert {"planning_common.planning", "safety_fallback_node.core", "trajectory_switch_node.node"} <= set(MODULES)
+    assert {"planning_common.planning", "safety_fallback_node.core", "trajectory_switch_node.node",
+            "behavior_planner_node.network", "behavior_planner_node.model_file"} <= set(MODULES)
 
 
 def test_no_module_imports_against_the_layering(loaded):
