@@ -1,0 +1,30 @@
+# The candidate for the shipped model: every simulated domain and the real train logs, the
+# small real set (nuScenes-mini, Argoverse 2; with their pseudo-ego windows) repeated 4 times
+# per epoch beside 51,483 simulated samples (64,399 per epoch). About 2 h on this 2-core machine (10 epochs of
+# 1,006 steps at ~1.5 steps/s); run it with --max-minutes across sessions, it resumes.
+# Data: out/datasets/sim as in transfer_3_all_sim.yaml, and hplan data import
+# ../shared/data/real --out out/real, then hplan data build --from out/real
+# --out out/datasets/real --pseudo-ego. Trained on nuScenes and AV2 data, the model inherits
+# CC BY-NC-SA 4.0 (its model card says so).
+/**:
+  ros__parameters:
+    name: planner-v1
+    out: out/runs/planner_v1
+    seed: 7
+    threads: 2
+    network: behavior_planner_node/config/network.yaml
+    data:
+      datasets: [out/datasets/sim, out/datasets/real]
+      pseudo_ego: true
+      repeat_domains: [nuscenes_mini, av2]
+      repeat_factor: 4
+    validation_samples: 2048
+    optimisation:
+      batch_size: 64
+      epochs: 10
+      learning_rate: 0.001
+      weight_decay: 0.0001
+      warmup_steps: 300
+      grad_clip: 5.0
+    checkpoint_every: 200
+    log_every: 20
