@@ -47,7 +47,7 @@ from planning_common.planning import PlanningInput
 from planning_common.scene import LightState, Pose2D, TrafficLight, TrafficLightStates
 from planning_common.vehicle import load_vehicle
 from planning_learning.samples import FUTURE_STEP, FUTURE_STEPS, LogSampler, find_logs
-from planning_learning.to_bag import objects_at, track_state_at
+from planning_learning.to_bag import objects_at, track_rates, track_state_at
 
 METHODS = ("planner", "constant_velocity", "route_following", "fallback_open_loop")
 #: Not a method: the recorded future itself, through the same metrics -- what a perfect imitation
@@ -182,20 +182,37 @@ class _LogContext:
             self.others = tuple(t for k, t in enumerate(tracks) if k not in (0, ego_index)) + (shifted,)
         self.fallback = FallbackPlanner(self.hdmap)
         self.front = self.box[0]
+        # computed once per log, not once per sample and method
+        self._ego_rates = track_rates(self.ego_track)
+        self._unwrapped: dict[int, np.ndarray] = {}
+        self._s0: dict[tuple[float, float], float] = {}
         self.light_stops = [stop for stop in self.corridor.stops if stop.kind is StopKind.TRAFFIC_LIGHT]
+
+    def unwrapped(self, track) -> np.ndarray:
+        """``track``'s heading unwrapped (interpolated the short way across +-pi), once per track."""
+        if id(track) not in self._unwrapped:
+            self._unwrapped[id(track)] = np.unwrap(track.heading)
+        return self._unwrapped[id(track)]
+
+    def s_at(self, pose: np.ndarray) -> float:
+        """The arc length of a sample's ego pose on the route, once per pose (every method asks)."""
+        key = (float(pose[0]), float(pose[1]))
+        if key not in self._s0:
+            self._s0[key] = float(self.s_of(pose[None, :2]).s[0])
+        return self._s0[key]
 
     def s_of(self, xy: np.ndarray, s_near: float | None = None):
         window = None if s_near is None else (s_near - 30.0, s_near + 300.0)
         return self.corridor.frenet(xy, s_range=window)
 
     def route_following(self, pose: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
-        s0 = float(self.s_of(pose[None, :2]).s[0])
+        s0 = self.s_at(pose)
         profile = self.corridor.at(s0 + v0 * STEP_TIMES)
         xy = _to_ego(np.column_stack((profile.x, profile.y)), pose)
         return xy, wrap_angle(profile.heading - pose[2])
 
     def fallback_open_loop(self, t: float, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        state = track_state_at(self.ego_track, t)
+        state = track_state_at(self.ego_track, t, self._ego_rates, self.unwrapped(self.ego_track))
         back = self.reference_ahead  # from the reference point to the rear axle the fallback plans for
         h = state.pose.heading
         ego = dataclasses.replace(state, pose=Pose2D(state.pose.x - back * math.cos(h), state.pose.y - back * math.sin(h),
@@ -241,7 +258,7 @@ class _LogContext:
             near = inside & (np.hypot(ax - centre[:, 0], ay - centre[:, 1])
                              <= reach + 0.5 * math.hypot(track.length, track.width) + 0.1)
             for k in np.flatnonzero(near & ~hit):
-                agent_heading = float(np.interp(times[k], track.t, np.unwrap(track.heading)))
+                agent_heading = float(np.interp(times[k], track.t, self.unwrapped(track)))
                 ego_box = OrientedBox(float(centre[k, 0]), float(centre[k, 1]), float(world_heading[k]),
                                       front + rear, width)
                 other = OrientedBox(float(ax[k]), float(ay[k]), agent_heading, max(track.length, 0.1),
@@ -253,7 +270,7 @@ class _LogContext:
         """Whether the front bumper passes a red traffic-light stop line of the route."""
         if not self.light_stops:
             return False
-        s0 = float(self.s_of(pose[None, :2]).s[0])
+        s0 = self.s_at(pose)
         s = self.s_of(_to_map(xy, pose), s0).s + self.front
         front0 = s0 + self.front
         for stop in self.light_stops:
@@ -266,7 +283,7 @@ class _LogContext:
         return False
 
     def off_corridor(self, pose: np.ndarray, xy: np.ndarray) -> bool:
-        s0 = float(self.s_of(pose[None, :2]).s[0])
+        s0 = self.s_at(pose)
         f = self.s_of(_to_map(xy, pose), s0)
         inside = (f.lateral <= f.left_bound + 1e-6) & (f.lateral >= f.right_bound - 1e-6) \
             & (f.s >= -1e-6) & (f.s <= self.corridor.length + 1e-6)
@@ -299,8 +316,9 @@ def _frames(folder: Path, stride: float, pseudo_ego: bool, skipped: list[dict]) 
             skipped.append({"source": f"{folder} track {track.id}", "reason": f"{type(error).__name__}: {error}"})
             continue
         samples = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
-        poses = np.array([[np.interp(t, track.t, track.x), np.interp(t, track.t, track.y),
-                           wrap_angle(np.interp(t, track.t, np.unwrap(track.heading)))] for t in samples["time"]])
+        times = samples["time"]
+        poses = np.column_stack((np.interp(times, track.t, track.x), np.interp(times, track.t, track.y),
+                                 wrap_angle(np.interp(times, track.t, context.unwrapped(track)))))
         domain = log.domain if ego_index == 0 else log.domain + PSEUDO_EGO_SUFFIX
         uid = log.uid if ego_index == 0 else f"{log.uid}#{track.id}"
         built.append((LogFrames(folder, domain, uid, samples, poses), context))

@@ -40,7 +40,7 @@ def _at(track: Track, t: float) -> tuple[float, float, float, float, float] | No
     return x, y, heading, vx, vy
 
 
-def _rates(track: Track) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def track_rates(track: Track) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A track's speed, acceleration and yaw rate at its samples (differences of speed and heading)."""
     speed = track.speed
     if len(track.t) < 2:
@@ -58,7 +58,7 @@ def _ego_state(t: float, x: float, y: float, heading: float, speed: float, accel
 def ego_states(log: DrivingLog) -> list[EgoState]:
     """The log's ego as EgoStates (rear axle), one per sample."""
     ego = log.ego
-    speed, acceleration, yaw_rate = _rates(ego)
+    speed, acceleration, yaw_rate = track_rates(ego)
     return [_ego_state(float(ego.t[k]), float(ego.x[k]), float(ego.y[k]), float(ego.heading[k]), float(speed[k]),
                        float(acceleration[k]), float(yaw_rate[k])) for k in range(len(ego.t))]
 
@@ -68,11 +68,14 @@ def ego_state_at(log: DrivingLog, t: float) -> EgoState:
     return track_state_at(log.ego, t)
 
 
-def track_state_at(track: Track, t: float) -> EgoState:
+def track_state_at(track: Track, t: float, rates: tuple[np.ndarray, ...] | None = None,
+                   unwrapped: np.ndarray | None = None) -> EgoState:
     """A track at ``t`` as an EgoState of its reference point, interpolated between its samples
-    (heading the short way; acceleration and yaw rate from differences)."""
-    rates = _rates(track)
-    heading = math.remainder(float(np.interp(t, track.t, np.unwrap(track.heading))), 2.0 * math.pi)
+    (heading the short way; acceleration and yaw rate from differences). A caller asking for
+    many times passes ``track_rates(track)`` and the unwrapped heading once computed."""
+    rates = track_rates(track) if rates is None else rates
+    unwrapped = np.unwrap(track.heading) if unwrapped is None else unwrapped
+    heading = math.remainder(float(np.interp(t, track.t, unwrapped)), 2.0 * math.pi)
     return _ego_state(t, float(np.interp(t, track.t, track.x)), float(np.interp(t, track.t, track.y)), heading,
                       *(float(np.interp(t, track.t, values)) for values in rates))
 
@@ -145,4 +148,4 @@ def write_env_bag(log_folder: str | Path, out: str | Path) -> Path:
 
 
 __all__ = ["ego_state_at", "ego_states", "env_records", "light_states", "object_list_at", "object_lists", "objects_at",
-           "track_state_at", "write_env_bag"]
+           "track_rates", "track_state_at", "write_env_bag"]
