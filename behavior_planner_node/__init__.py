@@ -1,1 +1,1 @@
-"""behavior_planner_node: the learned planner (network now; core and node with the planner-node issue)."""
+"""behavior_planner_node: the learned planner -- network, model file, inference backends, core and ROS node."""

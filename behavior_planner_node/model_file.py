@@ -20,6 +20,11 @@ from typing import Mapping
 from planning_common.params import from_mapping
 from planning_common.scene_encoder import SceneEncoderParams
 
+#: The network's inputs and outputs, in this order (also the ONNX export's names); here, not in
+#: ``network``, so that the ONNX Runtime backend reads them without torch.
+INPUT_NAMES = ("agents", "agent_mask", "agent_class", "map_points", "map_attributes", "map_mask", "goal")
+OUTPUT_NAMES = ("positions", "heading", "velocity", "heading_change", "agent_prediction", "route_offset",
+                "corridor_distance", "fusion_attention", "decoder_attention")
 MODEL_FORMAT = "hplan-behavior-planner"
 MODEL_FORMAT_VERSION = 1
 
@@ -64,6 +69,32 @@ def save_model(path: str | Path, network, *, name: str, version: str, extra: Map
     return file_sha256(path)
 
 
+def check_metadata(path: Path, metadata: Mapping[str, str],
+                   encoder: SceneEncoderParams | None = None) -> tuple[dict, SceneEncoderParams]:
+    """The network configuration (a mapping) and the scene-encoder configuration a model file's
+    metadata records -- the same for the safetensors file and its ONNX export; ``ModelFileError``
+    naming ``path`` and the mismatch for a foreign file, another format version, or (``encoder``
+    given) another encoder configuration than the caller's."""
+    if metadata.get("format") != MODEL_FORMAT:
+        raise ModelFileError(f"{path}: format {metadata.get('format')!r}, expected {MODEL_FORMAT!r}")
+    if metadata.get("format_version") != str(MODEL_FORMAT_VERSION):
+        raise ModelFileError(f"{path}: format_version {metadata.get('format_version')!r}, this code reads "
+                             f"{MODEL_FORMAT_VERSION}")
+    try:
+        network_settings = json.loads(metadata["network"])
+        trained_encoder = SceneEncoderParams(**json.loads(metadata["encoder"]))
+        if not isinstance(network_settings, dict):
+            raise ValueError("the network configuration is not a mapping")
+    except (KeyError, TypeError, ValueError) as error:
+        raise ModelFileError(f"{path}: unusable configuration metadata ({error})") from None
+    if encoder is not None and trained_encoder != encoder:
+        differs = [f"{f.name} {getattr(trained_encoder, f.name)} (model) vs {getattr(encoder, f.name)} (encoder)"
+                   for f in dataclasses.fields(SceneEncoderParams)
+                   if getattr(trained_encoder, f.name) != getattr(encoder, f.name)]
+        raise ModelFileError(f"{path}: trained with another scene-encoder configuration: {'; '.join(differs)}")
+    return network_settings, trained_encoder
+
+
 def load_model(path: str | Path, encoder: SceneEncoderParams | None = None) -> LoadedModel:
     """The network of ``path``, in eval mode; ``encoder``: the configuration the caller encodes with."""
     from safetensors import SafetensorError, safe_open
@@ -79,21 +110,11 @@ def load_model(path: str | Path, encoder: SceneEncoderParams | None = None) -> L
             state = {key: handle.get_tensor(key) for key in handle.keys()}
     except (SafetensorError, OSError, ValueError) as error:
         raise ModelFileError(f"{path}: not a readable safetensors file ({error})") from None
-    if metadata.get("format") != MODEL_FORMAT:
-        raise ModelFileError(f"{path}: format {metadata.get('format')!r}, expected {MODEL_FORMAT!r}")
-    if metadata.get("format_version") != str(MODEL_FORMAT_VERSION):
-        raise ModelFileError(f"{path}: format_version {metadata.get('format_version')!r}, this code reads "
-                             f"{MODEL_FORMAT_VERSION}")
+    network_settings, trained_encoder = check_metadata(path, metadata, encoder)
     try:
-        network_config = from_mapping(NetworkConfig, json.loads(metadata["network"]))
-        trained_encoder = SceneEncoderParams(**json.loads(metadata["encoder"]))
-    except (KeyError, TypeError, ValueError) as error:
-        raise ModelFileError(f"{path}: unusable configuration metadata ({error})") from None
-    if encoder is not None and trained_encoder != encoder:
-        differs = [f"{f.name} {getattr(trained_encoder, f.name)} (model) vs {getattr(encoder, f.name)} (encoder)"
-                   for f in dataclasses.fields(SceneEncoderParams)
-                   if getattr(trained_encoder, f.name) != getattr(encoder, f.name)]
-        raise ModelFileError(f"{path}: trained with another scene-encoder configuration: {'; '.join(differs)}")
+        network_config = from_mapping(NetworkConfig, network_settings)
+    except (TypeError, ValueError) as error:
+        raise ModelFileError(f"{path}: unusable network configuration ({error})") from None
     network = PlannerNetwork(network_config, trained_encoder)
     try:
         network.load_state_dict(state, strict=True)
@@ -102,5 +123,5 @@ def load_model(path: str | Path, encoder: SceneEncoderParams | None = None) -> L
     return LoadedModel(network.eval(), metadata, file_sha256(path), path)
 
 
-__all__ = ["LoadedModel", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "ModelFileError", "file_sha256", "load_model",
-           "save_model"]
+__all__ = ["INPUT_NAMES", "LoadedModel", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "ModelFileError", "OUTPUT_NAMES",
+           "check_metadata", "file_sha256", "load_model", "save_model"]

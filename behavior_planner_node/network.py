@@ -49,15 +49,13 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from behavior_planner_node.model_file import INPUT_NAMES, OUTPUT_NAMES
 from planning_common.params import load_parameters, parameter
 from planning_common.scene_encoder import AGENT_FEATURES, MAP_ATTRIBUTES, POINT_FEATURES, SceneEncoderParams
 from planning_common.vehicle import VehicleParams
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "config" / "network.yaml"
 
-INPUT_NAMES = ("agents", "agent_mask", "agent_class", "map_points", "map_attributes", "map_mask", "goal")
-OUTPUT_NAMES = ("positions", "heading", "velocity", "heading_change", "agent_prediction", "route_offset",
-                "corridor_distance", "fusion_attention", "decoder_attention")
 OBJECT_CLASSES = 8  # planning_common.scene.ObjectClass values 0..7
 POLYLINE_KIND_COLUMNS = slice(0, 4)  # MAP_ATTRIBUTES starts with the kind one-hot
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.

@@ -54,8 +54,8 @@ def export(model: str, out: str) -> None:
 
 
 @click.command("evaluate")
-@click.option("--model", "model", default=None, type=click.Path(exists=True, dir_okay=False),
-              help="a model.safetensors; without it only the baselines are evaluated")
+@click.option("--model", "model", default=None, type=click.Path(exists=True),
+              help="a model folder (models/<name>/) or a model.safetensors; without it only the baselines")
 @click.option("--data", "sources", required=True, multiple=True, type=click.Path(exists=True),
               help="a dataset (hplan data build), folders of logs, or raw recordings (imported first); repeatable")
 @click.option("--split", default="val", show_default=True, type=click.Choice(["train", "val", "test", "all"]),
@@ -97,19 +97,65 @@ def bench() -> None:
 
 
 @bench.command("planner")
-@click.option("--model", "model", default=None, type=click.Path(exists=True, dir_okay=False),
-              help="a model.safetensors (default: an untrained network of the shipped configuration)")
-@click.option("--calls", default=500, show_default=True, type=click.IntRange(min=10), help="forward passes timed")
+@click.option("--model", "model", default=None, type=click.Path(exists=True, file_okay=False),
+              help="a model folder with model.safetensors and model.onnx (default: the shipped model)")
+@click.option("--cycles", default=500, show_default=True, type=click.IntRange(min=10), help="node cycles timed")
 @click.option("--threads", default=1, show_default=True, type=click.IntRange(min=1), help="inference threads")
-def bench_planner_command(model: str | None, calls: int, threads: int) -> None:
-    """The learned planner's forward-pass time on a dense urban scene, PyTorch against ONNX Runtime
-    (target: well under 10 ms on one thread)."""
+@click.option("--json", "json_path", default=None, type=click.Path(dir_okay=False), help="also write the figures here")
+def bench_planner_command(model: str | None, cycles: int, threads: int, json_path: str | None) -> None:
+    """The behaviour planner node's cycle (messages in, scene, network, messages out) on a dense
+    urban scene: median, p95 and p99 for the torch and onnxruntime backends side by side (target:
+    p99 under 15 ms on one thread for the shipped backend)."""
+    import json
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
     from planning_bench.planner import bench_planner
 
-    bench_planner(model, calls, threads, echo=click.echo)
+    figures = bench_planner(model, cycles, threads, echo=click.echo)
+    if json_path:
+        with open(json_path, "w") as handle:
+            json.dump(figures, handle, indent=1)
 
 
-COMMANDS = (train, export, evaluate_command, bench)
+@click.group("model")
+def model_group() -> None:
+    """Shipping trained models (models/<name>/)."""
+
+
+@model_group.command("publish")
+@click.argument("run", type=click.Path(exists=True, file_okay=False))
+@click.option("--to", "to", required=True, type=click.Path(file_okay=False), help="the model folder, models/<name>")
+@click.option("--eval", "evaluations", multiple=True, required=True, metavar="TITLE=JSON",
+              help="an hplan evaluate --json report and its table's title in the card (repeatable)")
+@click.option("--limit", "limits", multiple=True, help="a known limit for the card (repeatable)")
+@click.option("--scratch", default="out/model_subset", show_default=True, type=click.Path(file_okay=False),
+              help="where the reproducible subset is regenerated")
+def model_publish(run: str, to: str, evaluations: tuple[str, ...], limits: tuple[str, ...], scratch: str) -> None:
+    """Copy a finished run's weights into TO with their ONNX export, the evaluation reports, the
+    reproducible subset's evaluation and the model card."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    from planning_learning.release import publish
+
+    reports = {}
+    for entry in evaluations:
+        title, sep, path = entry.partition("=")
+        if not sep:
+            raise click.BadParameter(f"{entry!r}: expected TITLE=JSON", param_hint="--eval")
+        try:
+            reports[title] = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as error:
+            raise click.BadParameter(f"{path}: {error}", param_hint="--eval") from None
+    if Path(scratch).exists():
+        shutil.rmtree(scratch)
+    try:
+        folder = publish(run, to, reports, scratch, limits, echo=click.echo)
+    except (OSError, ValueError, RuntimeError) as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"published {folder}: " + ", ".join(sorted(p.name for p in folder.iterdir())))
+
+
+COMMANDS = (train, export, evaluate_command, bench, model_group)

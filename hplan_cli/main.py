@@ -145,7 +145,7 @@ def under_load(runs: int, workers: int | None, command: tuple[str, ...]) -> None
               help="shipped scenario (or .yaml file) to drive")
 @click.option("--output", type=click.Path(file_okay=False), default="out/demo", show_default=True,
               help="folder for the recording, node logs and metrics summary")
-@click.option("--stack", "stack_name", default="supervised-fallback-ref", show_default=True,
+@click.option("--stack", "stack_name", default="hybrid", show_default=True,
               help="stack to drive with (see planning_sim/stacks.py)")
 @click.option("--timeout", default=20.0, show_default=True, type=click.FloatRange(min=1.0),
               help="seconds to wait for the interface check's peer")
@@ -154,9 +154,11 @@ def demo(scenario_name: str, output: str, stack_name: str, timeout: float) -> No
 
     1. Every planning_msgs type goes to a second process over Fast DDS and back, intact.
     2. The scenario runs in the closed-loop simulator, in lock-step with the stack's nodes in
-       their own processes, commands going over CAN; the run is recorded as a rosbag2 MCAP.
-    The stack is supervised-fallback-ref: safety fallback -> trajectory supervision (the OCP, with the
-    fallback's trajectory as its reference until the learned planner lands) -> switch -> controller.
+       their own processes, commands going over CAN; the run is recorded as a rosbag2 MCAP, with
+       the metrics summary (the order of passage through each conflict zone included), BEV
+       snapshots and an animation of the drive.
+    The stack is hybrid: the shipped learned planner -> trajectory supervision (the OCP) -> switch,
+    the safety fallback in parallel -> controller.
     """
     from pathlib import Path
 

@@ -51,6 +51,7 @@ class NodeParameterFile:
 
 
 NODE_PARAMETER_FILES = {f.node: f for f in (
+    NodeParameterFile("behavior_planner", "behavior_planner_node", "behavior_planner_node.core:BehaviorPlannerParamsFile"),
     NodeParameterFile("safety_fallback", "safety_fallback_node", "safety_fallback_node.core:FallbackParamsFile"),
     NodeParameterFile("trajectory_supervision", "trajectory_supervision_node",
                       "trajectory_supervision_node.params:SupervisionParamsFile"),

@@ -81,11 +81,12 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
         raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
 
 
-def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "supervised-fallback-ref", echo) -> dict:
+def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybrid", echo) -> dict:
     """Drive a scenario with a stack, recorded; print what happened."""
     from planning_common.isolation import isolate_environment
     from planning_sim.node import write_summary
     from planning_sim.run import run_scenario
+    from planning_sim.scenario import load_map
     from planning_sim.stacks import stack
 
     scenario = _scenario(scenario_name)
@@ -111,9 +112,18 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "super
              f"max speed {summary['max_speed'] * 3.6:.1f} km/h")
     echo(f"CAN frames accepted {summary['can']['accepted_frames']}, rejected {sum(summary['can']['rejected_frames'].values())}; "
          f"missed lock-step deadlines {len(summary['missed_deadlines'])}; node processes died: {summary['node_deaths'] or 'none'}")
+    for passage in metrics.get("conflict_passages", []):
+        echo(f"conflict zone of lanelets {passage['route_lanelet']}/{passage['other_lanelet']}: agent "
+             f"{passage['agent_id']} at {passage['agent_time']:.1f} s, ego at "
+             + (f"{passage['ego_time']:.1f} s" if passage["ego_time"] is not None else "never")
+             + f": {passage['first']} first")
     echo(f"recording {summary['recording']} (replay: hplan replay {summary['recording']}); summary {output / 'summary.json'}")
     if summary["node_deaths"]:
         raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
+    from planning_sim.bev import render_drive
+
+    figures = render_drive(bag, load_map(scenario.map), output / "bev")
+    echo(f"BEV snapshots {', '.join(str(p) for p in figures['snapshots'])}; animation {figures['animation']}")
     return summary
 
 

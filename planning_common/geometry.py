@@ -61,6 +61,13 @@ def quaternion_to_yaw(x, y, z, w):
 
     Raises ValueError for a zero or non-finite quaternion, which has no rotation.
     """
+    if all(type(c) is float for c in (x, y, z, w)):  # one message's quaternion: math, ~10x faster than numpy
+        if not all(math.isfinite(c) for c in (x, y, z, w)):
+            raise ValueError("quaternion holds NaN or infinity")
+        if x * x + y * y + z * z + w * w == 0.0:
+            raise ValueError("zero quaternion has no orientation")
+        yaw = math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+        return math.pi if yaw == -math.pi else yaw  # atan2 lies in [-pi, pi]: only -pi needs wrapping
     q = np.stack(np.broadcast_arrays(*(np.asarray(c, dtype=np.float64) for c in (x, y, z, w))))
     if not np.all(np.isfinite(q)):
         raise ValueError("quaternion holds NaN or infinity")
@@ -392,10 +399,21 @@ def covering_circles(box: OrientedBox) -> tuple[np.ndarray, float]:
     return to_global(centres, box.pose), radius
 
 
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Which points (m, ``(N, 2)``) lie inside a simple polygon (m, ``(M, 2)``), by ray casting."""
+    x, y = points[:, 0:1], points[:, 1:2]
+    x0, y0 = polygon[:, 0], polygon[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    crosses = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    return (np.sum(crosses & (x < x_cross), axis=1) % 2) == 1
+
+
 __all__ = [
     "DUPLICATE_TOLERANCE", "GEOMETRIC_TOLERANCE", "OrientedBox", "Projection", "angle_difference",
     "box_corners", "box_distance", "boxes_overlap", "covering_circles", "covering_circles_local",
-    "cumulative_arc_length", "interpolate_polyline", "polyline_curvature", "polyline_heading",
+    "cumulative_arc_length", "interpolate_polyline", "points_in_polygon", "polyline_curvature", "polyline_heading",
     "project_point", "quaternion_to_yaw", "to_global", "to_local", "vehicle_box", "wrap_angle",
     "yaw_to_quaternion",
 ]

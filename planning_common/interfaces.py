@@ -83,6 +83,7 @@ class T(enum.Enum):
     DIAGNOSTICS = "/diagnostics"
     CLOCK = "/clock"
     STEP_ACK = "/sim/step_ack"
+    RESAMPLED_REFERENCE = "/sim/resampled_reference"
 
 
 def _topic(key: T, msg_type: str, qos: QosSpec, rate_hz: float | None, description: str) -> tuple[T, Topic]:
@@ -110,6 +111,8 @@ TOPICS: dict[T, Topic] = dict([
     # keep-last queue is shared by all writers -- with depth 1 simultaneous answers overwrite each other.
     _topic(T.STEP_ACK, "planning_msgs/msg/StepAck", QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, depth=50), None,
            "lock-step simulation: a node completed a cycle; latched per node so a late simulator sees it"),
+    _topic(T.RESAMPLED_REFERENCE, "planning_msgs/msg/Trajectory", STREAM, 10.0,
+           "simulation only (learned-unsupervised): the learned reference at 0.1 s, for the switch"),
 ])
 
 
@@ -134,7 +137,7 @@ NODE_PORTS: dict[str, tuple[Port, ...]] = {
     "behavior_planner": _ports(
         ("~/input/ego_state", T.EGO_STATE), ("~/input/objects", T.OBJECTS),
         ("~/input/traffic_lights", T.TRAFFIC_LIGHTS), ("~/input/route", T.ROUTE),
-        ("~/output/reference", T.REFERENCE), ("~/output/explanation", T.EXPLANATION),
+        ("~/output/trajectory", T.REFERENCE), ("~/output/explanation", T.EXPLANATION),
     ),
     "trajectory_supervision": _ports(
         ("~/input/reference", T.REFERENCE), ("~/input/ego_state", T.EGO_STATE),
@@ -152,6 +155,10 @@ NODE_PORTS: dict[str, tuple[Port, ...]] = {
         ("~/input/fallback", T.FALLBACK), ("~/input/ego_state", T.EGO_STATE), ("~/input/objects", T.OBJECTS),
         ("~/input/traffic_lights", T.TRAFFIC_LIGHTS), ("~/input/route", T.ROUTE),
         ("~/output/trajectory", T.SELECTED), ("~/output/decision", T.SWITCH_DECISION),
+    ),
+    # Simulation only (stack learned-unsupervised): the learned reference at the switch's 0.1 s, no supervision.
+    "reference_resampler": _ports(
+        ("~/input/reference", T.REFERENCE), ("~/output/trajectory", T.RESAMPLED_REFERENCE),
     ),
     "ackermann_controller": _ports(
         ("~/input/trajectory", T.SELECTED), ("~/input/ego_state", T.EGO_STATE),

@@ -134,12 +134,15 @@ class SceneHistory:
         for object_id in self._present:
             track = self._objects.get(object_id)
             last = track.samples[-1] if track is not None else None
-            if last is None or not 0.0 <= now - last[0] <= self.params.history_step + TIME_TOLERANCE:
-                continue  # not reported within one history step before now: not there now
+            if last is None or abs(now - last[0]) > self.params.history_step + TIME_TOLERANCE:
+                continue  # not reported within one history step of now: not there now
             states, valid = track.at(times)
             if not valid[-1]:
-                # Objects come at their own rate, behind the ego state: the last sample is carried
-                # to now at its velocity (a recorded log, sampled at its object stamps, needs none).
+                # Objects come at their own rate, behind the ego state or (a newer list than the
+                # newest ego state) just ahead of it: the sample nearest now is carried to now at
+                # its velocity (a recorded log, sampled at its object stamps, needs none).
+                if last[0] > now:
+                    last = next(sample for sample in track.samples if sample[0] > now)
                 dt = now - last[0]
                 states[-1] = (last[1] + last[4] * dt, last[2] + last[5] * dt, last[3], last[4], last[5])
                 valid[-1] = True

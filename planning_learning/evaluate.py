@@ -434,6 +434,10 @@ def evaluate(model: str | Path | None, sources: Sequence[str | Path], *, split: 
     from behavior_planner_node.model_file import load_model
     from planning_common.scene_encoder import load_encoder_params
 
+    if model is not None:
+        from behavior_planner_node.inference import model_file
+
+        model = model_file(model, "torch")  # a model folder (models/<name>/) or its model.safetensors
     loaded = load_model(model, load_encoder_params()) if model is not None else None
     methods = (METHODS if loaded is not None else METHODS[1:]) + (LOGGED,)
     per_domain: dict[str, dict[str, dict[str, list]]] = {}

@@ -41,7 +41,7 @@ import torch
 from planning_common.params import flatten, load_parameters, parameter
 from planning_learning.loss import LossWeights, imitation_loss
 from planning_learning.samples import augment
-from planning_learning.training_data import SampleSet, manifest_hash, tensors, with_grounding
+from planning_learning.training_data import SampleSet, braking_frames, manifest_hash, tensors, with_grounding
 
 CHECKPOINT = "checkpoint.pt"
 MODEL = "model.safetensors"
@@ -59,6 +59,10 @@ class DataSelection:
                                                 description="domain prefixes whose samples come repeat_factor times "
                                                             "per epoch (a small real set beside a large simulated one)")
     repeat_factor: int = parameter(1, unit="-", low=1, high=1000, description="see repeat_domains")
+    repeat_braking: int = parameter(1, unit="-", low=1, high=1000,
+                                    description="frames in which the recorded driver brakes or faces a red or yellow "
+                                                "light on the route (training_data.braking_frames) come this many "
+                                                "times per epoch")
 
 
 @dataclass(frozen=True)
@@ -185,7 +189,9 @@ class Trainer:
         self.optimizer = torch.optim.AdamW(self.network.parameters(), lr=o.learning_rate, weight_decay=o.weight_decay)
         repeated = np.flatnonzero([any(d == r or d.startswith(r.rstrip("/") + "/") for r in data.repeat_domains)
                                    for d in self.train_set.domain]) if data.repeat_domains else np.zeros(0, int)
-        self.epoch_pool = np.concatenate([np.arange(len(self.train_set))] + [repeated] * (data.repeat_factor - 1))
+        braking = np.flatnonzero(braking_frames(self.train_set.arrays)) if data.repeat_braking > 1 else np.zeros(0, int)
+        self.epoch_pool = np.concatenate([np.arange(len(self.train_set))] + [repeated] * (data.repeat_factor - 1)
+                                         + [braking] * (data.repeat_braking - 1))
         self.steps_per_epoch = len(self.epoch_pool) // o.batch_size
         if self.steps_per_epoch == 0:
             raise ValueError(f"{len(self.epoch_pool)} training samples do not fill one batch of {o.batch_size}")

@@ -104,6 +104,32 @@ def with_grounding(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {**batch, **grounding}
 
 
+#: A frame counts as braking when the recorded future's slowest speed is below this share of the
+#: current speed (from at least ``BRAKING_MIN_SPEED``), or a red or yellow light's stop line on the
+#: route lies within ``BRAKING_LIGHT_RANGE`` ahead: the rare frames that teach stopping.
+BRAKING_SPEED_SHARE = 0.5
+BRAKING_MIN_SPEED = 2.0  # m/s
+BRAKING_LIGHT_RANGE = 60.0  # m
+
+
+def braking_frames(arrays: dict[str, np.ndarray]) -> np.ndarray:
+    """(N,) bool: the frames in which the recorded driver brakes or faces a red/yellow light."""
+    from planning_common.scene_encoder import MAP_ATTRIBUTES
+
+    a = {name: k for k, name in enumerate(MAP_ATTRIBUTES)}
+    speed = np.linalg.norm(arrays["agents"][:, 0, -1, 4:6], axis=-1)
+    braking = (speed >= BRAKING_MIN_SPEED) & (arrays["future"][:, :, 3].min(axis=1) < BRAKING_SPEED_SHARE * speed)
+    attributes, mask = arrays["map_attributes"], arrays["map_mask"]
+    middle = arrays["map_points"][..., 0:2].mean(axis=2)  # (N, M, 2)
+    lines = mask & (attributes[..., a["kind_stop_line"]] > 0.5) \
+        & (attributes[..., [a["light_red"], a["light_red_yellow"], a["light_yellow"]]] > 0.5).any(axis=-1) \
+        & (middle[..., 0] > 0.0) & (np.linalg.norm(middle, axis=-1) <= BRAKING_LIGHT_RANGE)
+    route = mask & (attributes[..., a["on_route"]] > 0.5)
+    for k in np.flatnonzero(lines.any(axis=1) & ~braking):
+        braking[k] = np.isin(arrays["map_lanelet_id"][k][lines[k]], arrays["map_lanelet_id"][k][route[k]]).any()
+    return braking
+
+
 def manifest_hash(manifest: dict) -> str:
     return hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
 
@@ -125,4 +151,4 @@ def tensors(batch: dict[str, np.ndarray], device=None):
     return inputs, targets
 
 
-__all__ = ["DataError", "SAMPLE_KEYS", "SampleSet", "manifest_hash", "tensors", "with_grounding"]
+__all__ = ["DataError", "SAMPLE_KEYS", "SampleSet", "braking_frames", "manifest_hash", "tensors", "with_grounding"]

@@ -109,6 +109,29 @@ STACKS: dict[str, Stack] = {
          NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
          NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
     ),
+    "hybrid": Stack(
+        "hybrid",
+        "the paper's stack: learned behaviour planner -> trajectory supervision -> trajectory switch (supervised, "
+        "else fallback), safety fallback in parallel -> Ackermann controller -> CAN",
+        (NodeLaunch("behavior_planner_node.node", "behavior_planner", scenario_parameters=("map",)),
+         NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
+         NodeLaunch("trajectory_supervision_node.node", "trajectory_supervision", scenario_parameters=("map",)),
+         NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+    ),
+    "learned-unsupervised": Stack(
+        "learned-unsupervised",
+        "simulation only, to show what supervision buys: learned behaviour planner -> its reference resampled to "
+        "0.1 s -> trajectory switch (no supervision, no SupervisionStatus required), safety fallback in parallel "
+        "-> Ackermann controller -> CAN",
+        (NodeLaunch("behavior_planner_node.node", "behavior_planner", scenario_parameters=("map",)),
+         NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
+         NodeLaunch("planning_sim.reference_resampler_node", "reference_resampler", scenario_parameters=("map",)),
+         NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",),
+                    parameters=(("switch.require_supervision_status", "false"),),
+                    remaps=(("~/input/supervised", T.RESAMPLED_REFERENCE.value),)),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+    ),
 }
 
 

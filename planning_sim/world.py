@@ -55,6 +55,7 @@ from planning_common.prediction import PredictionParams, predict_objects
 from planning_common.scene import EgoState, ObjectClass, ObjectList, PredictedPath, Route, TrafficLightStates
 from planning_common.vehicle import VehicleParams, load_vehicle
 from planning_sim.agents import EGO_ID, ArrivalBook, Body, PathFrame, PedestrianAgent, TrafficView, build_agent
+from planning_sim.conflicts import PassageLog, conflict_zones
 from planning_sim.lights import NS_PER_S, STOP_STATES, LightSchedule, seconds_to_ns
 from planning_sim.metrics import AgentBox, RunMetrics, StandstillLog, crossed_stop_line
 from planning_sim.scenario import Fault, Scenario, load_map, load_shipped_scenario
@@ -121,6 +122,7 @@ class World:
         self._plant = VehicleModel(replace(self.params.plant, initial_state=start), self.vehicle)
         self._dims = self.vehicle.dimensions
         self.metrics = RunMetrics(self._dims)
+        self.passages = PassageLog(conflict_zones(self.hdmap, self._route.lanelet_ids))
         self.standstills = StandstillLog()
         self.time_ns = 0
         self._duration_ns = seconds_to_ns(scenario.duration)
@@ -201,6 +203,7 @@ class World:
         goal = self.scenario.ego.goal
         at_goal = math.hypot(ego.pose.x - goal.x, ego.pose.y - goal.y) <= self.scenario.ego.goal_tolerance
         agents = [AgentBox(b.id, b.object_class, b.box, b.velocity) for b in self.bodies()]
+        self.passages.update(self.time, self.metrics.ego_box(ego), [(a.id, a.box) for a in agents])
         self.metrics.update(ego, agents, progress=self._s, crossed_red_light=crossed_red_light, goal_reached=at_goal,
                             time=self.time, speed_limit=float(self.corridor.at(self._s).speed_limit[0]),
                             in_lane=lambda: self.within_one_lane(ego))
@@ -336,7 +339,8 @@ class World:
             "finished": self.finish_reason(),
             "success": evaluation.success,
             "failures": [str(failure) for failure in evaluation.failures],
-            "metrics": {**self.metrics.summary(), **self.standstills.summary()},
+            "metrics": {**self.metrics.summary(), **self.standstills.summary(),
+                        "conflict_passages": self.passages.summary()},
             "max_speed": self._max_speed,
             "final_speed": self._plant.state.velocity,
             "lateral_error_rms": math.sqrt(self._lateral_squares / self._lateral_samples) if self._lateral_samples else None,

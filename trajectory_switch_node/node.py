@@ -69,6 +69,10 @@ class TrajectorySwitchNode:
         except ValueError as error:  # ParameterError
             raise StartupError(str(error)) from None
         self.params = declare_core_parameters(node, loaded)  # visible to ROS, overridable by --params-file
+        if not self.params.switch.require_supervision_status and not (
+                lockstep.enabled and node.get_parameter("use_sim_time").value):
+            raise StartupError("switch.require_supervision_status: false is for simulation only (the "
+                               "learned-unsupervised ablation): it needs lockstep:=true and use_sim_time:=true")
         try:
             vehicle = load_vehicle(self.params.vehicle_file or None)
         except ValueError as error:  # and the vehicle file's nesting check

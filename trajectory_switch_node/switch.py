@@ -28,6 +28,7 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from planning_common.freshness import future_tolerance_parameter, stamp_problem
+from planning_common.geometry import points_in_polygon
 from planning_common.params import parameter
 from planning_common.maps.stop_lines import RouteStopLines
 from planning_common.scene import EgoState, ObjectList, TrafficLightStates
@@ -96,17 +97,6 @@ class SwitchRule(Protocol):
         """Why the supervised ``trajectory`` must not be used; "" to allow it."""
 
 
-def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Which points (m, ``(N, 2)``) lie inside a simple polygon (m, ``(M, 2)``), by ray casting."""
-    x, y = points[:, 0:1], points[:, 1:2]
-    x0, y0 = polygon[:, 0], polygon[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    crosses = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return (np.sum(crosses & (x < x_cross), axis=1) % 2) == 1
-
-
 @dataclass(frozen=True)
 class GeofenceRule:
     """The learned planner is competent only inside a polygon (map frame, m): every point must lie in it."""
@@ -155,6 +145,10 @@ class SwitchParams:
                                 description="consecutive cycles without the supervised plan before WARN")
     error_after: int = parameter(20, unit="cycles", low=1, high=10000,
                                  description="consecutive cycles without the supervised plan before ERROR")
+    require_supervision_status: bool = parameter(
+        True, unit="-", description="a supervised trajectory needs a SupervisionStatus confirming it; false only in "
+                                    "simulation (lock-step, simulated time: the node refuses it otherwise), for the "
+                                    "learned-unsupervised ablation")
 
     def __post_init__(self) -> None:
         if self.error_after < self.warn_after:
@@ -260,6 +254,8 @@ class TrajectorySwitch:
             return Reason.SUPERVISED_STALE, f"supervised {result.summary()}"
         if not result.valid:
             return Reason.SUPERVISED_INVALID, f"supervised failed validation: {result.summary()}"
+        if status is None and not self.params.require_supervision_status:
+            return self._rule_veto(supervised, inputs, TrajectorySource.UNKNOWN)  # unsupervised ablation (simulation)
         if status is None:
             return Reason.STATUS_MISSING, "no SupervisionStatus confirms the supervised trajectory"
         problem = stamp_problem("SupervisionStatus", inputs.now, status.stamp, self.params.status_max_age,
@@ -271,9 +267,12 @@ class TrajectorySwitch:
         if status.output_sequence_number != supervised.sequence_number:
             return Reason.STATUS_MISMATCH, (f"status confirms sequence number {status.output_sequence_number}, "
                                             f"trajectory has {supervised.sequence_number}")
+        return self._rule_veto(supervised, inputs, status.reference_source)
+
+    def _rule_veto(self, supervised, inputs: SwitchInputs, reference_source: TrajectorySource) -> tuple[Reason | None, str]:
         # A reference from a deterministic planner is not the learned planner's: its rules do not judge it.
         # UNKNOWN (an older supervision that does not say) is judged, the cautious choice.
-        deterministic = status.reference_source in (TrajectorySource.FALLBACK, TrajectorySource.SAFE_STOP)
+        deterministic = reference_source in (TrajectorySource.FALLBACK, TrajectorySource.SAFE_STOP)
         for rule in () if deterministic else self.rules:
             veto = rule.veto(supervised, inputs)
             if veto:

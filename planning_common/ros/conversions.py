@@ -15,6 +15,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
 from planning_msgs import msg as pm
 
+from planning_common.explanation import ObjectPrediction, PlannerExplanation
 from planning_common.geometry import quaternion_to_yaw, yaw_to_quaternion
 from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList, Pose2D, PredictedPath, Route,
                                    TrackedObject, TrafficLight, TrafficLightStates)
@@ -204,6 +205,39 @@ def route_from_msg(msg: pm.Route) -> Route:
 
 
 # ------------------------------------------------------------------ supervision status
+
+
+def explanation_to_msg(explanation: PlannerExplanation) -> pm.PlannerExplanation:
+    msg = pm.PlannerExplanation()
+    msg.header.frame_id = "map"
+    msg.header.stamp = seconds_to_time(explanation.stamp)
+    msg.reference_sequence_number = int(explanation.reference_sequence_number)
+    msg.agent_ids = [int(v) for v in explanation.agent_ids]
+    msg.agent_attention = [float(v) for v in explanation.agent_attention]
+    msg.map_element_ids = [int(v) for v in explanation.map_element_ids]
+    msg.map_element_attention = [float(v) for v in explanation.map_element_attention]
+    msg.object_predictions = [pm.ObjectPrediction(object_id=int(p.object_id),
+                                                  predicted_paths=[predicted_path_to_msg(path)
+                                                                   for path in p.predicted_paths])
+                              for p in explanation.object_predictions]
+    msg.grounding_time_step = float(explanation.grounding_time_step)
+    msg.lateral_offset_to_route = [float(v) for v in explanation.lateral_offset_to_route]
+    msg.distance_to_corridor = [float(v) for v in explanation.distance_to_corridor]
+    return msg
+
+
+def explanation_from_msg(msg: pm.PlannerExplanation) -> PlannerExplanation:
+    return PlannerExplanation(
+        stamp=time_to_seconds(msg.header.stamp), reference_sequence_number=msg.reference_sequence_number,
+        agent_ids=np.array(msg.agent_ids, dtype=np.int64), agent_attention=np.array(msg.agent_attention),
+        map_element_ids=np.array(msg.map_element_ids, dtype=np.int64),
+        map_element_attention=np.array(msg.map_element_attention),
+        object_predictions=tuple(ObjectPrediction(p.object_id, tuple(predicted_path_from_msg(path)
+                                                                     for path in p.predicted_paths))
+                                 for p in msg.object_predictions),
+        grounding_time_step=msg.grounding_time_step,
+        lateral_offset_to_route=np.array(msg.lateral_offset_to_route),
+        distance_to_corridor=np.array(msg.distance_to_corridor))
 
 
 def supervision_report_to_msg(report: SupervisionReport) -> pm.SupervisionStatus:

@@ -1,7 +1,8 @@
 # The candidate for the shipped model: every simulated domain and the real train logs, the
 # small real set (nuScenes-mini, Argoverse 2; with their pseudo-ego windows) repeated 4 times
-# per epoch beside 51,483 simulated samples (64,399 per epoch). About 2 h on this 2-core machine (10 epochs of
-# 1,006 steps at ~1.5 steps/s); run it with --max-minutes across sessions, it resumes.
+# per epoch beside 51,483 simulated samples, and the 11,158 frames in which the driver brakes or
+# faces a red light on its route twice (75,557 per epoch). About 1.5 h on this 2-core machine
+# (7 epochs of 1,180 steps at ~1.5 steps/s); run it with --max-minutes across sessions, it resumes.
 # Data: out/datasets/sim as in transfer_3_all_sim.yaml, and hplan data import
 # ../shared/data/real --out out/real, then hplan data build --from out/real
 # --out out/datasets/real --pseudo-ego. Trained on nuScenes and AV2 data, the model inherits
@@ -18,10 +19,11 @@
       pseudo_ego: true
       repeat_domains: [nuscenes_mini, av2]
       repeat_factor: 4
+      repeat_braking: 2
     validation_samples: 2048
     optimisation:
       batch_size: 64
-      epochs: 10
+      epochs: 7
       learning_rate: 0.001
       weight_decay: 0.0001
       warmup_steps: 300

@@ -13,7 +13,8 @@ float64[] map_element_attention
 # Auxiliary outputs of the network.
 ObjectPrediction[] object_predictions
 
-# Map grounding per reference step; element k belongs to time k * grounding_time_step.
+# Map grounding per reference step after its first point; element k belongs to time
+# (k + 1) * grounding_time_step after header.stamp (the reference's point k + 1).
 float64 grounding_time_step         # s
 float64[] lateral_offset_to_route   # m, signed, positive to the left of the route's reference line
 float64[] distance_to_corridor      # m, signed distance to the nearest corridor bound, positive inside

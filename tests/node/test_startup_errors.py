@@ -16,6 +16,7 @@ PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 #: module, node name, the extra parameters it needs to get as far as reading its parameter file.
 NODES = [
+    ("behavior_planner_node.node", "behavior_planner", ["map:=test_track"]),
     ("safety_fallback_node.node", "safety_fallback", ["map:=test_track"]),
     ("trajectory_supervision_node.node", "trajectory_supervision", ["map:=test_track"]),
     ("trajectory_switch_node.node", "trajectory_switch", ["map:=test_track"]),
@@ -43,3 +44,26 @@ def test_an_unknown_map_is_refused_in_the_same_format():
     result = _start("safety_fallback_node.node", ["map:=no_such_map"])
     assert result.returncode == STARTUP_FAILED and "Traceback" not in result.stderr
     assert "safety_fallback: cannot start: " in result.stderr and "no_such_map" in result.stderr
+
+
+def test_the_planner_names_a_missing_or_incompatible_model_file(tmp_path):
+    import dataclasses
+
+    from planning_common.scene_encoder import load_encoder_params
+    from tests.fixtures.planner_models.make_models import model_folder
+
+    missing = tmp_path / "no_such_model"
+    other = model_folder(tmp_path / "other", encoder=dataclasses.replace(load_encoder_params(), history_steps=3))
+    for model, says in ((missing, f"model file {missing} does not exist"),
+                        (other, "trained with another scene-encoder configuration: history_steps 3 (model) vs 5")):
+        result = _start("behavior_planner_node.node", ["map:=test_track", f"model:={model}"])
+        assert result.returncode == STARTUP_FAILED and "Traceback" not in result.stderr, result.stderr
+        last = [line for line in result.stderr.splitlines() if line.strip()][-1]
+        assert last.startswith("behavior_planner: cannot start: model: ") and says in last, result.stderr
+
+
+def test_the_switch_refuses_to_drive_without_supervision_status_outside_the_simulator():
+    result = _start("trajectory_switch_node.node", ["map:=test_track", "switch.require_supervision_status:=false"])
+    assert result.returncode == STARTUP_FAILED and "Traceback" not in result.stderr, result.stderr
+    assert "trajectory_switch: cannot start: switch.require_supervision_status: false is for simulation only" \
+        in result.stderr

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import planning_msgs.msg as pm
 
+from planning_common.explanation import ObjectPrediction, PlannerExplanation
 from planning_common.ros import conversions as cv
 from planning_common.scene import (EgoState, LightState, ObjectClass, ObjectList, Pose2D, PredictedPath, Route,
                                    TrackedObject, TrafficLight, TrafficLightStates)
@@ -171,3 +172,28 @@ def test_supervision_status_with_unusable_fields_is_refused():
         cv.supervision_report_from_msg(msg)
     with pytest.raises(ValueError, match="max_slack groups"):
         cv.supervision_report_to_msg(_report(max_slack={"corridor": 0.0}))
+
+
+def test_planner_explanation_round_trip_keeps_every_field():
+    path = PredictedPath(probability=1.0, time_step=0.5, poses=np.array([[1.0, 2.0, 0.1], [1.5, 2.0, 0.1]]))
+    explanation = PlannerExplanation(
+        stamp=12.5, reference_sequence_number=7, agent_ids=[3, 9], agent_attention=[0.25, 0.5],
+        map_element_ids=[1001, 2002, 3003], map_element_attention=[0.1, 0.0, 0.05],
+        object_predictions=(ObjectPrediction(3, (path,)), ObjectPrediction(9, ())),
+        grounding_time_step=0.5, lateral_offset_to_route=[0.1, -0.2], distance_to_corridor=[1.5, math.nan])
+    msg = cv.explanation_to_msg(explanation)
+    assert msg.header.frame_id == "map" and list(msg.agent_ids) == [3, 9]
+    back = cv.explanation_from_msg(msg)
+    # the heading travels as a quaternion: equal to rounding, everything else exactly
+    np.testing.assert_allclose(back.object_predictions[0].predicted_paths[0].poses, path.poses, atol=1e-12)
+    assert back.object_predictions[1] == ObjectPrediction(9, ())
+    exact = {**back.__dict__, "object_predictions": explanation.object_predictions}
+    assert PlannerExplanation(**exact) == explanation
+    assert PlannerExplanation(**{**exact, "reference_sequence_number": 8}) != explanation
+
+
+def test_planner_explanation_refuses_unpaired_ids_and_weights():
+    with pytest.raises(ValueError, match="agent_ids and agent_attention"):
+        PlannerExplanation(stamp=0.0, reference_sequence_number=0, agent_ids=[1, 2], agent_attention=[0.5],
+                           map_element_ids=[], map_element_attention=[], object_predictions=(),
+                           grounding_time_step=0.5, lateral_offset_to_route=[], distance_to_corridor=[])

@@ -116,3 +116,20 @@ def test_objects_behind_the_ego_state_are_carried_to_now_and_gone_ones_are_left_
             assert agent.states[-1, 0] == pytest.approx(10.0 + 2.0 * 2.9)
             assert agent.valid.all()  # 2 s of history at 0.5 s, all within its track
     assert history.scene_input().agents == []  # the latest list no longer has it
+
+
+def test_an_object_list_newer_than_the_ego_state_keeps_its_objects_at_the_ego_time():
+    """On a car the object list may arrive after the newest ego state: its objects are there now,
+    interpolated to the ego's time where their track spans it, else carried back at their velocity."""
+    history = SceneHistory(load_encoder_params())
+    history.add_ego(_ego(1.0, 5.0))
+    history.add_objects(_objects(1.05, (7, 20.0)))  # first seen 0.05 s after the ego state
+    (agent,) = history.scene_input().agents
+    assert agent.id == 7 and agent.states[-1, 0] == pytest.approx(20.0 - 2.0 * 0.05)
+    history.add_ego(_ego(2.0, 10.0))
+    history.add_objects(_objects(1.95, (7, 21.8)))
+    history.add_objects(_objects(2.05, (7, 22.2)))
+    (agent,) = history.scene_input().agents
+    assert agent.states[-1, 0] == pytest.approx(22.0)  # between its samples at 1.95 and 2.05 s
+    history.add_objects(_objects(2.7, (7, 23.6)))  # more than one history step after the ego state
+    assert history.scene_input().agents == []

@@ -125,3 +125,23 @@ def test_the_data_licence_follows_the_training_domains():
     assert mixed.startswith("non-commercial, share-alike: the model inherits CC BY-NC-SA 4.0")
     assert "nuScenes" in mixed and "Argoverse 2" in mixed
     assert "own data, its owner's terms: fleet/berlin" in data_licence(["fleet/berlin", "sim/urban"])
+
+
+def test_braking_frames_are_the_recorded_stops_and_red_lights_on_the_route():
+    from planning_common.scene_encoder import MAP_ATTRIBUTES
+    from planning_learning.training_data import braking_frames
+
+    a = {name: k for k, name in enumerate(MAP_ATTRIBUTES)}
+    n, m = 4, 3
+    arrays = {"agents": np.zeros((n, 2, 5, 9), np.float32), "future": np.zeros((n, 16, 4), np.float32),
+              "map_attributes": np.zeros((n, m, len(MAP_ATTRIBUTES)), np.float32), "map_mask": np.ones((n, m), bool),
+              "map_points": np.zeros((n, m, 10, 4), np.float32), "map_lanelet_id": np.full((n, m), 7)}
+    arrays["agents"][:, 0, -1, 4] = 10.0  # every ego at 10 m/s
+    arrays["future"][:, :, 3] = 10.0  # keeps its speed ...
+    arrays["future"][0, 8:, 3] = 2.0  # ... but frame 0 brakes to 2 m/s
+    arrays["map_points"][..., 0] = 30.0  # every polyline 30 m ahead
+    arrays["map_attributes"][:, 0, a["on_route"]] = 1.0  # row 0: the route's centerline (lanelet 7)
+    for k in (1, 2):  # row 1: a red light's stop line, on lanelet 7 (frame 1) or off the route (frame 2)
+        arrays["map_attributes"][k, 1, a["kind_stop_line"]] = arrays["map_attributes"][k, 1, a["light_red"]] = 1.0
+    arrays["map_lanelet_id"][2, 1] = 99
+    assert braking_frames(arrays).tolist() == [True, True, False, False]

@@ -23,7 +23,8 @@ from planning_common.vehicle import load_vehicle
 from trajectory_switch_node.events import EventParams, EventRecorder, MessageRingBuffer, BufferedMessage, NS
 from trajectory_switch_node.switch import (CompetenceRule, GeofenceRule, Level, Reason, RuleParams, GeofenceParams,
                                            SupervisionVerdict, SwitchInputs, SwitchParams, TrajectorySwitch,
-                                           build_rules, points_in_polygon)
+                                           build_rules)
+from planning_common.geometry import points_in_polygon
 from trajectory_switch_node.validator import TrajectoryValidator, ValidatorParams
 
 TABLE_DIR = Path(__file__).resolve().parents[1] / "fixtures" / "switch_decisions"
@@ -356,3 +357,10 @@ def test_close_writes_the_pending_event_and_stops_the_writer(tmp_path):
     recorder.trigger(1 * NS, "shutdown mid-window")
     recorder.close()
     assert len(recorder.written) == 1 and not recorder._writer.is_alive()
+
+
+@pytest.mark.parametrize("required, reason", [(True, Reason.STATUS_MISSING), (False, Reason.SUPERVISED_OK)])
+def test_only_the_unsupervised_ablation_selects_a_plan_no_status_confirms(required, reason):
+    switch = make_switch(hysteresis_cycles=1, require_supervision_status=required)
+    decision = switch.step(good_inputs(10.0, status="missing"))
+    assert decision.reason_code == reason, decision.reason

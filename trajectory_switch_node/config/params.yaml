@@ -14,6 +14,7 @@
       future_tolerance: 0.1       # s, [0, 1]: a SupervisionStatus stamped further ahead of the clock too
       warn_after: 1               # cycles, [1, 1000]: consecutive cycles without the supervised plan -> WARN
       error_after: 20             # cycles, [1, 10000]: ... -> ERROR (both invalid is ERROR at once)
+      require_supervision_status: true  # -: a supervised plan needs a SupervisionStatus confirming it; false: simulation only (refused without lock-step and sim time)
     validator:                    # every check: enable, is_critical (non-critical failures are only reported)
       finite: {enable: true, is_critical: true}
       min_points: {enable: true, is_critical: true, min_points: 3}            # points, [2, 10000]

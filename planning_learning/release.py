@@ -1,0 +1,126 @@
+"""Shipping a trained model: ``models/<name>/`` with weights, ONNX export, evaluation and model card.
+
+``publish(run, to, evaluations)`` copies a finished run's ``model.safetensors`` (unchanged: its
+hash is the one the run's card names), exports ``model.onnx`` (parity-checked), and writes
+
+* ``evaluation.json``: the evaluation reports (``hplan evaluate --json``) the card's tables come from;
+* ``evaluation_subset.json``: the report on the reproducible subset (``SUBSET_SEEDS``), which the
+  slow tier re-evaluates and compares within ``SUBSET_TOLERANCE``;
+* ``manifest.json``: the run's training-data manifest (exact logs and index hashes);
+* ``model_card.md``: the run's card (data per domain, command, config, training time, licence),
+  how the data is rebuilt (the expert's seeds, the real logs' import), the evaluation tables with
+  every baseline, the subset's numbers and how to reproduce them, and the known limits.
+
+The subset: validation logs of the expert run that generated ``out/expert90`` (``EXPERT_RUN``),
+regenerated bit-identically from their seeds by ``build_subset`` (``hplan data expert`` is
+deterministic per seed), so anyone can rebuild it in under a minute on a fresh clone.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+#: The expert run behind ``out/datasets/sim``: ``hplan data expert --count 90 --seed 1000 --out out/expert90``.
+EXPERT_RUN = {"count": 90, "seed": 1000, "perturb_share": 0.3, "maps": ["urban", "test_track"]}
+#: Validation logs of that run (urban traffic, urban lead, test-track mixed): the reproducible subset.
+SUBSET_SEEDS = (1005, 1050, 1078)
+SUBSET_STRIDE = 0.5  # s
+SUBSET_TOLERANCE = 0.01  # relative, per metric (absolute 1e-6 for metrics at zero)
+
+
+def build_subset(out: str | Path, echo: Callable[[str], None] = print) -> Path:
+    """Regenerate the subset's expert logs and build their dataset under ``out``; returns the dataset."""
+    from planning_learning.expert_data import run_episode
+    from planning_learning.samples import build_dataset
+
+    out = Path(out)
+    logs = out / "logs"
+    for seed in SUBSET_SEEDS:
+        result = run_episode(seed, str(logs), EXPERT_RUN["perturb_share"], tuple(EXPERT_RUN["maps"]))
+        if result.error:
+            raise RuntimeError(f"expert episode {seed} failed: {result.error}")
+    dataset = out / "dataset"
+    build_dataset([logs], dataset, echo=echo)
+    return dataset
+
+
+def evaluate_subset(model: str | Path, out: str | Path, echo: Callable[[str], None] = print) -> dict:
+    from planning_learning.evaluate import evaluate
+
+    dataset = build_subset(out, echo=echo)
+    return evaluate(model, [dataset], split="val", stride=SUBSET_STRIDE, domain_depth=3, echo=echo)
+
+
+def metric_differences(expected: dict, got: dict) -> list[str]:
+    """Every metric of every domain and method that differs by more than ``SUBSET_TOLERANCE``."""
+    problems = []
+    for domain, entry in expected["domains"].items():
+        other = got["domains"].get(domain)
+        if other is None or other["samples"] != entry["samples"]:
+            problems.append(f"{domain}: {entry['samples']} samples expected, "
+                            f"{None if other is None else other['samples']} got")
+            continue
+        for method, metrics in entry.items():
+            if not isinstance(metrics, dict):
+                continue
+            for name, value in metrics.items():
+                new = other.get(method, {}).get(name)
+                if not isinstance(value, (int, float)) or new is None:
+                    continue
+                if not math.isclose(value, new, rel_tol=SUBSET_TOLERANCE, abs_tol=1e-6):
+                    problems.append(f"{domain} {method} {name}: {value:.6g} expected, {new:.6g} got")
+    return problems
+
+
+def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequence[str]) -> str:
+    from planning_learning.evaluate import markdown_table
+
+    lines = [(run / "model_card.md").read_text().rstrip(), ""]
+    lines += ["## Rebuilding the data", "",
+              f"- simulated: `hplan data expert --count {EXPERT_RUN['count']} --seed {EXPERT_RUN['seed']} "
+              f"--out out/expert90` (episode k is the generated scenario of seed {EXPERT_RUN['seed']} + k, "
+              f"{EXPERT_RUN['perturb_share']:.0%} of them with one displacement of the ego), then "
+              "`hplan data build --from out/expert90 --out out/datasets/sim`;",
+              "- real: `hplan data import ../shared/data/real --out out/real`, then "
+              "`hplan data build --from out/real --out out/datasets/real --pseudo-ego`;",
+              "- the split of every log is a hash of its id (by log, never by sample); `manifest.json` lists "
+              "the exact training logs and each dataset index's SHA-256.", ""]
+    for title, report in evaluations.items():
+        lines += [f"## Evaluation: {title}", "", markdown_table(report).rstrip(), ""]
+    lines += ["## Reproducible subset", "",
+              f"The validation logs of seeds {', '.join(map(str, SUBSET_SEEDS))}, regenerated from their seeds "
+              "(`planning_learning.release.build_subset`); `hplan evaluate --model models/<name> --data "
+              f"SUBSET/dataset --split val --stride {SUBSET_STRIDE} --domain-depth 3` reproduces this table within "
+              f"{SUBSET_TOLERANCE:.0%} (the slow tier checks it: `tests/closed_loop/test_shipped_model.py`).", "",
+              markdown_table(subset).rstrip(), "", "## Known limits", ""]
+    lines += [f"- {limit}" for limit in limits]
+    return "\n".join(lines) + "\n"
+
+
+def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], scratch: str | Path,
+            limits: Sequence[str] = (), echo: Callable[[str], None] = print) -> Path:
+    """Ship ``run`` into ``to``; the subset is rebuilt under ``scratch`` and evaluated there."""
+    from planning_learning.export import export_onnx
+
+    run, to = Path(run), Path(to)
+    weights = run / "model.safetensors"
+    if not weights.is_file():
+        raise FileNotFoundError(f"{weights} does not exist: the run has not finished")
+    to.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(weights, to / "model.safetensors")
+    (to / "model.safetensors").chmod(0o644)  # readable by a container's non-root user
+    export_onnx(to / "model.safetensors", to / "model.onnx")
+    shutil.copyfile(run / "manifest.json", to / "manifest.json")
+    subset = evaluate_subset(to, scratch, echo=echo)
+    (to / "evaluation.json").write_text(json.dumps(evaluations, indent=1) + "\n")
+    (to / "evaluation_subset.json").write_text(json.dumps(subset, indent=1) + "\n")
+    (to / "model_card.md").write_text(_card(run, evaluations, subset, limits))
+    return to
+
+
+__all__ = ["EXPERT_RUN", "SUBSET_SEEDS", "SUBSET_TOLERANCE", "build_subset", "evaluate_subset",
+           "metric_differences", "publish"]
