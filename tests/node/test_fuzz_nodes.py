@@ -54,10 +54,12 @@ STAMP_OFFSETS = [0.0, -0.05, -0.5, -5.0, -1e6, 0.5, 10.0, 1e6]  # s from now
 # --------------------------------------------------------------------------- the oracle
 #: Input class -> the designed reaction, per node. Checked by ``_check_oracle`` on examples of that class.
 ORACLE = {
-    "ego non-finite": {"safety_fallback": "publishes nothing (no_publish)",
+    "ego non-finite": {"behavior_planner": "publishes no reference, says why",
+                       "safety_fallback": "publishes nothing (no_publish)",
                        "trajectory_supervision": "publishes no trajectory, a failed status",
                        "ackermann_controller": "controlled stop"},
-    "objects non-finite": {"safety_fallback": "safe stop (a SAFE_STOP trajectory)"},
+    "objects non-finite": {"behavior_planner": "publishes no reference, names the object",
+                           "safety_fallback": "safe stop (a SAFE_STOP trajectory)"},
     "selected trajectory unusable (empty, NaN, bad enum)": {"ackermann_controller": "controlled stop"},
     "fallback trajectory non-finite, nothing supervised": {"trajectory_switch": "selects nothing"},
 }
@@ -217,11 +219,13 @@ def _capture(publisher) -> list:
 # --------------------------------------------------------------------------- the nodes
 
 
-def _planner_node(ros, module: str, name: str):
+def _planner_node(ros, module: str, name: str, *overrides: Parameter):
     import importlib
 
-    cls = {"safety_fallback": "SafetyFallbackNode", "trajectory_supervision": "TrajectorySupervisionNode"}[name]
-    node = ros.node(name, cli_args=ros_remap_args(name), parameter_overrides=[Parameter("map", value="test_track")])
+    cls = {"safety_fallback": "SafetyFallbackNode", "trajectory_supervision": "TrajectorySupervisionNode",
+           "behavior_planner": "BehaviorPlannerNode"}[name]
+    node = ros.node(name, cli_args=ros_remap_args(name),
+                    parameter_overrides=[Parameter("map", value="test_track"), *overrides])
     adapter = getattr(importlib.import_module(module), cls)(node)
     adapter.timer.cancel()  # the test runs the cycles
     return adapter
@@ -255,6 +259,38 @@ def _fuzz_fallback(ros, track, examples: int) -> None:
         if classes == {"objects non-finite"}:
             assert state == "safe_stop" and trajectories and trajectories[-1].source == TrajectorySource.SAFE_STOP, \
                 ORACLE["objects non-finite"]["safety_fallback"]
+
+    run()
+
+
+def _fuzz_behavior_planner(ros, track, examples: int, tmp_path) -> None:
+    from tests.fixtures.planner_models.make_models import model_folder
+
+    model = model_folder(tmp_path / "model")
+    adapter = _planner_node(ros, "behavior_planner_node.node", "behavior_planner",
+                            Parameter("model", value=str(model)))
+    keys = ("ego", "objects", "lights", "route")
+    explanations = _capture(adapter.explanation_publisher)
+
+    @settings(max_examples=examples, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    @given(st.data())
+    def run(data):
+        scene, classes = _draw_scene(data, adapter.node, track, keys)
+        explanations.clear()
+        references, diagnostics = _run_planner(adapter, scene, keys)
+        # a reference is a proposal the supervision makes drivable: judged on its structure only
+        for msg in references:
+            reference = trajectory_from_msg(msg)
+            assert len(reference) == 17 and np.all(np.diff(reference.t) > 0)
+            assert all(np.all(np.isfinite(getattr(reference, f))) for f in ("x", "y", "heading", "velocity"))
+        assert len(explanations) == len(references), "an explanation beside every reference"
+        message = diagnostics[-1].status[0].message
+        if classes == {"ego non-finite"}:
+            assert not references and "ego state" in message, ORACLE["ego non-finite"]["behavior_planner"]
+        if classes == {"objects non-finite"}:
+            assert not references and "non-finite values in object(s) 5" in message, \
+                ORACLE["objects non-finite"]["behavior_planner"]
 
     run()
 
@@ -344,7 +380,7 @@ def _fuzz_controller(ros, track, examples: int) -> None:
     run()
 
 
-FUZZERS = {"safety_fallback": _fuzz_fallback, "trajectory_supervision": _fuzz_supervision,
+FUZZERS = {"behavior_planner": _fuzz_behavior_planner, "safety_fallback": _fuzz_fallback, "trajectory_supervision": _fuzz_supervision,
            "trajectory_switch": _fuzz_switch, "ackermann_controller": _fuzz_controller}
 
 
@@ -354,7 +390,7 @@ def track() -> HDMap:
 
 
 def _fuzz(name, ros, track, examples, tmp_path):
-    if name == "trajectory_switch":
+    if name in ("trajectory_switch", "behavior_planner"):
         FUZZERS[name](ros, track, examples, tmp_path)
     else:
         FUZZERS[name](ros, track, examples)
