@@ -154,6 +154,7 @@ NODE_PORTS: dict[str, tuple[Port, ...]] = {
         ("~/input/supervised", T.SUPERVISED), ("~/input/supervision_status", T.SUPERVISION_STATUS),
         ("~/input/fallback", T.FALLBACK), ("~/input/ego_state", T.EGO_STATE), ("~/input/objects", T.OBJECTS),
         ("~/input/traffic_lights", T.TRAFFIC_LIGHTS), ("~/input/route", T.ROUTE),
+        ("~/input/reference", T.REFERENCE), ("~/input/explanation", T.EXPLANATION),  # recorded into event bags
         ("~/output/trajectory", T.SELECTED), ("~/output/decision", T.SWITCH_DECISION),
     ),
     # Simulation only (stack learned-unsupervised): the learned reference at the switch's 0.1 s, no supervision.

@@ -1,4 +1,5 @@
-"""Data-collection events: the switch's inputs around every switch to the fallback.
+"""Data-collection events: the switch's inputs, the learned reference and its explanation around
+every switch to the fallback.
 
 No ROS graph and no rclpy needed: the node feeds every received message into an
 :class:`EventRecorder`, calls :meth:`EventRecorder.trigger` when it switches
@@ -46,7 +47,9 @@ class EventParams:
                             description="where event bags go: an absolute path on a vehicle; a relative one is "
                                         "relative to the working directory")
     pre: float = parameter(10.0, unit="s", low=0.0, high=60.0, description="recorded span before the switch")
-    post: float = parameter(5.0, unit="s", low=0.0, high=60.0, description="recorded span after the switch")
+    post: float = parameter(9.0, unit="s", low=0.0, high=60.0,
+                            description="recorded span after the switch (at least the planner's 8 s horizon, so "
+                                        "that an event's frames have their future)")
     min_interval: float = parameter(30.0, unit="s", low=0.0, high=3600.0,
                                     description="triggers closer than this to the last accepted one are dropped")
     max_disk_mb: float = parameter(512.0, unit="MiB", low=0.0, high=1e6,

@@ -51,6 +51,12 @@ INPUTS = {
     "~/input/traffic_lights": "traffic_lights",
     "~/input/route": "route",
 }
+#: Ports the switch only records into its event bags (what the learned planner proposed and why),
+#: so that an event holds every /env/* topic, the reference and its explanation: training data.
+RECORDED = {
+    "~/input/reference": "reference",
+    "~/input/explanation": "explanation",
+}
 
 
 class TrajectorySwitchNode:
@@ -90,6 +96,10 @@ class TrajectorySwitchNode:
             subscription = create_port_subscription(node, NODE_KEY, port_name,
                                                     lambda msg, key=key: self._receive(key, msg))
             self._topics[key] = (subscription.topic_name, port_types[port_name])
+        for port_name, key in RECORDED.items():
+            subscription = create_port_subscription(node, NODE_KEY, port_name,
+                                                    lambda msg, key=key: self._record(key, msg))
+            self._topics[key] = (subscription.topic_name, port_types[port_name])
         # Every event bag carries the route (latched, published once) and names the map, so
         # that hplan data import can turn it into training data.
         self.events = EventRecorder(self.params.events, serialize_message, latched_topics=(self._topics["route"][0],),
@@ -108,6 +118,9 @@ class TrajectorySwitchNode:
 
     def _receive(self, key: str, msg: object) -> None:
         self.latest[key] = msg
+        self._record(key, msg)
+
+    def _record(self, key: str, msg: object) -> None:
         topic, msg_type = self._topics[key]
         self.events.record(topic, msg_type, self._now_ns(), msg)
 

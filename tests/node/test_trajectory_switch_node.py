@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from planning_msgs.msg import StepAck, SupervisionStatus
+from planning_msgs.msg import PlannerExplanation, StepAck, SupervisionStatus
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
@@ -41,8 +41,10 @@ class Inputs:
     def __init__(self, node) -> None:
         self.node = node
         self.publishers = {key: create_topic_publisher(node, key) for key in
-                           (T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK, T.EGO_STATE, T.OBJECTS, T.CLOCK)}
-        self.send = {T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK, T.EGO_STATE, T.OBJECTS}
+                           (T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK, T.EGO_STATE, T.OBJECTS, T.CLOCK,
+                            T.REFERENCE, T.EXPLANATION)}
+        self.send = {T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK, T.EGO_STATE, T.OBJECTS, T.REFERENCE,
+                     T.EXPLANATION}
         self.stamps: set[float] = set()  # s, of every trajectory published
 
     def publish(self, now: float | None = None) -> None:
@@ -54,6 +56,8 @@ class Inputs:
             T.SUPERVISED: self._trajectory(now, TrajectorySource.SUPERVISED, SEQ),
             T.FALLBACK: self._trajectory(now, TrajectorySource.FALLBACK, 3),
             T.SUPERVISION_STATUS: SupervisionStatus(output_sequence_number=SEQ, success=True),
+            T.REFERENCE: self._trajectory(now, TrajectorySource.LEARNED_REFERENCE, SEQ),  # recorded only
+            T.EXPLANATION: PlannerExplanation(reference_sequence_number=SEQ),  # recorded only
         }
         messages[T.SUPERVISION_STATUS].header.stamp = seconds_to_time(now)
         self.stamps.add(time_to_seconds(messages[T.FALLBACK].header.stamp))
@@ -112,7 +116,8 @@ def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
     with BagReader(switch.events.written[0]) as reader:
         topics = {m.topic for m in reader.messages()}
         span_s = reader.duration_ns * 1e-9
-    assert {"/planning/supervised", "/planning/fallback", "/env/ego_state", "/planning/switch_decision"} <= topics
+    assert {"/planning/supervised", "/planning/fallback", "/env/ego_state", "/planning/switch_decision",
+            "/planning/reference", "/planning/explanation"} <= topics  # what the learned planner proposed, too
     assert 0.3 <= span_s <= 1.3 + 0.2  # pre + post, plus a cycle of slack
 
     # Both candidates gone: the switch publishes nothing (never an old plan re-stamped) and raises ERROR.

@@ -88,7 +88,7 @@
       enable: true
       folder: out/switch_events   # on a vehicle an absolute path; a relative one is relative to the working directory
       pre: 10.0                   # s, [0, 60]
-      post: 5.0                   # s, [0, 60]
+      post: 9.0                   # s, [0, 60]: at least the learned planner's 8 s horizon
       min_interval: 30.0          # s, [0, 3600]: rate limit
       max_disk_mb: 512.0          # MiB, [0, 1e6]: disk budget of the folder
       queue_size: 4               # events, [1, 100]: waiting for the writer thread; more are dropped and counted
