@@ -44,6 +44,30 @@ def history_at(t: np.ndarray, columns: np.ndarray, times: np.ndarray) -> tuple[n
     return states, valid
 
 
+def histories_at(tracks: list[np.ndarray], times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``history_at`` for many tracks at once (each ``(S_i, 6)``: t, then the five columns), with
+    the same linear interpolation to within rounding: ``(n, len(times), 5)`` states and
+    ``(n, len(times))`` validity. A 10 Hz node cycle builds 60 agents' histories in one pass."""
+    n, width = len(tracks), max((len(track) for track in tracks), default=1)
+    data = np.full((n, width, 6), np.inf)
+    lengths = np.array([len(track) for track in tracks], dtype=np.int64)
+    for k, track in enumerate(tracks):
+        data[k, :len(track)] = track
+    t = data[:, :, 0]
+    first, last = t[:, 0], t[np.arange(n), lengths - 1]
+    valid = (times[None, :] >= first[:, None] - TIME_TOLERANCE) & (times[None, :] <= last[:, None] + TIME_TOLERANCE)
+    below = (t[:, :, None] <= times[None, None, :]).sum(axis=1) - 1  # (n, H): the sample at or before each time
+    low = np.clip(below, 0, np.maximum(lengths - 2, 0)[:, None])
+    high = np.minimum(low + 1, (lengths - 1)[:, None])
+    rows = np.arange(n)[:, None]
+    t0, t1 = t[rows, low], t[rows, high]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        weight = np.where(t1 > t0, np.clip((times[None, :] - t0) / (t1 - t0), 0.0, 1.0), 0.0)
+    lower, upper = data[rows, low, 1:], data[rows, high, 1:]
+    states = np.where(valid[..., None], lower + weight[..., None] * (upper - lower), 0.0)
+    return states, valid
+
+
 class _Track:
     """The recent samples of one ego or object, heading unwrapped as they arrive."""
 
@@ -130,13 +154,17 @@ class SceneHistory:
         now = self.ego.stamp
         times = self.history_times(now)
         ego = AgentHistory(0, ObjectClass.CAR, *self._ego_box, *self._ego.at(times))
-        agents = []
+        here = []
         for object_id in self._present:
             track = self._objects.get(object_id)
             last = track.samples[-1] if track is not None else None
             if last is None or abs(now - last[0]) > self.params.history_step + TIME_TOLERANCE:
                 continue  # not reported within one history step of now: not there now
-            states, valid = track.at(times)
+            here.append((object_id, track))
+        all_states, all_valid = histories_at([np.array(track.samples) for _, track in here], times)
+        agents = []
+        for (object_id, track), states, valid in zip(here, all_states, all_valid):
+            last = track.samples[-1]
             if not valid[-1]:
                 # Objects come at their own rate, behind the ego state or (a newer list than the
                 # newest ego state) just ahead of it: the sample nearest now is carried to now at
@@ -153,4 +181,4 @@ class SceneHistory:
                           route.goal if route is not None else None)
 
 
-__all__ = ["SceneHistory", "history_at"]
+__all__ = ["SceneHistory", "histories_at", "history_at"]

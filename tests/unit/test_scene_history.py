@@ -133,3 +133,21 @@ def test_an_object_list_newer_than_the_ego_state_keeps_its_objects_at_the_ego_ti
     assert agent.states[-1, 0] == pytest.approx(22.0)  # between its samples at 1.95 and 2.05 s
     history.add_objects(_objects(2.7, (7, 23.6)))  # more than one history step after the ego state
     assert history.scene_input().agents == []
+
+
+def test_many_histories_at_once_equal_one_at_a_time():
+    from planning_common.scene_history import histories_at, history_at
+
+    rng = np.random.default_rng(3)
+    tracks = []
+    for length in (1, 2, 7, 26):
+        t = np.sort(rng.uniform(0.0, 3.0, length)) if length > 1 else np.array([2.0])
+        tracks.append(np.column_stack((np.unique(t) if length > 1 else t,
+                                       rng.normal(size=(len(np.unique(t)) if length > 1 else 1, 5)))))
+    times = np.array([0.5, 1.0, 1.5, 2.0, 2.5])
+    states, valid = histories_at(tracks, times)
+    for k, track in enumerate(tracks):
+        one_states, one_valid = history_at(track[:, 0], track[:, 1:], times)
+        np.testing.assert_array_equal(valid[k], one_valid)
+        np.testing.assert_allclose(states[k], one_states, rtol=0, atol=1e-12)
+    assert histories_at([], times)[0].shape == (0, 5, 5)
