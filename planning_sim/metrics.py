@@ -101,6 +101,24 @@ class AgentBox:
 AT_FAULT_KINDS = ("stopped_track", "active_front")
 
 
+def lateral_deviation(reference, trajectory) -> np.ndarray:
+    """Per point of ``trajectory`` within ``reference``'s time span, its distance (m) to the
+    reference's path (the polyline through its points): how far the supervision moved the plan."""
+    start, end = reference.stamp + reference.t[0], reference.stamp + reference.t[-1]
+    times = trajectory.stamp + trajectory.t
+    points = np.column_stack((trajectory.x, trajectory.y))[(times >= start - 1e-9) & (times <= end + 1e-9)]
+    path = np.column_stack((reference.x, reference.y))
+    if len(points) == 0 or len(path) < 2:
+        return np.zeros(0)
+    a, b = path[:-1], path[1:]
+    d = b - a
+    length2 = np.maximum(np.sum(d * d, axis=1), 1e-12)
+    u = np.clip(np.einsum("pk,sk->ps", points, d) - np.sum(a * d, axis=1), 0.0, None) / length2
+    u = np.minimum(u, 1.0)
+    nearest = a[None] + u[..., None] * d[None]
+    return np.min(np.linalg.norm(points[:, None] - nearest, axis=-1), axis=1)
+
+
 @dataclass(frozen=True)
 class CollisionEvent:
     time: float  # s, first overlapping update

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from builtin_interfaces.msg import Time
@@ -49,6 +50,7 @@ from planning_common.trajectory import TrajectorySource
 from planning_common.vehicle_interface import (COMMAND_IDS, AccelerationCommand, FrameChecker, FrameEncoder,
                                                SteeringCommand, VehicleMode, open_bus, receive_frame, send_frame)
 from planning_sim.lockstep import LockstepBook
+from planning_sim.metrics import lateral_deviation
 from planning_sim.world import World
 
 NS = 1_000_000_000
@@ -135,6 +137,11 @@ class Simulator:
         create_topic_subscription(self.node, T.SWITCH_DECISION, self._on_decision)
         # The selected plan, for the stopping error of every standstill (metrics.StandstillLog).
         create_topic_subscription(self.node, T.SELECTED, self._on_selected)
+        # The learned reference against what the supervision made of it: is the planner doing the driving?
+        self._reference = None
+        self.reference_deviations: list[np.ndarray] = []  # m, per supervised plan, per point
+        create_topic_subscription(self.node, T.REFERENCE, self._on_reference)
+        create_topic_subscription(self.node, T.SUPERVISED, self._on_supervised)
         self.book = LockstepBook(params.participants) if params.lockstep else None
         if self.book is not None:
             create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)
@@ -160,6 +167,20 @@ class Simulator:
             self.world.observe_selected(trajectory_from_msg(message))
         except ValueError:
             pass  # an unusable plan promises no rest point; the controller rejects it too
+
+    def _on_reference(self, message: Any) -> None:
+        try:
+            self._reference = trajectory_from_msg(message)
+        except ValueError:
+            self._reference = None
+
+    def _on_supervised(self, message: Any) -> None:
+        if self._reference is None:
+            return
+        try:
+            self.reference_deviations.append(lateral_deviation(self._reference, trajectory_from_msg(message)))
+        except ValueError:
+            pass  # an unusable plan: the switch rejects it, and there is nothing to compare
 
     def _on_decision(self, decision: Any) -> None:
         self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1
@@ -333,6 +354,10 @@ class Simulator:
                        if source in (TrajectorySource.FALLBACK, TrajectorySource.SAFE_STOP))
         summary["switch_decisions"] = {TrajectorySource(k).name: v for k, v in sorted(self.selected_sources.items())}
         summary["fallback_share"] = fallback / decisions if decisions else None
+        deviations = np.concatenate(self.reference_deviations) if self.reference_deviations else np.zeros(0)
+        summary["reference_deviation"] = ({"median_m": float(np.median(deviations)),
+                                           "p95_m": float(np.percentile(deviations, 95)),
+                                           "plans": len(self.reference_deviations)} if deviations.size else None)
         summary["can"] = {"accepted_frames": self.checker.accepted,
                           "rejected_frames": {str(getattr(k, "value", k)): v for k, v in self.checker.rejections.items()},
                           "bus_errors": len(self.bus_errors)}

@@ -36,6 +36,8 @@ def result_row(summary: dict) -> dict:
         "max_creep_at_standstill_m": metrics["max_creep_at_standstill"],
         "fallback_share": summary["fallback_share"],
         "lateral_error_rms_m": summary["lateral_error_rms"],
+        # the learned reference vs the supervised trajectory (stacks with a learned planner and a supervision)
+        "reference_deviation_median_m": (summary.get("reference_deviation") or {}).get("median_m"),
         "failures": summary["failures"],
         "missed_deadlines": len(summary["missed_deadlines"]),
         "node_deaths": summary.get("node_deaths", {}),

@@ -327,3 +327,17 @@ def test_a_standstill_after_the_plan_went_stale_is_unplanned():
     log.plan(_braking_plan(0.0, 4.0, 0.0))
     log.update(0.5, _at(1.5, 0.0, 0.5))
     assert log.summary()["unplanned_standstills"] == 1 and log.summary()["max_abs_stopping_error"] is None
+
+
+def test_the_lateral_deviation_of_a_plan_from_its_reference():
+    from planning_common.resampling import straight_line_trajectory
+    from planning_common.trajectory import TrajectorySource
+    from planning_sim.metrics import lateral_deviation
+
+    reference = straight_line_trajectory(0.0, 0.0, 0.0, 10.0, 0.5, 16, stamp=1.0,
+                                         source=TrajectorySource.LEARNED_REFERENCE)
+    shifted = straight_line_trajectory(0.0, 0.3, 0.0, 10.0, 0.1, 50, stamp=1.2, source=TrajectorySource.SUPERVISED)
+    deviation = lateral_deviation(reference, shifted)
+    assert len(deviation) == 51 and np.allclose(deviation, 0.3)  # every point within the reference's 8 s
+    late = straight_line_trajectory(0.0, 0.0, 0.0, 10.0, 0.1, 50, stamp=8.5, source=TrajectorySource.SUPERVISED)
+    assert len(lateral_deviation(reference, late)) == 6  # only the points up to the reference's end (9 s)
