@@ -145,3 +145,34 @@ def test_braking_frames_are_the_recorded_stops_and_red_lights_on_the_route():
         arrays["map_attributes"][k, 1, a["kind_stop_line"]] = arrays["map_attributes"][k, 1, a["light_red"]] = 1.0
     arrays["map_lanelet_id"][2, 1] = 99
     assert braking_frames(arrays).tolist() == [True, True, False, False]
+
+
+def test_the_promotion_rule_refuses_a_seeded_worse_candidate_and_promotes_a_better_one(dataset, tmp_path):
+    import torch
+
+    from behavior_planner_node.model_file import load_model, save_model
+    from planning_learning.evaluate import evaluate
+    from planning_learning.promotion import judge
+
+    trainer = Trainer(load_train_config(_config(dataset, "promotion", optimisation={
+        "batch_size": 16, "epochs": 6, "warmup_steps": 2, "learning_rate": 3e-3})), echo=lambda _: None)
+    trainer.run()
+    trained = dataset / "promotion" / "model.safetensors"
+    network = load_model(trained).network
+    generator = torch.Generator().manual_seed(11)
+    with torch.no_grad():  # the seeded worse candidate: the trained weights with noise
+        for parameter in network.parameters():
+            parameter.add_(0.5 * torch.randn(parameter.shape, generator=generator))
+    worse = tmp_path / "worse.safetensors"
+    save_model(worse, network, name="worse", version="0")
+    reports = {name: evaluate(path, [dataset / "dataset"], split=None, stride=1.0, domain_depth=3,
+                              echo=lambda _: None) for name, path in (("trained", trained), ("worse", worse))}
+    refused = judge(reports["trained"], reports["worse"])
+    assert not refused.promote and any("pos_ade_8s" in reason for reason in refused.reasons)
+    promoted = judge(reports["worse"], reports["trained"])
+    assert promoted.promote, promoted.table()
+    assert "Verdict: promoted" in promoted.table() and "| worse |" not in promoted.table()
+    with pytest.raises(ValueError, match="not the same samples"):
+        other = {**reports["worse"], "domains": {d: {**e, "samples": e["samples"] + 1}
+                                                 for d, e in reports["worse"]["domains"].items()}}
+        judge(reports["trained"], other)
