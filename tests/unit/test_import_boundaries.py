@@ -79,3 +79,18 @@ def test_no_module_imports_against_the_layering(loaded):
     broken = {module: sorted(_forbidden(module) & packages) for module, packages in loaded.items()
               if _forbidden(module) & packages}
     assert not broken, "imports against the layering (module: what it pulled in): " + json.dumps(broken, indent=1)
+
+
+def test_the_planner_node_runs_onnx_runtime_without_torch(tmp_path):
+    """A planner image may carry no torch: the node and its onnxruntime backend must not import it."""
+    from tests.fixtures.planner_models.make_models import model_folder
+
+    model = model_folder(tmp_path / "model")
+    code = ("import json, sys; import behavior_planner_node.node; "
+            "from behavior_planner_node.inference import open_backend; "
+            "from planning_common.scene_encoder import load_encoder_params; "
+            f"open_backend({str(model)!r}, 'onnxruntime', load_encoder_params()); "
+            "print(json.dumps('torch' in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) is False
