@@ -43,8 +43,9 @@ from planning_common.scene_history import SceneHistory
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams
 
-#: The model the node loads when ``model`` is empty: trained by this project (its model card says how).
-SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "planner-v1"
+#: The model the node loads when ``model`` is empty: trained by this project (its model card says how;
+#: the candidate planner-v1 was not promoted over it, see the README).
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "transfer-3-all-sim"
 #: m: below this per-step travel the heading of a predicted object path is carried, not re-estimated
 _STILL = 0.05
 

@@ -22,6 +22,7 @@ unusable input, a NaN in the scene or a non-finite network output: no reference,
 
 from __future__ import annotations
 
+import gc
 import sys
 
 from rclpy.time import Time
@@ -56,7 +57,11 @@ class BehaviorPlannerNode(PlannerNode):
         info = backend.info
         self.node.get_logger().info(f"model {info.name} {info.version} ({info.path}, sha256 {info.sha256[:12]}) "
                                     f"on {backend.name}, {params.threads} thread(s)")
-        return BehaviorPlanner(hdmap, params, vehicle, backend, encoder)
+        planner = BehaviorPlanner(hdmap, params, vehicle, backend, encoder)
+        # Everything loaded so far (map, encoder, model) lives as long as the process: out of the
+        # garbage collector's sight, so that its collections in the 10 Hz cycle stay short.
+        gc.freeze()
+        return planner
 
     def create_publishers(self) -> None:
         self.explanation_publisher = self.create_port_publisher("~/output/explanation")

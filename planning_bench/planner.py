@@ -6,7 +6,7 @@ Each cycle is what ``behavior_planner_node`` does per timer tick: the latest ego
 list (59 agents), lights and route messages become core types (``planning_common.ros.conversions``),
 the core extends its history and builds the scene, the network runs, and the reference and its
 explanation become messages. The inputs move on by 0.1 s per cycle (the agents at their speeds),
-so the history is a live one. The model is the shipped one (``models/planner-v1``), another
+so the history is a live one. The model is the shipped one (``models/transfer-3-all-sim``), another
 folder, or -- where none is given or shipped -- a freshly initialised network of the shipped
 configuration (the time depends on the shape, not on the weights). Reports; asserts nothing.
 """
@@ -14,6 +14,7 @@ configuration (the time depends on the shape, not on the weights). Reports; asse
 from __future__ import annotations
 
 import dataclasses
+import gc
 import tempfile
 import time
 from pathlib import Path
@@ -96,6 +97,7 @@ def bench_planner(model: str | None, cycles: int, threads: int, echo: Callable[[
             params = BehaviorPlannerParams(model=str(folder), backend=backend, threads=threads)
             inference = open_backend(folder, backend, encoder, "cpu", threads)
             planner = BehaviorPlanner(hdmap, params, vehicle, inference, encoder)
+            gc.freeze()  # as the node does after loading
             rows = []
             for k, (t, ego, objects, lights, route) in enumerate(messages):
                 started = time.perf_counter()

@@ -48,6 +48,10 @@ def angle_difference(a, b):
 
 def yaw_to_quaternion(yaw):
     """A rotation by ``yaw`` (rad) about z as a unit quaternion ``(x, y, z, w)``."""
+    if type(yaw) is float:  # one pose of a message: math, several times faster than numpy
+        if not math.isfinite(yaw):
+            return 0.0, 0.0, math.nan, math.nan  # a non-finite yaw gives a NaN quaternion, as below
+        return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
     half = np.asarray(yaw, dtype=np.float64) / 2.0
     with np.errstate(invalid="ignore"):  # a non-finite yaw gives a NaN quaternion, as it should
         z, w = np.sin(half), np.cos(half)

@@ -7,7 +7,7 @@
 /**:
   ros__parameters:
     behavior_planner:
-      model: ""                 # -, a model folder (model.safetensors, model.onnx) or file; "": models/planner-v1
+      model: ""                 # -, a model folder (model.safetensors, model.onnx) or file; "": models/transfer-3-all-sim
       backend: onnxruntime      # -, torch | onnxruntime
       device: cpu               # -, torch: cpu, cuda, cuda:N; onnxruntime: cpu
       threads: 1                # -, [1, 64]: inference threads

@@ -1,0 +1,36 @@
+"""The shipped model against its card: the reproducible subset of the simulated validation split,
+regenerated from its seeds on this machine, evaluates to the card's numbers within 1 %; and the
+shipped folder holds what the card promises."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from behavior_planner_node.core import SHIPPED_MODEL
+from behavior_planner_node.inference import open_backend
+from behavior_planner_node.model_file import file_sha256
+from planning_common.scene_encoder import load_encoder_params
+from planning_learning.release import SUBSET_SEEDS, evaluate_subset, metric_differences
+
+
+def test_the_shipped_folder_holds_weights_export_card_and_evaluations():
+    encoder = load_encoder_params()
+    card = (SHIPPED_MODEL / "model_card.md").read_text()
+    for backend in ("torch", "onnxruntime"):
+        info = open_backend(SHIPPED_MODEL, backend, encoder).info
+        assert info.name and info.version and info.steps == 16 and info.step == 0.5
+    assert file_sha256(SHIPPED_MODEL / "model.safetensors") in card  # the card names the very weights
+    assert (SHIPPED_MODEL / "model.safetensors").stat().st_size < 8 * 2**20  # a few MB at most
+    subset = json.loads((SHIPPED_MODEL / "evaluation_subset.json").read_text())
+    assert subset["domains"] and "## Reproducible subset" in card and "## Known limits" in card
+    assert all(str(seed) in card for seed in SUBSET_SEEDS)
+
+
+@pytest.mark.long
+def test_the_card_subset_is_reproduced_within_one_percent(tmp_path):
+    expected = json.loads((SHIPPED_MODEL / "evaluation_subset.json").read_text())
+    got = evaluate_subset(SHIPPED_MODEL, tmp_path, echo=lambda _: None)
+    assert metric_differences(expected, got) == []
+    assert got["provenance"]["model_sha256"] == expected["provenance"]["model_sha256"]
