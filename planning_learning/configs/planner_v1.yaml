@@ -1,8 +1,10 @@
 # The candidate for the shipped model: every simulated domain and the real train logs, the
 # small real set (nuScenes-mini, Argoverse 2; with their pseudo-ego windows) repeated 4 times
 # per epoch beside 51,483 simulated samples, and the 11,158 frames in which the driver brakes or
-# faces a red light on its route twice (75,557 per epoch). About 1.5 h on this 2-core machine
-# (7 epochs of 1,180 steps at ~1.5 steps/s); run it with --max-minutes across sessions, it resumes.
+# faces a red light on its route twice (75,557 per epoch). 95.1 min of training on this 2-core
+# machine (7 epochs of 1,180 steps); run it with --max-minutes across sessions, it resumes.
+# Measured: not promoted over transfer_3_all_sim (worse in 6 of 7 simulated validation domains
+# and on the AV2 log; README, "The candidate planner-v1").
 # Data: out/datasets/sim as in transfer_3_all_sim.yaml, and hplan data import
 # ../shared/data/real --out out/real, then hplan data build --from out/real
 # --out out/datasets/real --pseudo-ego. Trained on nuScenes and AV2 data, the model inherits
