@@ -151,7 +151,7 @@ class BehaviorPlanner:
                     stamp_problem("objects", now, inputs.objects.stamp, p.input_timeout, p.future_tolerance),
                     stamp_problem("traffic lights", now, inputs.lights.stamp, p.input_timeout, p.future_tolerance)]
         ego = inputs.ego
-        if not all(math.isfinite(v) for v in (ego.pose.x, ego.pose.y, ego.pose.heading, ego.velocity)):
+        if not ego.is_finite():  # any field: a NaN anywhere means the state estimate cannot be trusted
             problems.append("non-finite ego state")
         bad = _non_finite_objects(inputs.objects)
         if bad:

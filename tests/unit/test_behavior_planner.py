@@ -117,6 +117,7 @@ NAN_CAR = TrackedObject(id=9, object_class=ObjectClass.CAR, pose=Pose2D(math.nan
     ({"lights": TrafficLightStates(13.0)}, "traffic lights stamped"),
     ({"objects": ObjectList(12.5, (NAN_CAR,))}, "non-finite values in object(s) 9"),
     ({"ego": EgoState(12.5, Pose2D(50.0, 0.0, EAST), math.nan, 0.0, 0.0, 0.0)}, "non-finite ego state"),
+    ({"ego": EgoState(12.5, Pose2D(50.0, 0.0, EAST), 8.0, math.nan, 0.0, 0.0)}, "non-finite ego state"),
 ])
 def test_bad_input_gives_no_reference_and_says_why(models, track, overrides, reason):
     output = _drive(_planner(track, models["good"]), track, **overrides)
