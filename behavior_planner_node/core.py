@@ -114,15 +114,6 @@ class LearnedPlannerOutput:
                 "history_dropped_samples": str(self.dropped_samples)}
 
 
-def _non_finite_objects(objects: ObjectList) -> list[int]:
-    bad = []
-    for obj in objects.objects:
-        values = (obj.pose.x, obj.pose.y, obj.pose.heading, *obj.velocity, obj.length, obj.width)
-        if not all(math.isfinite(float(v)) for v in values):
-            bad.append(obj.id)
-    return bad
-
-
 class BehaviorPlanner:
     """The learned planner behind the planner interface (see the module docstring)."""
 
@@ -153,7 +144,7 @@ class BehaviorPlanner:
         ego = inputs.ego
         if not ego.is_finite():  # any field: a NaN anywhere means the state estimate cannot be trusted
             problems.append("non-finite ego state")
-        bad = _non_finite_objects(inputs.objects)
+        bad = [obj.id for obj in inputs.objects.objects if not obj.is_finite()]  # any field, as for the ego
         if bad:
             problems.append(f"non-finite values in object(s) {', '.join(str(i) for i in bad[:5])}")
         if not inputs.route.is_valid():

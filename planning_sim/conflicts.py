@@ -63,11 +63,9 @@ def conflict_zones(hdmap: HDMap, route: Sequence[int]) -> list[ConflictZone]:
                 common = set(hdmap.successors(lanelet)) & set(hdmap.successors(other))
                 if common:
                     successor = min(common)
-                    centerline = hdmap.lane(successor).centerline
-                    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(centerline, axis=0).T))))
                     points = _grid(_outline(hdmap, successor))
-                    start = centerline[0]
-                    points = points[np.hypot(*(points - start).T) <= MERGE_DEPTH] if arc[-1] > 0 else points
+                    start = hdmap.lane(successor).centerline[0]
+                    points = points[np.hypot(*(points - start).T) <= MERGE_DEPTH]
             if len(points):
                 zones.append(ConflictZone(lanelet, other, points))
     return zones
