@@ -17,7 +17,9 @@ def test_hybrid_stops_behind_a_stopped_vehicle(drive):
     assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
 
 
+# The 105 s demo through five processes (194 s here; CI machines are slower than the default 300 s allows).
 @pytest.mark.long
+@pytest.mark.timeout(900)
 def test_hybrid_drives_the_demo_and_gives_the_challenger_priority(drive, report_figure):
     summary = drive("hybrid", "test_track_demo")
     assert summary["success"], summary["failures"]

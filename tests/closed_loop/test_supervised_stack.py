@@ -27,7 +27,9 @@ def test_test_track_lap(drive):
     assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
 
 
+# The 105 s demo through four processes: CI measured more than the default 300 s on its machine.
 @pytest.mark.long
+@pytest.mark.timeout(900)
 def test_test_track_demo_outputs_pass_the_independent_check(drive, report_figure, tmp_path):
     """The demo drive completes, and over its first 500 supervision cycles at least 95 % of the solves
     succeed and every successful output, read back from the recording, satisfies every constraint
