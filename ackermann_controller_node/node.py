@@ -224,8 +224,12 @@ class ControllerNode:
             self.bus = None
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = ControllerNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(NODE_KEY, ControllerNode, argv)
+    return run_node(NODE_KEY, ADAPTER, argv)
 
 
 if __name__ == "__main__":

@@ -71,8 +71,12 @@ class BehaviorPlannerNode(PlannerNode):
             self.explanation_publisher.publish(explanation_to_msg(output.explanation))
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = BehaviorPlannerNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(NODE_KEY, BehaviorPlannerNode, argv)
+    return run_node(NODE_KEY, ADAPTER, argv)
 
 
 if __name__ == "__main__":

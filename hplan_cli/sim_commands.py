@@ -41,9 +41,12 @@ def _scenario(value: str):
               help="write the metrics summary as JSON here")
 @click.option("--logs", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="write each node's output to a log file in this folder")
+@click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
+              help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
+                   "stepped in this process, without DDS (identical commands, for scale)")
 def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...], no_lockstep: bool, realtime: float,
         step_timeout: float, can_interface: str, record: Path | None, summary_path: Path | None,
-        logs: Path | None) -> None:
+        logs: Path | None, engine: str) -> None:
     """Run SCENARIO (a shipped name or a .yaml file) in the closed-loop simulator.
 
     With --stack, the stack's nodes are started as processes; with --participant, nodes that
@@ -61,6 +64,14 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
         raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
     if not no_lockstep and selected is None and not participants:
         raise click.UsageError("lock-step needs nodes to wait for: give --stack or --participant, or --no-lockstep")
+    if engine == "inprocess":
+        refused = [option for option, given in (("--participant", participants), ("--no-lockstep", no_lockstep),
+                                                ("--logs", logs), ("--can-interface", can_interface != "udp_multicast"))
+                   if given]
+        if selected is None or refused:
+            raise click.UsageError("--engine inprocess runs a --stack's nodes in lock-step in this process (they log "
+                                   "to its output, CAN on an in-process bus)" +
+                                   (f"; it takes no {', '.join(refused)}" if refused else ""))
     isolate_environment()
     params = SimulatorParams(lockstep=not no_lockstep, realtime_factor=realtime, step_timeout=step_timeout,
                              can_interface=can_interface)
@@ -71,7 +82,7 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
 
         try:
             summary = run_scenario(scenario, stack=selected, participants=participants, params=params,
-                                   record=record, log_dir=logs, progress=progress)
+                                   record=record, log_dir=logs, progress=progress, engine=engine)
         except RuntimeError as error:
             raise click.ClickException(str(error)) from None
     if summary_path is not None:
@@ -136,9 +147,12 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
               help="scenario files, or folders searched recursively for them (imported real scenes, generated "
                    "scenarios), instead of the shipped ones (repeatable)")
 @click.option("--logs", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="node logs, one folder per scenario")
+              help="node logs, one folder per scenario (engine ros)")
+@click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
+              help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
+                   "stepped in this process, without DDS (identical commands, for scale)")
 def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], scenario_paths: tuple[Path, ...],
-          logs: Path | None) -> None:
+          logs: Path | None, engine: str) -> None:
     """Run every shipped scenario (or the given ones) against a stack; print a table and write the results as JSON."""
     from planning_common.isolation import isolate_environment
     from planning_sim.scenario import shipped_scenarios
@@ -156,6 +170,8 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         files = scenario_files(scenario_paths)
     except ValueError as error:
         raise click.BadParameter(str(error), param_hint="--scenarios") from None
+    if engine == "inprocess" and logs is not None:
+        raise click.UsageError("--logs is for --engine ros: in process the nodes log to this command's output")
     isolate_environment()
 
     def show(row: dict) -> None:
@@ -176,7 +192,7 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         click.echo(f"{entry['scenario']:24} skipped: {entry['reason']}")
 
     report = run_suite(selected, scenarios=[*scenario_names, *files] or None, log_dir=logs, on_result=show,
-                       on_skip=skip)
+                       on_skip=skip, engine=engine)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     passed = sum(row["success"] for row in report["results"])
@@ -199,10 +215,17 @@ def bench() -> None:
 @bench.command("sim")
 @click.option("--scenario", "scenario_name", default="test_track_demo", show_default=True,
               help="shipped scenario or file")
-@click.option("--duration", default=60.0, show_default=True, type=click.FloatRange(min=1.0),
-              help="simulated seconds per run (the scenario's own duration is cut or extended)")
-def bench_sim(scenario_name: str, duration: float) -> None:
-    """Wall time of simulated seconds: the world alone, and in lock-step with the reference-driver stack."""
+@click.option("--duration", default=None, type=click.FloatRange(min=1.0),
+              help="simulated seconds per run (default: the scenario's own with --stack, else 60)")
+@click.option("--stack", "stack_name", default=None,
+              help="run this stack in lock-step and print where the wall time goes (default: the world alone, "
+                   "the simulator node alone and the one-node reference driver)")
+@click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
+              help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
+                   "stepped in this process, without DDS (identical commands, for scale)")
+def bench_sim(scenario_name: str, duration: float | None, stack_name: str | None, engine: str) -> None:
+    """Wall time of simulated seconds: with --stack, the stack's run split into the simulator's phases, each
+    node's cycles, the rest of the wait for answers, and the messages per simulated second on each topic."""
     import dataclasses
 
     from planning_common.isolation import isolate_environment
@@ -211,7 +234,28 @@ def bench_sim(scenario_name: str, duration: float) -> None:
     from planning_sim.stacks import stack
     from planning_sim.world import bench_world
 
-    scenario = dataclasses.replace(_scenario(scenario_name), duration=duration)
+    scenario = _scenario(scenario_name)
+    if stack_name is not None:
+        from planning_bench.sim import measure_run, report_lines
+
+        try:
+            selected = stack(stack_name)
+        except KeyError as error:
+            raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
+        if duration is not None:
+            scenario = dataclasses.replace(scenario, duration=duration)
+        isolate_environment()
+        summary = measure_run(scenario, selected, engine)
+        for line in report_lines(summary):
+            click.echo(line)
+        if summary["node_deaths"] or summary["missed_deadlines"]:
+            raise click.ClickException(f"not a clean run: node deaths {summary['node_deaths']}, "
+                                       f"missed deadlines {len(summary['missed_deadlines'])}")
+        return
+    if engine != "ros":
+        raise click.UsageError("--engine compares stacks: give --stack")
+    duration = 60.0 if duration is None else duration
+    scenario = dataclasses.replace(scenario, duration=duration)
     world_only = bench_world(scenario)
     click.echo(f"{scenario.name}: {duration:.0f} s simulated")
     click.echo(f"  world alone (in-process reference driver):   {world_only:6.2f} s wall  "

@@ -13,7 +13,9 @@ and waits until every participant that owes an answer for a deadline at or
 before ``t`` has answered (``planning_msgs/StepAck``, see
 ``planning_common.ros.lockstep``). A participant that has not answered within
 ``step_timeout`` seconds of wall time is recorded as a missed deadline and
-the run goes on. Only then are the CAN frames drained and the world stepped.
+the run goes on. Then the world is stepped with the commands in force: the CAN frames
+sent before this step (a frame acts from the step after the cycle that sent it; the
+simulator waits for the frames the controller's cycles owe, see ``_read_commands``).
 So the outcome depends on the nodes' answers, not on machine load.
 
 Fault injection comes from the scenario (``World.active_faults``) and is
@@ -23,13 +25,15 @@ running.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import struct
 import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 import rclpy
@@ -53,6 +57,9 @@ from planning_sim.lockstep import LockstepBook
 from planning_sim.metrics import lateral_deviation
 from planning_sim.world import World
 
+if TYPE_CHECKING:
+    from planning_sim.inprocess import InProcessStack
+
 NS = 1_000_000_000
 CLOCK_REPEAT = 0.05  # s of wall time between repeats of /clock while waiting for answers
 LIVENESS_PERIOD = 0.1  # s of wall time between checks for participants whose process exited
@@ -75,6 +82,11 @@ class SimulatorParams:
                                           description="period of ObjectList and TrafficLightStates (10 Hz)")
     command_timeout: float = parameter(0.1, unit="s", low=0.02, high=1.0,
                                        description="sim time after which a CAN command no longer applies")
+    can_senders: tuple[str, ...] = parameter((), unit="-", description=(
+        "lock-step participants that send one frame per command id each cycle (the controller): before a step "
+        "the simulator waits, up to can_settle_timeout, for the frames of their cycles in the step before"))
+    can_settle_timeout: float = parameter(0.5, unit="s", low=0.0, high=10.0,
+                                          description="wall time to wait for the frames owed by can_senders")
     can_interface: str = parameter("udp_multicast", unit="-", description="python-can interface: virtual, udp_multicast")
     can_channel: str = parameter("", unit="-", description="bus channel; empty = the interface's default")
 
@@ -118,16 +130,23 @@ class Simulator:
     """One scenario run. Create, then :meth:`run`; it owns its node and CAN bus until :meth:`close`."""
 
     def __init__(self, world: World, params: SimulatorParams, *, context: Any = None,
-                 node_name: str = "simulator", exited: Callable[[], Iterable[str]] | None = None) -> None:
+                 node_name: str = "simulator", exited: Callable[[], Iterable[str]] | None = None,
+                 in_process: "InProcessStack | None" = None) -> None:
         """``exited`` names the participants whose process has exited (``run_scenario`` passes its
-        stack's): the simulator stops waiting for them and the summary lists them."""
+        stack's): the simulator stops waiting for them and the summary lists them. With ``in_process``
+        (``planning_sim.inprocess``) the simulator's node is one of that engine's, and each step runs the
+        due nodes' cycles instead of waiting for answers over DDS."""
         if params.lockstep and not params.participants:
             raise ValueError("lock-step needs participants to wait for; pass them or set lockstep: false")
+        if in_process is not None and (not params.lockstep or params.can_interface != "virtual"):
+            raise ValueError("the in-process engine runs in lock-step, with CAN on the in-process 'virtual' bus")
         self.world = world
         self.params = params
         self._exited = exited
+        self._in_process = in_process
         self._last_liveness_check = -math.inf
-        self.node = rclpy.create_node(node_name, context=context)
+        self.node = (rclpy.create_node(node_name, context=context) if in_process is None
+                     else in_process.engine.create_node(node_name))
         self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self._publishers = {key: create_topic_publisher(self.node, key) for key in
@@ -155,12 +174,29 @@ class Simulator:
         self.bus_errors: list[str] = []
         self._delayed: deque[tuple[int, T, Any]] = deque()  # (release time ns, topic, message)
         self._route_sent: Route | None = None
+        # Command frames that the CAN senders' completed cycles sent and that have not been read yet, per id.
+        self._frames_owed: dict[int, int] = {frame_id: 0 for frame_id in COMMAND_IDS}
+        self._can_cycle_ns: dict[str, int] = {}  # CAN sender -> the stamp of its last answer
+        self.late_frames = 0  # owed frames that did not arrive within can_settle_timeout
+        # s of wall time per phase of the steps: reading CAN, publishing the step's data and /clock, the
+        # nodes' answers (on DDS: waiting, transit and their cycles; in process: their cycles), the plant.
+        self.wall_breakdown = dict.fromkeys(("read_commands", "publish", "answers", "plant"), 0.0)
+        # What reached the plant, step by step (time, acceleration and steering requests, NaN where none):
+        # two runs -- two engines -- drove alike exactly when these digests are equal.
+        self._commands_applied = hashlib.sha256()
+        self.applied_commands: list[tuple[int, float, float]] = []  # (ns, m/s^2, rad), NaN where none
 
     # ------------------------------------------------------------ protocol
 
     def _on_ack(self, message: Any) -> None:
-        self.book.on_ack(message.node_name, time_to_nanoseconds(message.header.stamp),
-                         time_to_nanoseconds(message.next_due), message.input_topics)
+        completed = time_to_nanoseconds(message.header.stamp)
+        if (message.node_name in self.params.can_senders and completed > self._can_cycle_ns.get(message.node_name, -1)
+                and message.next_due.sec < NEVER_SECONDS):  # not the answer for a sender that exited
+            if message.node_name in self._can_cycle_ns:  # its announcement before any cycle sent nothing
+                for frame_id in COMMAND_IDS:
+                    self._frames_owed[frame_id] += 1
+            self._can_cycle_ns[message.node_name] = completed
+        self.book.on_ack(message.node_name, completed, time_to_nanoseconds(message.next_due), message.input_topics)
 
     def _on_selected(self, message: Any) -> None:
         try:
@@ -188,6 +224,13 @@ class Simulator:
     def wait_for_participants(self) -> None:
         """Block until every participant announced its first deadline; RuntimeError naming the absent ones."""
         if self.book is None:
+            return
+        if self._in_process is not None:
+            # The nodes were built before this one and announced themselves; their latched answers arrive now.
+            self._in_process.engine.deliver_history()
+            if self.book.unannounced():
+                raise RuntimeError(f"lock-step participants of the in-process stack never announced themselves: "
+                                   f"{', '.join(self.book.unannounced())}")
             return
         deadline = time.monotonic() + self.params.startup_timeout
         while self.book.unannounced() and time.monotonic() < deadline:
@@ -259,6 +302,16 @@ class Simulator:
         if self.book is None:
             self.executor.spin_once(timeout_sec=0.0)
             return
+        if self._in_process is not None:
+            self._in_process.engine.deliver_history()
+            self._in_process.run_cycles(now_ns)
+            # A node that ended now is answered for ("next cycle never"): the nodes ordered after it, waiting
+            # for its answer, run their cycles as that answer reaches them, as on DDS.
+            self._retire_exited(now_ns, force=True)
+            owing = self.book.waiting_for(now_ns)
+            if owing:  # a node due that did not answer: what a timeout records on DDS
+                self.book.mark_missed(owing, now_ns)
+            return
         started = last_clock = time.monotonic()
         self._retire_exited(now_ns)
         while self.book.waiting_for(now_ns):
@@ -294,13 +347,29 @@ class Simulator:
         return bool(retired)
 
     def _read_commands(self, now_ns: int) -> None:
+        """Take the command frames sent before this step: they apply from this step on.
+
+        A frame sent in a cycle at t acts on the plant from the step after t (one step of actuation
+        latency), with either engine: the read happens before this step's data and ``/clock`` go out,
+        so no frame of this step's cycles can be among them, and it waits (up to
+        ``can_settle_timeout``) for every frame the CAN senders' cycles owe, so none of theirs is late
+        -- on UDP a frame can reach the simulator after the sender's lock-step answer.
+        """
+        deadline = time.monotonic() + self.params.can_settle_timeout
         while True:
-            received = receive_frame(self.bus, timeout=0.0)
+            owed = any(n > 0 for n in self._frames_owed.values())
+            received = receive_frame(self.bus, timeout=max(0.0, deadline - time.monotonic()) if owed else 0.0)
             if received.error:
                 self.bus_errors.append(received.error)
                 return
             if not received:
+                if owed:  # not within the settle time: the sender did not send it (a bus fault), go on
+                    self.late_frames += sum(self._frames_owed.values())
+                    self._frames_owed = dict.fromkeys(self._frames_owed, 0)
                 return
+            frame_id = received.message.arbitration_id
+            if self._frames_owed.get(frame_id, 0) > 0:
+                self._frames_owed[frame_id] -= 1
             result = self.checker.check(received.message)
             if result:
                 self.actuators.accept(result.frame, now_ns / NS)
@@ -315,15 +384,26 @@ class Simulator:
 
     def step(self) -> None:
         now_ns = self.world.time_ns
-        self._publish_step(now_ns)
-        self._await_answers(now_ns)
+        clock = time.perf_counter
+        started = clock()
         self._read_commands(now_ns)
+        read = clock()
+        self._publish_step(now_ns)
+        published = clock()
+        self._await_answers(now_ns)
+        answered = clock()
         accel, steer = self.actuators.requests(now_ns / NS, self.params.command_timeout)
+        applied = (now_ns, math.nan if accel is None else accel, math.nan if steer is None else steer)
+        self._commands_applied.update(struct.pack("<qdd", *applied))
+        self.applied_commands.append(applied)
         self.world.apply_command(accel, steer)
         self._send_status()
         if now_ns % NS == 0:
             self._publish_diagnostics(now_ns)
         self.world.step()
+        for phase, seconds in (("read_commands", read - started), ("publish", published - read),
+                               ("answers", answered - published), ("plant", clock() - answered)):
+            self.wall_breakdown[phase] += seconds
 
     # ------------------------------------------------------------ run
 
@@ -344,6 +424,7 @@ class Simulator:
     def summary(self, wall_time: float) -> dict:
         summary = dict(self.world.summary())
         summary["wall_time_s"] = wall_time
+        summary["wall_breakdown_s"] = dict(self.wall_breakdown)
         summary["dead_participants"] = [{"participant": name, "noticed_at_s": at / NS}
                                         for name, at in (self.book.retired.items() if self.book else [])]
         summary["missed_deadlines"] = [
@@ -358,9 +439,10 @@ class Simulator:
         summary["reference_deviation"] = ({"median_m": float(np.median(deviations)),
                                            "p95_m": float(np.percentile(deviations, 95)),
                                            "plans": len(self.reference_deviations)} if deviations.size else None)
+        summary["actuator_commands"] = {"steps": len(self.applied_commands), "sha256": self._commands_applied.hexdigest()}
         summary["can"] = {"accepted_frames": self.checker.accepted,
                           "rejected_frames": {str(getattr(k, "value", k)): v for k, v in self.checker.rejections.items()},
-                          "bus_errors": len(self.bus_errors)}
+                          "bus_errors": len(self.bus_errors), "late_frames": self.late_frames}
         return summary
 
     def _publish_diagnostics(self, now_ns: int) -> None:

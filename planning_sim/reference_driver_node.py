@@ -70,8 +70,12 @@ class ReferenceDriverNode:
             self.lockstep.cycle_done()
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = ReferenceDriverNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node("reference_driver", ReferenceDriverNode, argv)
+    return run_node("reference_driver", ADAPTER, argv)
 
 
 if __name__ == "__main__":

@@ -70,8 +70,12 @@ class ReferenceResamplerNode(PlannerNode):
         return ReferenceResampler()
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = ReferenceResamplerNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(NODE_KEY, ReferenceResamplerNode, argv)
+    return run_node(NODE_KEY, ADAPTER, argv)
 
 
 if __name__ == "__main__":

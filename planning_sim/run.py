@@ -1,4 +1,4 @@
-"""Run one scenario: simulator, the stack's node processes, optional recording.
+"""Run one scenario: simulator, the stack's nodes (processes, or in this process), optional recording.
 
 Used by ``hplan sim``, ``hplan bench sim`` and the closed-loop tests. The
 caller's environment must already be isolated (``hplan isolate`` or the test
@@ -10,11 +10,13 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import rclpy
+from rclpy.node import Node
 
 from planning_common.interfaces import TOPICS, T
+from planning_sim.inprocess import InProcessEngine, InProcessStack, check_engine
 from planning_sim.node import Simulator, SimulatorParams
 from planning_sim.scenario import Scenario
 from planning_sim.stacks import Stack, StackProcesses
@@ -27,41 +29,66 @@ RECORDED_TOPICS: tuple[str, ...] = tuple(t.name for key, t in TOPICS.items() if 
 def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants: tuple[str, ...] = (),
                  params: SimulatorParams = SimulatorParams(), record: Path | None = None,
                  log_dir: Path | None = None, progress: Callable[[float, float], None] | None = None,
-                 settle_s: float = 0.5) -> dict:
-    """Simulate ``scenario`` against ``stack`` (started here, one process per node) and/or the
-    already running ``participants``; returns the summary (see ``Simulator.summary``), plus
-    ``node_exit_codes`` and, with ``record``, the bag's path."""
+                 settle_s: float = 0.5, engine: str = "ros", observer: Callable[[Node], Any] | None = None) -> dict:
+    """Simulate ``scenario`` against ``stack`` and/or the already running ``participants``; returns the
+    summary (see ``Simulator.summary``), plus ``node_deaths``, ``engine`` and, with ``record``, the bag's path.
+
+    ``engine``: ``ros`` starts one process per node and runs the lock-step over DDS; ``inprocess`` builds
+    the same nodes in this process and steps them directly (``planning_sim.inprocess``; needs ``stack``,
+    no ``participants``; ``log_dir`` is not used: the nodes log to this process's output).
+
+    ``observer(node)`` is given a node of the run (spun with the simulator's, or on the in-process
+    engine) before the first step, to subscribe to what it wants to watch (``hplan bench sim``).
+    """
+    check_engine(engine)
+    if engine == "inprocess" and (stack is None or participants):
+        raise ValueError("the in-process engine runs a stack's nodes; it cannot wait for other processes")
     if stack is not None:
         participants = tuple(dict.fromkeys(stack.participants + participants))
-    params = dataclasses.replace(params, participants=participants) if params.lockstep else params
+    if params.lockstep:
+        senders = tuple(n.fully_qualified_name for n in stack.nodes if n.can_bus) if stack is not None else ()
+        params = dataclasses.replace(params, participants=participants, can_senders=params.can_senders or senders)
     context = rclpy.Context()
     rclpy.init(context=context)
-    processes = StackProcesses(stack, scenario=scenario, log_dir=log_dir) if stack is not None else None
-    simulator = recorder = None
+    processes = in_process = simulator = recorder = None
     try:
-        simulator = Simulator(World(scenario), params, context=context,
-                              exited=processes.exited_participants if processes is not None else None)
+        if engine == "inprocess":
+            in_process = InProcessStack(stack, InProcessEngine(context), scenario=scenario)
+            params = dataclasses.replace(params, can_interface="virtual", can_channel=in_process.can_channel)
+            simulator = Simulator(World(scenario), params, context=context, exited=in_process.exited_participants,
+                                  in_process=in_process)
+        else:
+            processes = StackProcesses(stack, scenario=scenario, log_dir=log_dir) if stack is not None else None
+            simulator = Simulator(World(scenario), params, context=context,
+                                  exited=processes.exited_participants if processes is not None else None)
         if record is not None:
+            from planning_common.recording import map_note
             from planning_common.recording.recorder import Recorder, stamp_or
 
-            recorder_node = rclpy.create_node("simulation_recorder", context=context)
+            recorder_node = (rclpy.create_node("simulation_recorder", context=context) if in_process is None
+                             else in_process.engine.create_node("simulation_recorder"))
             simulator.executor.add_node(recorder_node)
             # Log time is simulated time: the bag replays on the time line it was simulated on.
-            from planning_common.recording import map_note
-
             recorder = Recorder(recorder_node, record, RECORDED_TOPICS,
                                 log_time=stamp_or(lambda: simulator.world.time_ns),
                                 custom_data={"hplan.scenario": scenario.name,
                                              **map_note(scenario.map.label, scenario.map.origin)})
+        if observer is not None:
+            observer_node = (rclpy.create_node("simulation_observer", context=context) if in_process is None
+                             else in_process.engine.create_node("simulation_observer"))
+            simulator.executor.add_node(observer_node)
+            observer(observer_node)
         if processes is not None:
             processes.__enter__()
         summary = simulator.run(progress=progress)
-        # Let the last answers of the nodes reach the recorder before it closes the bag.
-        deadline = time.monotonic() + settle_s
-        while time.monotonic() < deadline:
-            simulator.executor.spin_once(timeout_sec=0.02)
         if processes is not None:
-            summary["node_deaths"] = processes.dead()
+            # Let the last answers of the nodes reach the recorder before it closes the bag.
+            deadline = time.monotonic() + settle_s
+            while time.monotonic() < deadline:
+                simulator.executor.spin_once(timeout_sec=0.02)
+        summary["engine"] = engine
+        summary["node_deaths"] = (processes.dead() if processes is not None
+                                  else in_process.dead() if in_process is not None else {})
         if recorder is not None:
             summary["recording"] = str(recorder.stop())
         return summary
@@ -70,4 +97,6 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
             processes.stop()
         if simulator is not None:
             simulator.close()
+        if in_process is not None:
+            in_process.close()
         rclpy.try_shutdown(context=context)

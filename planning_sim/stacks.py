@@ -32,6 +32,9 @@ class NodeLaunch:
     #: (port name, topic) pairs that override the interface table's wiring of those ports, e.g.
     #: ``(("~/input/reference", "/planning/fallback"),)`` while the port's usual producer does not exist.
     remaps: tuple[tuple[str, str], ...] = ()
+    #: The node talks to the vehicle over CAN (``can_interface``, ``can_channel`` parameters): the in-process
+    #: engine puts it on an in-process bus shared with the simulator.
+    can_bus: bool = False
 
     def __post_init__(self) -> None:
         ports = {p.name for p in NODE_PORTS.get(self.name, ())}
@@ -51,11 +54,15 @@ class NodeLaunch:
 
     def command(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
                 after: tuple[str, ...] = ()) -> list[str]:
-        """The node's command line; nodes declaring ``map`` or ``scenario`` parameters take them from
-        the scenario (a node on the car is given its map the same way); ``after`` are the nodes whose
-        cycle at the same time runs first."""
-        args = [sys.executable, "-m", self.module]
-        args += ["--ros-args"]
+        """The node's command line (see :meth:`ros_arguments`)."""
+        return [sys.executable, "-m", self.module, *self.ros_arguments(scenario=scenario, extra=extra, after=after)]
+
+    def ros_arguments(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
+                      after: tuple[str, ...] = ()) -> list[str]:
+        """``--ros-args ...``: the interface table's remappings, simulated time and lock-step; nodes declaring
+        ``map`` or ``scenario`` parameters take them from the scenario (a node on the car is given its map the
+        same way); ``after`` are the nodes whose cycle at the same time runs first."""
+        args = ["--ros-args"]
         for rule in self.remap_rules():
             args += ["-r", rule]
         args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", "lockstep:=true"]
@@ -97,7 +104,7 @@ STACKS: dict[str, Stack] = {
         "the deterministic branch alone: safety fallback -> trajectory switch -> Ackermann controller -> CAN",
         (NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
          NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
-         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller", can_bus=True)),
     ),
     "supervised-fallback-ref": Stack(
         "supervised-fallback-ref",
@@ -107,7 +114,7 @@ STACKS: dict[str, Stack] = {
          NodeLaunch("trajectory_supervision_node.node", "trajectory_supervision", scenario_parameters=("map",),
                     remaps=(("~/input/reference", T.FALLBACK.value),)),
          NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
-         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller", can_bus=True)),
     ),
     "hybrid": Stack(
         "hybrid",
@@ -117,7 +124,7 @@ STACKS: dict[str, Stack] = {
          NodeLaunch("safety_fallback_node.node", "safety_fallback", scenario_parameters=("map",)),
          NodeLaunch("trajectory_supervision_node.node", "trajectory_supervision", scenario_parameters=("map",)),
          NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",)),
-         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller", can_bus=True)),
     ),
     "learned-unsupervised": Stack(
         "learned-unsupervised",
@@ -130,7 +137,7 @@ STACKS: dict[str, Stack] = {
          NodeLaunch("trajectory_switch_node.node", "trajectory_switch", scenario_parameters=("map",),
                     parameters=(("switch.require_supervision_status", "false"),),
                     remaps=(("~/input/supervised", T.RESAMPLED_REFERENCE.value),)),
-         NodeLaunch("ackermann_controller_node.node", "ackermann_controller")),
+         NodeLaunch("ackermann_controller_node.node", "ackermann_controller", can_bus=True)),
     ),
 }
 

@@ -78,9 +78,9 @@ def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
 
 def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, log_dir: Path | None = None,
               on_result: Callable[[dict], None] | None = None,
-              on_skip: Callable[[dict], None] | None = None) -> dict:
-    """``{"stack": name, "results": [row, ...], "skipped": [{"scenario", "reason"}, ...], "stopping_error":
-    {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every shipped
+              on_skip: Callable[[dict], None] | None = None, engine: str = "ros") -> dict:
+    """``{"stack": name, "engine": engine, "results": [row, ...], "skipped": [{"scenario", "reason"}, ...],
+    "stopping_error": {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every shipped
     one). A scenario whose data is absent (a real map beside the project, ``MissingDataError``), or a
     file that is no valid scenario, is skipped with the reason, never silently, and the rest runs."""
     results, skipped = [], []
@@ -92,9 +92,11 @@ def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, lo
             if on_skip is not None:
                 on_skip(skipped[-1])
             continue
-        summary = run_scenario(scenario, stack=stack, log_dir=None if log_dir is None else log_dir / scenario.name)
+        summary = run_scenario(scenario, stack=stack, log_dir=None if log_dir is None else log_dir / scenario.name,
+                               engine=engine)
         row = result_row(summary)
         results.append(row)
         if on_result is not None:
             on_result(row)
-    return {"stack": stack.name, "results": results, "skipped": skipped, "stopping_error": stopping_figures(results)}
+    return {"stack": stack.name, "engine": engine, "results": results, "skipped": skipped,
+            "stopping_error": stopping_figures(results)}

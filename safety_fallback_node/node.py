@@ -43,8 +43,12 @@ class SafetyFallbackNode(PlannerNode):
         return FallbackPlanner(hdmap, params, vehicle)
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = SafetyFallbackNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(NODE_KEY, SafetyFallbackNode, argv)
+    return run_node(NODE_KEY, ADAPTER, argv)
 
 
 if __name__ == "__main__":

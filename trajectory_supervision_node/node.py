@@ -82,8 +82,12 @@ class TrajectorySupervisionNode(PlannerNode):
         return SupervisionResult(None, report, None, 0.0, None, None)
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = TrajectorySupervisionNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(NODE_KEY, TrajectorySupervisionNode, argv)
+    return run_node(NODE_KEY, ADAPTER, argv)
 
 
 if __name__ == "__main__":

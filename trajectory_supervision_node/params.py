@@ -131,9 +131,13 @@ class SolverParams:
     cycle_reserve: float = parameter(0.005, unit="s", low=0.0, high=1.0,
                                      description="wall time kept after the last solve for the independent check "
                                                  "and the output: the solves' deadline is time_budget minus this")
-    lockstep_time_cap: float = parameter(0.5, unit="s", low=0.01, high=60.0,
-                                         description="in lock-step simulation the solve is capped by iterations and "
-                                                     "this generous wall time; budget misses are only reported")
+    # Far above any solve within max_iterations (100 Ipopt iterations take well under 1 s here): a cap that
+    # binds under load would make a lock-step run's result depend on the machine (measured with 0.5 s: the
+    # first cold solve of a loaded run hit it, and two runs of the same scenario drove differently).
+    lockstep_time_cap: float = parameter(10.0, unit="s", low=0.01, high=60.0,
+                                         description="in lock-step simulation the solve is capped by iterations; "
+                                                     "this wall time only stops a runaway Ipopt solve; budget "
+                                                     "misses are only reported")
     tolerance: float = parameter(1e-6, unit="-", low=1e-12, high=1e-2, description="NLP convergence tolerance")
     mu_init: float = parameter(1e-4, unit="-", low=1e-12, high=10.0,
                                description="initial barrier parameter, warm start (from the previous solution)")

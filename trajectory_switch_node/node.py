@@ -230,8 +230,12 @@ def _verdict_from_msg(msg) -> SupervisionVerdict:
                               reference_source=TrajectorySource(msg.reference_source))
 
 
+#: What ``run_node`` builds on the node; the simulator's in-process engine builds the same (``planning_sim.inprocess``).
+ADAPTER = TrajectorySwitchNode
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(NODE_KEY, TrajectorySwitchNode, argv)
+    return run_node(NODE_KEY, ADAPTER, argv)
 
 
 if __name__ == "__main__":

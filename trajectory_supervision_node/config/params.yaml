@@ -67,7 +67,7 @@
         fatrop_max_iterations: 20       # iterations, [1, 10000]: per fatrop solve, its only wall-time bound (no per-iteration hook)
         time_budget: 0.07               # s, [0.001, 10]: real-time budget per cycle's solves; outside lock-step also their deadline
         cycle_reserve: 0.005            # s, [0, 1]: kept after the last solve for the check and the output
-        lockstep_time_cap: 0.5          # s, [0.01, 60]: in lock-step simulation the solve is capped by iterations and this generous wall time; budget misses are only reported
+        lockstep_time_cap: 10.0         # s, [0.01, 60]: in lock-step simulation the solve is capped by iterations; this wall time only stops a runaway Ipopt solve; budget misses are only reported
         tolerance: 1.0e-6               # -, [1.0e-12, 0.01]: NLP convergence tolerance
         mu_init: 1.0e-4                 # -, [1.0e-12, 10]: initial barrier parameter, warm start (from the previous solution)
         bound_push: 1.0e-6              # -, [1.0e-12, 1]: initial push into the bounds, warm start
