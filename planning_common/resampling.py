@@ -19,21 +19,32 @@ _T = POINT_FIELDS.index("t")
 _HEADING = POINT_FIELDS.index("heading")
 _S = POINT_FIELDS.index("s")
 
+#: Where ``_validated_points`` keeps its result on a trajectory.
+_POINTS_ATTRIBUTE = "_interpolation_points"
+
 #: Slack (s or m) so that a grid end computed in floating point still counts as inside.
 _TOLERANCE = 1e-9
 
 
 def _validated_points(traj: Trajectory) -> np.ndarray:
-    """The (N, 11) points of a trajectory that can be interpolated, headings unwrapped."""
+    """The (N, 11) points of a trajectory that can be interpolated, headings unwrapped (read-only).
+
+    Kept on the trajectory after the first call: its arrays are read-only copies, so the points cannot
+    change, and a controller or validator samples the same plan dozens of times per cycle."""
+    cached = traj.__dict__.get(_POINTS_ATTRIBUTE)
+    if cached is not None:
+        return cached
     if len(traj) < 2:
         raise ValueError(f"trajectory needs at least 2 points to interpolate, got {len(traj)}")
-    if not traj.is_finite():
-        raise ValueError("trajectory holds NaN or infinity")
-    if not np.all(np.diff(traj.t) > 0.0):
-        raise ValueError("trajectory times must be strictly increasing")
     points = traj.points()
+    if not np.all(np.isfinite(points)):
+        raise ValueError("trajectory holds NaN or infinity")
+    if not np.all(np.diff(points[:, _T]) > 0.0):
+        raise ValueError("trajectory times must be strictly increasing")
     # Unwrapped, a step from +3.1 to -3.1 rad is a 0.08 rad turn, not a 6.2 rad spin.
     points[:, _HEADING] = np.unwrap(points[:, _HEADING])
+    points.flags.writeable = False
+    object.__setattr__(traj, _POINTS_ATTRIBUTE, points)  # a frozen dataclass: a derived value, not a field
     return points
 
 

@@ -212,7 +212,9 @@ class TrajectorySupervisor:
         sp = self.params.solver
         budget_exceeded = solve_time > sp.time_budget
         slack = _zero_groups()
-        slack["corridor"] = float(np.max(solution.corridor_slack[1:], initial=0.0))
+        # Corridor slack within the OCP's allowance leaves the margin itself intact (the check verifies it).
+        slack["corridor"] = max(0.0, float(np.max(solution.corridor_slack[1:], initial=0.0))
+                                - self.params.corridor.ocp_allowance)
         slack["obstacles"] = float(np.max(solution.obstacle_slack[1:], initial=0.0))
         reasons = []
         if not solution.converged:

@@ -310,7 +310,7 @@ class SupervisionOCP:
                 xi = (cx - px) * ca.cos(hc) + (cy - py) * ca.sin(hc)
                 eta = -(cx - px) * ca.sin(hc) + (cy - py) * ca.cos(hc)
                 lateral = eta - 0.5 * kappa * xi ** 2  # offset from the curved corridor line, 2nd order
-                clearance = ego_r + p.corridor.margin
+                clearance = ego_r + p.corridor.margin + p.corridor.ocp_allowance
                 rows([left - lateral - clearance + sigma, lateral - right - clearance + sigma], 0.0, inf)
             obs = p.obstacles
             for i, (cx, cy) in enumerate(centres):

@@ -64,6 +64,13 @@ class CorridorParams:
     """Drivable space: every ego covering circle stays inside the route corridor."""
 
     margin: float = parameter(0.1, unit="m", low=0.0, high=2.0, description="circle edge to corridor edge")
+    # Measured on the hybrid demo: 41 of 52 supervision failures in its first 35 s were the independent check
+    # finding a circle 0.1-1.6 mm inside the margin (tolerance 0.1 mm), in turns, where the OCP's second-order
+    # model of the corridor's edges around the guess is off by about that much at the solution.
+    ocp_allowance: float = parameter(0.01, unit="m", low=0.0, high=0.2,
+                                     description="the OCP keeps this much more than margin (its edges are a local "
+                                                 "model, exact at the guess only); corridor slack up to it is not "
+                                                 "counted, since the independent check still holds the margin")
     slack_l1: float = parameter(100.0, unit="1/m", low=0.0, high=1e6, description="exact-penalty (L1) weight")
     slack_l2: float = parameter(10.0, unit="1/m^2", low=0.0, high=1e6, description="small quadratic slack weight")
 

@@ -37,6 +37,7 @@
         heading: 1.0                    # rad, [0.001, 10]: terminal heading
       corridor:
         margin: 0.1                     # m, [0, 2]: circle edge to corridor edge
+        ocp_allowance: 0.01             # m, [0, 0.2]: the OCP keeps this much more than margin (its edges are a local model, exact at the guess only); corridor slack up to it is not counted, since the independent check still holds the margin
         slack_l1: 100.0                 # 1/m, [0, 1.0e6]: exact-penalty (L1) weight
         slack_l2: 10.0                  # 1/m^2, [0, 1.0e6]: small quadratic slack weight
       obstacles:
