@@ -149,14 +149,18 @@ def under_load(runs: int, workers: int | None, command: tuple[str, ...]) -> None
               help="stack to drive with (see planning_sim/stacks.py)")
 @click.option("--timeout", default=20.0, show_default=True, type=click.FloatRange(min=1.0),
               help="seconds to wait for the interface check's peer")
-def demo(scenario_name: str, output: str, stack_name: str, timeout: float) -> None:
+@click.option("--engine", default="inprocess", show_default=True, type=click.Choice(["inprocess", "ros"]),
+              help="the drive's engine: the stack's nodes stepped in this process, or one process per node over DDS "
+                   "(they drive identically: tests/closed_loop/test_engines.py)")
+def demo(scenario_name: str, output: str, stack_name: str, timeout: float, engine: str) -> None:
     """The project's main job, as far as it is built: check the interfaces, then drive a scenario.
 
     1. Every planning_msgs type goes to a second process over Fast DDS and back, intact.
-    2. The scenario runs in the closed-loop simulator, in lock-step with the stack's nodes in
-       their own processes, commands going over CAN; the run is recorded as a rosbag2 MCAP, with
-       the metrics summary (the order of passage through each conflict zone included), BEV
-       snapshots and an animation of the drive.
+    2. The scenario runs in the closed-loop simulator, in lock-step with the stack's nodes (by
+       default stepped in this process, with --engine ros one process per node over DDS),
+       commands going over CAN; the run is recorded as a rosbag2 MCAP, with the metrics summary
+       (the order of passage through each conflict zone included), BEV snapshots and an
+       animation of the drive.
     The stack is hybrid: the shipped learned planner -> trajectory supervision (the OCP) -> switch,
     the safety fallback in parallel -> controller.
     """
@@ -169,7 +173,7 @@ def demo(scenario_name: str, output: str, stack_name: str, timeout: float) -> No
     if not run_interfaces_demo(timeout=timeout, echo=click.echo):
         raise JobFailed("interfaces demo: some messages did not come back intact (see the table above)")
     click.echo("\n== 2/2 closed-loop drive ==")
-    run_demo_drive(scenario_name, Path(output), stack_name=stack_name, echo=click.echo)
+    run_demo_drive(scenario_name, Path(output), stack_name=stack_name, engine=engine, echo=click.echo)
 
 
 #: Modules that each define ``COMMANDS``: click commands or groups added to ``hplan``.

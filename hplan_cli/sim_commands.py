@@ -92,7 +92,8 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
         raise click.ClickException(f"node processes died during the run: {summary['node_deaths']}")
 
 
-def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybrid", echo) -> dict:
+def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybrid", engine: str = "ros",
+                   echo) -> dict:
     """Drive a scenario with a stack, recorded; print what happened."""
     from planning_common.isolation import isolate_environment
     from planning_sim.node import write_summary
@@ -109,8 +110,10 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
 
         shutil.rmtree(bag)  # one demo, one recording: a stale bag would be mistaken for this run's
     echo(f"scenario {scenario.name}: {scenario.description.strip()}")
-    echo(f"stack {selected.name}: {selected.description}; nodes {', '.join(selected.participants)}")
-    summary = run_scenario(scenario, stack=selected, record=bag, log_dir=output / "logs")
+    echo(f"stack {selected.name}: {selected.description}; nodes {', '.join(selected.participants)}, "
+         + ("one process each, over DDS" if engine == "ros" else "stepped in this process (--engine ros: a process each)"))
+    summary = run_scenario(scenario, stack=selected, record=bag, log_dir=output / "logs" if engine == "ros" else None,
+                           engine=engine)
     write_summary(summary, output / "summary.json")
     metrics = summary["metrics"]
     echo(f"simulated {summary['sim_time']:.1f} s in {summary['wall_time_s']:.1f} s wall, finished by {summary['finished']}; "

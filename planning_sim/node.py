@@ -178,6 +178,7 @@ class Simulator:
         self._frames_owed: dict[int, int] = {frame_id: 0 for frame_id in COMMAND_IDS}
         self._can_cycle_ns: dict[str, int] = {}  # CAN sender -> the stamp of its last answer
         self.late_frames = 0  # owed frames that did not arrive within can_settle_timeout
+        self._can_silent = False  # owed frames did not come: do not wait until a frame arrives again
         # s of wall time per phase of the steps: reading CAN, publishing the step's data and /clock, the
         # nodes' answers (on DDS: waiting, transit and their cycles; in process: their cycles), the plant.
         self.wall_breakdown = dict.fromkeys(("read_commands", "publish", "answers", "plant"), 0.0)
@@ -357,16 +358,20 @@ class Simulator:
         """
         deadline = time.monotonic() + self.params.can_settle_timeout
         while True:
-            owed = any(n > 0 for n in self._frames_owed.values())
+            # After owed frames failed to come once, wait again only when frames come again (a bus fault
+            # must not slow every later step by the settle time).
+            owed = not self._can_silent and any(n > 0 for n in self._frames_owed.values())
             received = receive_frame(self.bus, timeout=max(0.0, deadline - time.monotonic()) if owed else 0.0)
             if received.error:
                 self.bus_errors.append(received.error)
                 return
             if not received:
-                if owed:  # not within the settle time: the sender did not send it (a bus fault), go on
+                if any(n > 0 for n in self._frames_owed.values()):  # not within the settle time, or silent
                     self.late_frames += sum(self._frames_owed.values())
                     self._frames_owed = dict.fromkeys(self._frames_owed, 0)
+                    self._can_silent = True
                 return
+            self._can_silent = False
             frame_id = received.message.arbitration_id
             if self._frames_owed.get(frame_id, 0) > 0:
                 self._frames_owed[frame_id] -= 1

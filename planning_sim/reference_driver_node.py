@@ -38,10 +38,11 @@ class ReferenceDriverNode:
             raise StartupError("the parameter 'scenario' (a scenario file) is required")
         lockstep = declare_lockstep(node)
         interface = node.declare_parameter("can_interface", "udp_multicast").value
+        channel = node.declare_parameter("can_channel", "").value or None
         spec = load_scenario(scenario)
         hdmap = load_map(spec.map)
         self.driver = ReferenceDriver(hdmap.corridor(hdmap.plan_route(spec.ego.start, spec.ego.goal)), load_vehicle())
-        self.bus = open_bus(interface, receive_ids=STATUS_IDS)
+        self.bus = open_bus(interface, channel, receive_ids=STATUS_IDS)
         self.encoder = FrameEncoder()
         self.ego = self.objects = self.lights = None
         # Converted on arrival: objects and lights come at 10 Hz, the cycle runs at 50 Hz.

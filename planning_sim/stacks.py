@@ -97,7 +97,8 @@ STACKS: dict[str, Stack] = {
     "reference-driver": Stack(
         "reference-driver",
         "a pure-pursuit driver that stands in for the planning stack (simulator checks, benchmarks)",
-        (NodeLaunch("planning_sim.reference_driver_node", "reference_driver", scenario_parameters=("scenario",)),),
+        (NodeLaunch("planning_sim.reference_driver_node", "reference_driver", scenario_parameters=("scenario",),
+                    can_bus=True),),
     ),
     "fallback": Stack(
         "fallback",

@@ -1,4 +1,5 @@
-"""Slow tier: every shipped scenario, simulated to its end in lock-step with the reference-driver stack."""
+"""Slow tier: every shipped scenario, simulated to its end in lock-step with the reference-driver stack
+(in process: the engines drive alike, tests/closed_loop/test_engines.py)."""
 
 from __future__ import annotations
 
@@ -14,12 +15,12 @@ from planning_sim.stacks import stack
 @pytest.mark.long
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("name", shipped_scenarios())
-def test_shipped_scenario_runs_to_its_end(name, tmp_path):
+def test_shipped_scenario_runs_to_its_end(name):
     try:
         scenario = load_shipped_scenario(name)
     except MissingDataError as error:  # a scenario on a real map, where ../shared/data is absent
         pytest.skip(str(error))
-    summary = run_scenario(scenario, stack=stack("reference-driver"), log_dir=tmp_path / "logs")
+    summary = run_scenario(scenario, stack=stack("reference-driver"), engine="inprocess")
     print(f"{name}: finished by {summary['finished']} at {summary['sim_time']:.1f} s, success {summary['success']}, "
           f"failures {summary['failures']}, wall {summary['wall_time_s']:.1f} s")
     json.dumps(summary, allow_nan=False)  # the summary file is strict JSON

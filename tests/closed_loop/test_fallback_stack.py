@@ -1,5 +1,6 @@
-"""The deterministic branch in closed loop: safety fallback -> switch -> controller -> CAN -> simulator,
-each node in its own process, in lock-step."""
+"""The deterministic branch in closed loop: safety fallback -> switch -> controller -> CAN -> simulator, in
+lock-step: one process per node over DDS for the stopped vehicle and the faults, the in-process engine for
+the long drives (the engines drive alike: test_engines.py)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from planning_sim.stacks import stack
 
 
 def test_stops_behind_a_stopped_vehicle(drive):
-    summary = drive("fallback", "stopped_vehicle")
+    summary = drive("fallback", "stopped_vehicle", engine="ros")  # the deployed wiring: one process per node, DDS
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
 

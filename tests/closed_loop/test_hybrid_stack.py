@@ -1,6 +1,7 @@
 """The paper's stack in closed loop with the shipped model: behaviour planner -> supervision ->
-switch, the fallback in parallel -> controller -> CAN -> simulator, each node in its own process,
-in lock-step (stack ``hybrid``); and the learned-unsupervised ablation (simulation only)."""
+switch, the fallback in parallel -> controller -> CAN -> simulator, in lock-step (stack ``hybrid``): one
+process per node over DDS for the stopped vehicle, the in-process engine for the demo; and the
+learned-unsupervised ablation (simulation only)."""
 
 from __future__ import annotations
 
@@ -11,22 +12,19 @@ MIN_SUPERVISED_SHARE = 0.9
 
 
 def test_hybrid_stops_behind_a_stopped_vehicle(drive):
-    summary = drive("hybrid", "stopped_vehicle")
+    summary = drive("hybrid", "stopped_vehicle", engine="ros")  # the deployed wiring: one process per node, DDS
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0 and not summary["node_deaths"]
     assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
 
 
-# The 105 s demo through five processes (194 s here; CI machines are slower than the default 300 s allows).
 @pytest.mark.long
-@pytest.mark.timeout(900)
-def test_hybrid_drives_the_demo_and_gives_the_challenger_priority(drive, report_figure):
+@pytest.mark.timeout(600)
+def test_hybrid_drives_the_demo_and_gives_the_challenger_priority(drive):
     summary = drive("hybrid", "test_track_demo")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
-    # Measured, not yet asserted: the issue's 90 % is not met on the demo (README, the hybrid stack).
-    report_figure(f"hybrid, test_track_demo: supervised selected in {summary['supervised_share']:.1%} of switch "
-                  f"cycles (bar: {MIN_SUPERVISED_SHARE:.0%})")
+    assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
     passages = [p for p in summary["metrics"]["conflict_passages"] if p["agent_id"] == 1]
     assert passages and all(p["first"] == "agent" for p in passages), passages
 

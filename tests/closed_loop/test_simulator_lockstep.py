@@ -134,8 +134,8 @@ def test_a_node_killed_mid_run_is_no_longer_waited_for_and_the_summary_names_it(
                 os.kill(pid, signal.SIGKILL)
             killed.append(time.monotonic())
 
-    params = SimulatorParams(step_timeout=5.0, can_interface="virtual")
-    summary = run_scenario(scenario, stack=stack("fallback"), params=params, progress=kill_the_fallback_at_2_s)
+    summary = run_scenario(scenario, stack=stack("fallback"), params=SimulatorParams(step_timeout=5.0),
+                           progress=kill_the_fallback_at_2_s)
     assert killed, "the fallback was never found to kill"
     assert summary["sim_time"] == pytest.approx(6.0)
     assert [d["participant"] for d in summary["dead_participants"]] == ["/safety_fallback"]

@@ -1,6 +1,7 @@
 """The supervised branch in closed loop, with the fallback's trajectory as the reference:
-safety fallback -> trajectory supervision -> switch -> controller -> CAN -> simulator, each node in its
-own process, in lock-step (stack ``supervised-fallback-ref``)."""
+safety fallback -> trajectory supervision -> switch -> controller -> CAN -> simulator, in lock-step (stack
+``supervised-fallback-ref``): one process per node over DDS for the stopped vehicle, the in-process engine
+for the long drives (the engines drive alike: test_engines.py)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ MIN_SUPERVISED_SHARE = 0.9
 
 
 def test_stops_behind_a_stopped_vehicle(drive):
-    summary = drive(STACK, "stopped_vehicle")
+    summary = drive(STACK, "stopped_vehicle", engine="ros")  # the deployed wiring: one process per node, DDS
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
     assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
@@ -27,9 +28,8 @@ def test_test_track_lap(drive):
     assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
 
 
-# The 105 s demo through four processes: CI measured more than the default 300 s on its machine.
 @pytest.mark.long
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(600)
 def test_test_track_demo_outputs_pass_the_independent_check(drive, report_figure, tmp_path):
     """The demo drive completes, and over its first 500 supervision cycles at least 95 % of the solves
     succeed and every successful output, read back from the recording, satisfies every constraint
