@@ -1,6 +1,7 @@
 """The deterministic branch in closed loop: safety fallback -> switch -> controller -> CAN -> simulator, in
-lock-step: one process per node over DDS for the stopped vehicle and the faults, the in-process engine for
-the long drives (the engines drive alike: test_engines.py)."""
+lock-step: one process per node over DDS for the stopped vehicle, the in-process engine for the faults
+(injected at the simulator's transport edge, the same on both engines) and the long drives (the engines
+drive alike: test_engines.py)."""
 
 from __future__ import annotations
 
@@ -81,7 +82,7 @@ def test_a_fault_leads_to_its_designed_safe_stop_within_half_a_second(kind, tmp_
 
     scenario = dataclasses.replace(load_shipped_scenario("follow_slower_lead"), duration=FAULT_AT + 12.0,
                                    faults=(Fault(at=FAULT_AT, kind=kind),))
-    summary = run_scenario(scenario, stack=stack("fallback"), record=tmp_path / "bag")
+    summary = run_scenario(scenario, stack=stack("fallback"), record=tmp_path / "bag", engine="inprocess")
     assert summary["node_deaths"] == {}, "a node process died"
     assert summary["metrics"]["collisions"] == 0
     series = _series(summary["recording"])

@@ -34,6 +34,22 @@ def test_bad_arguments_exit_2_with_one_line(argv, capsys):
     assert len(err.strip().splitlines()) == 1 and "error:" in err
 
 
+@pytest.mark.parametrize("argv, refused", [
+    (["sim", "stopped_vehicle", "--engine", "inprocess", "--participant", "/x"], "--participant"),
+    (["sim", "stopped_vehicle", "--stack", "fallback", "--engine", "inprocess", "--no-lockstep"], "--no-lockstep"),
+    (["sim", "stopped_vehicle", "--stack", "fallback", "--engine", "inprocess", "--can-interface", "virtual"],
+     "--can-interface"),
+    (["suite", "--stack", "fallback", "--json", "x.json", "--engine", "inprocess", "--logs", "logs"], "--logs"),
+    (["bench", "sim", "--engine", "inprocess"], "--stack"),
+])
+def test_the_in_process_engine_refuses_what_it_cannot_honour(argv, refused, capsys):
+    """It steps a stack's own nodes in lock-step, with CAN in process and the nodes logging to its output:
+    options about other processes or other transports are refused by name before anything runs."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and refused in err
+
+
 def test_failed_job_exits_1_with_its_reason(tmp_path, capsys):
     bad = tmp_path / "vehicle.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    vehicle: {}\n")
