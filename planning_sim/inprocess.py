@@ -32,7 +32,7 @@ import logging
 import time
 import traceback
 from collections import Counter, defaultdict, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 from rclpy.node import Node
@@ -69,7 +69,6 @@ class InProcessEngine:
         self._late: list[Any] = []  # transient-local subscriptions that have not been given that history yet
         self._owners: dict[Any, InProcessNode] = {}  # subscription -> its node
         self.published: Counter[str] = Counter()  # topic -> messages published
-        self.publish_time = 0.0  # s of wall time spent serializing and handing over messages
 
     def create_node(self, name: str, ros_arguments: list[str] | None = None, *,
                     contain_failures: bool = False) -> "InProcessNode":
@@ -104,7 +103,6 @@ class InProcessEngine:
     # ------------------------------------------------------------------ delivery
 
     def publish(self, publisher: Any, msg: Any) -> None:
-        started = time.perf_counter()
         if isinstance(msg, bytes):
             data = msg
         elif isinstance(msg, publisher.msg_type):
@@ -116,7 +114,6 @@ class InProcessEngine:
         if publisher in self._history:
             self._history[publisher].append(data)
         receivers = [s for s in self._subscriptions.get(topic, ()) if _matches(publisher, s)]
-        self.publish_time += time.perf_counter() - started
         self._deliver(receivers, publisher.msg_type, data)
 
     def _deliver(self, receivers: list[Any], msg_type: type, data: bytes) -> None:
@@ -131,9 +128,11 @@ class InProcessEngine:
                 # One deserialized copy per message: the nodes convert it at once and never change it.
                 message = deserialize_message(data, msg_type) if message is None else message
                 payload = message
-            owner.call(subscription.callback, payload) if subscription._callback_type is (  # noqa: SLF001
-                Subscription.CallbackType.MessageOnly) else owner.call(
-                subscription.callback, payload, {"source_timestamp": time.time_ns(), "received_timestamp": time.time_ns()})
+            if subscription._callback_type is Subscription.CallbackType.MessageOnly:  # noqa: SLF001
+                owner.call(subscription.callback, payload)
+            else:  # the message info a recorder reads its times from (DDS's source and reception stamps)
+                now = time.time_ns()
+                owner.call(subscription.callback, payload, {"source_timestamp": now, "received_timestamp": now})
 
     def deliver_history(self) -> None:
         """Give transient-local subscriptions created since the last call what their publishers keep
@@ -189,7 +188,6 @@ class _Member:
     launch: NodeLaunch
     node: InProcessNode
     adapter: Any
-    cycle_times: list[float] = field(default_factory=list)  # s of wall time, per cycle
 
 
 class StartupFailed(RuntimeError):
@@ -242,9 +240,7 @@ class InProcessStack:
                     continue
                 with timer.handle:
                     timer.handle.call_timer()
-                started = time.perf_counter()
                 member.node.call(timer.callback)
-                member.cycle_times.append(time.perf_counter() - started)
 
     def exited_participants(self) -> list[str]:
         """The lock-step names of the nodes that ended (for ``Simulator(exited=...)``)."""
@@ -253,9 +249,6 @@ class InProcessStack:
     def dead(self) -> dict[str, int]:
         """Node name -> exit status of the nodes that ended (as ``StackProcesses.dead``)."""
         return {m.launch.name: m.node.ended for m in self.members if m.node.ended is not None}
-
-    def cycle_times(self) -> dict[str, list[float]]:
-        return {m.launch.name: m.cycle_times for m in self.members}
 
     def close(self) -> None:
         for member in reversed(self.members):

@@ -46,9 +46,10 @@ def _both_engines(scenario, stack_name: str, report_figure) -> tuple[dict, dict]
 
 
 def test_the_engines_drive_the_stopped_vehicle_alike(report_figure):
-    """The whole supervised chain (fallback -> supervision -> switch -> controller -> CAN) on both engines."""
-    ros, _ = _both_engines(load_shipped_scenario("stopped_vehicle"), "supervised-fallback-ref", report_figure)
-    assert ros["success"] and ros["switch_decisions"].get("SUPERVISED", 0) > 0
+    """The deterministic branch (fallback -> switch -> controller -> CAN) on both engines; the slow tier adds
+    the supervision (the demo) and the learned planner (a fault)."""
+    ros, _ = _both_engines(load_shipped_scenario("stopped_vehicle"), "fallback", report_figure)
+    assert ros["success"] and ros["switch_decisions"].get("FALLBACK", 0) > 0
 
 
 @pytest.mark.long

@@ -1,7 +1,6 @@
 """The deterministic branch in closed loop: safety fallback -> switch -> controller -> CAN -> simulator, in
-lock-step: one process per node over DDS for the stopped vehicle, the in-process engine for the faults
-(injected at the simulator's transport edge, the same on both engines) and the long drives (the engines
-drive alike: test_engines.py)."""
+lock-step, on the in-process engine: test_engines.py drives the stopped vehicle on DDS too and requires the
+same commands; the faults are injected at the simulator's transport edge, the same on both engines."""
 
 from __future__ import annotations
 
@@ -15,7 +14,8 @@ from planning_sim.stacks import stack
 
 
 def test_stops_behind_a_stopped_vehicle(drive):
-    summary = drive("fallback", "stopped_vehicle", engine="ros")  # the deployed wiring: one process per node, DDS
+    # In process: test_engines.py drives this very scene on DDS too and requires the same commands.
+    summary = drive("fallback", "stopped_vehicle")
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
 

@@ -1,7 +1,7 @@
 """The supervised branch in closed loop, with the fallback's trajectory as the reference:
 safety fallback -> trajectory supervision -> switch -> controller -> CAN -> simulator, in lock-step (stack
-``supervised-fallback-ref``), on the in-process engine (test_engines.py drives the stopped vehicle and the
-demo on DDS too and requires the same commands)."""
+``supervised-fallback-ref``): one process per node over DDS for the stopped vehicle, the in-process engine
+for the long drives (test_engines.py drives the demo on both and requires the same commands)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,7 @@ MIN_SUPERVISED_SHARE = 0.9
 
 
 def test_stops_behind_a_stopped_vehicle(drive):
-    # In process: test_engines.py drives this very scene on DDS too and requires the same commands.
-    summary = drive(STACK, "stopped_vehicle")
+    summary = drive(STACK, "stopped_vehicle", engine="ros")  # the deployed wiring: one process per node, DDS
     assert summary["success"], summary["failures"]
     assert summary["metrics"]["collisions"] == 0
     assert summary["supervised_share"] >= MIN_SUPERVISED_SHARE
