@@ -111,7 +111,8 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
         shutil.rmtree(bag)  # one demo, one recording: a stale bag would be mistaken for this run's
     echo(f"scenario {scenario.name}: {scenario.description.strip()}")
     echo(f"stack {selected.name}: {selected.description}; nodes {', '.join(selected.participants)}, "
-         + ("one process each, over DDS" if engine == "ros" else "stepped in this process (--engine ros: a process each)"))
+         + ("one process each, over DDS" if engine == "ros"
+            else "stepped in this process (--engine ros: a process each)"))
     summary = run_scenario(scenario, stack=selected, record=bag, log_dir=output / "logs" if engine == "ros" else None,
                            engine=engine)
     write_summary(summary, output / "summary.json")

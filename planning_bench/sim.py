@@ -87,7 +87,8 @@ def report_lines(summary: dict) -> list[str]:
     bench, phases = summary["bench"], summary["wall_breakdown_s"]
     lines = [f"{summary['scenario']}, engine {summary['engine']}: {sim:.1f} s simulated in {wall:.1f} s wall "
              f"({sim / wall:.2f}x real time), {steps} steps, {1e3 * wall / steps:.1f} ms wall per step",
-             "  per step (ms):    " + ", ".join(f"{phase} {1e3 * seconds / steps:.2f}" for phase, seconds in phases.items())]
+             "  per step (ms):    " + ", ".join(f"{phase} {1e3 * seconds / steps:.2f}"
+                                               for phase, seconds in phases.items())]
     node_total = sum(bench["node_cycle_s"].values())
     for name, seconds in bench["node_cycle_s"].items():
         cycles = bench["node_cycles"].get(name, 0)

@@ -211,7 +211,8 @@ class InProcessStack:
         self.members: list[_Member] = []
         try:
             for launch in stack.nodes:
-                extra = ("-p", "can_interface:=virtual", "-p", f"can_channel:={self.can_channel}") if launch.can_bus else ()
+                extra = (("-p", "can_interface:=virtual", "-p", f"can_channel:={self.can_channel}") if launch.can_bus
+                         else ())
                 arguments = launch.ros_arguments(scenario=scenario, after=stack.predecessors(launch), extra=extra)
                 adapter_class = importlib.import_module(launch.module).ADAPTER
                 node = engine.create_node(launch.name, arguments, contain_failures=True)

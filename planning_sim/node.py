@@ -183,8 +183,7 @@ class Simulator:
         # nodes' answers (on DDS: waiting, transit and their cycles; in process: their cycles), the plant.
         self.wall_breakdown = dict.fromkeys(("read_commands", "publish", "answers", "plant"), 0.0)
         # What reached the plant, step by step (time, acceleration and steering requests, NaN where none):
-        # two runs -- two engines -- drove alike exactly when these digests are equal.
-        self._commands_applied = hashlib.sha256()
+        # two runs -- two engines -- drove alike exactly when the summary's digests of these are equal.
         self.applied_commands: list[tuple[int, float, float]] = []  # (ns, m/s^2, rad), NaN where none
 
     # ------------------------------------------------------------ protocol
@@ -398,9 +397,8 @@ class Simulator:
         self._await_answers(now_ns)
         answered = clock()
         accel, steer = self.actuators.requests(now_ns / NS, self.params.command_timeout)
-        applied = (now_ns, math.nan if accel is None else accel, math.nan if steer is None else steer)
-        self._commands_applied.update(struct.pack("<qdd", *applied))
-        self.applied_commands.append(applied)
+        self.applied_commands.append((now_ns, math.nan if accel is None else accel,
+                                      math.nan if steer is None else steer))
         self.world.apply_command(accel, steer)
         self._send_status()
         if now_ns % NS == 0:
@@ -444,7 +442,8 @@ class Simulator:
         summary["reference_deviation"] = ({"median_m": float(np.median(deviations)),
                                            "p95_m": float(np.percentile(deviations, 95)),
                                            "plans": len(self.reference_deviations)} if deviations.size else None)
-        summary["actuator_commands"] = {"steps": len(self.applied_commands), "sha256": self._commands_applied.hexdigest()}
+        digest = hashlib.sha256(b"".join(struct.pack("<qdd", *applied) for applied in self.applied_commands))
+        summary["actuator_commands"] = {"steps": len(self.applied_commands), "sha256": digest.hexdigest()}
         summary["can"] = {"accepted_frames": self.checker.accepted,
                           "rejected_frames": {str(getattr(k, "value", k)): v for k, v in self.checker.rejections.items()},
                           "bus_errors": len(self.bus_errors), "late_frames": self.late_frames}

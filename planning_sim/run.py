@@ -43,7 +43,8 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
     check_engine(engine)
     if engine == "inprocess" and (stack is None or participants):
         raise ValueError("the in-process engine runs a stack's nodes; it cannot wait for other processes")
-    if engine == "ros" and params.can_interface == "virtual" and stack is not None and any(n.can_bus for n in stack.nodes):
+    if (engine == "ros" and params.can_interface == "virtual" and stack is not None
+            and any(n.can_bus for n in stack.nodes)):
         raise ValueError("python-can's virtual bus does not cross processes: the stack's CAN nodes would never be "
                          "heard (use udp_multicast, or the in-process engine)")
     if stack is not None:

@@ -80,8 +80,8 @@ def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, lo
               on_result: Callable[[dict], None] | None = None,
               on_skip: Callable[[dict], None] | None = None, engine: str = "ros") -> dict:
     """``{"stack": name, "engine": engine, "results": [row, ...], "skipped": [{"scenario", "reason"}, ...],
-    "stopping_error": {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every shipped
-    one). A scenario whose data is absent (a real map beside the project, ``MissingDataError``), or a
+    "stopping_error": {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every
+    shipped one). A scenario whose data is absent (a real map beside the project, ``MissingDataError``), or a
     file that is no valid scenario, is skipped with the reason, never silently, and the rest runs."""
     results, skipped = [], []
     for name in scenarios or shipped_scenarios():

@@ -33,9 +33,10 @@ def _differences(first, second, path: str = "") -> list[str]:
 def _both_engines(scenario, stack_name: str, report_figure) -> tuple[dict, dict]:
     runs = {engine: run_scenario(scenario, stack=stack(stack_name), engine=engine) for engine in ("ros", "inprocess")}
     ros, inprocess = runs["ros"], runs["inprocess"]
-    report_figure(f"{stack_name}, {scenario.name}: {ros['sim_time']:.1f} s simulated; wall: ros {ros['wall_time_s']:.1f} s, "
-                  f"inprocess {inprocess['wall_time_s']:.1f} s ({ros['wall_time_s'] / inprocess['wall_time_s']:.1f}x); "
-                  f"commands {ros['actuator_commands']['sha256'][:12]} / {inprocess['actuator_commands']['sha256'][:12]}")
+    digests = [summary["actuator_commands"]["sha256"][:12] for summary in (ros, inprocess)]
+    report_figure(f"{stack_name}, {scenario.name}: {ros['sim_time']:.1f} s simulated; wall: ros "
+                  f"{ros['wall_time_s']:.1f} s, inprocess {inprocess['wall_time_s']:.1f} s "
+                  f"({ros['wall_time_s'] / inprocess['wall_time_s']:.1f}x); commands {digests[0]} / {digests[1]}")
     for summary in (ros, inprocess):
         assert summary["node_deaths"] == {} and summary["missed_deadlines"] == []
         assert summary["can"]["late_frames"] == 0
