@@ -38,6 +38,7 @@ def _two_runs(tmp_path, stack_name: str, duration: float) -> tuple[dict, dict]:
         summary = run_scenario(scenario, stack=stack(stack_name), record=tmp_path / name,
                                log_dir=tmp_path / f"{name}-logs")
         assert summary["missed_deadlines"] == [] and summary["node_deaths"] == {}
+        assert summary["can"]["late_frames"] == 0  # every command acted at its step (else the runs may differ)
         runs.append(_recorded(tmp_path / name))
     return runs[0], runs[1]
 
