@@ -40,6 +40,7 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.subscription import Subscription
 
+from planning_common.ros.runner import StartupError
 from planning_sim.scenario import Scenario
 from planning_sim.stacks import NodeLaunch, Stack
 
@@ -203,8 +204,6 @@ class InProcessStack:
 
     def __init__(self, stack: Stack, engine: InProcessEngine, *, scenario: Scenario | None = None,
                  can_channel: str | None = None) -> None:
-        from planning_common.ros.runner import StartupError
-
         self.stack = stack
         self.engine = engine
         self.can_channel = can_channel or f"hplan-inprocess-{next(_CHANNELS)}"

@@ -69,19 +69,14 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
             from planning_common.recording import map_note
             from planning_common.recording.recorder import Recorder, stamp_or
 
-            recorder_node = (rclpy.create_node("simulation_recorder", context=context) if in_process is None
-                             else in_process.engine.create_node("simulation_recorder"))
-            simulator.executor.add_node(recorder_node)
+            recorder_node = _watching_node("simulation_recorder", simulator, in_process, context)
             # Log time is simulated time: the bag replays on the time line it was simulated on.
             recorder = Recorder(recorder_node, record, RECORDED_TOPICS,
                                 log_time=stamp_or(lambda: simulator.world.time_ns),
                                 custom_data={"hplan.scenario": scenario.name,
                                              **map_note(scenario.map.label, scenario.map.origin)})
         if observer is not None:
-            observer_node = (rclpy.create_node("simulation_observer", context=context) if in_process is None
-                             else in_process.engine.create_node("simulation_observer"))
-            simulator.executor.add_node(observer_node)
-            observer(observer_node)
+            observer(_watching_node("simulation_observer", simulator, in_process, context))
         if processes is not None:
             processes.__enter__()
         summary = simulator.run(progress=progress)
@@ -104,3 +99,10 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
         if in_process is not None:
             in_process.close()
         rclpy.try_shutdown(context=context)
+
+
+def _watching_node(name: str, simulator: Simulator, in_process: InProcessStack | None, context: Any) -> Node:
+    """A node beside the simulator's that watches the run: spun with it on DDS, on the engine in process."""
+    node = rclpy.create_node(name, context=context) if in_process is None else in_process.engine.create_node(name)
+    simulator.executor.add_node(node)
+    return node
