@@ -155,12 +155,15 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
 @click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
               help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
                    "stepped in this process, without DDS (identical commands, for scale)")
+@click.option("--events", "events", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="the switch writes each scenario's fallback-event bags into EVENTS/<scenario>/ (for hplan retrain "
+                   "--events); default: the switch's parameter file's folder")
 def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], scenario_paths: tuple[Path, ...],
-          logs: Path | None, engine: str) -> None:
+          logs: Path | None, engine: str, events: Path | None) -> None:
     """Run every shipped scenario (or the given ones) against a stack; print a table and write the results as JSON."""
     from planning_common.isolation import isolate_environment
     from planning_sim.scenario import shipped_scenarios
-    from planning_sim.stacks import stack
+    from planning_sim.stacks import SWITCH_NODE, stack
     from planning_sim.suite import run_suite, scenario_files
 
     try:
@@ -176,6 +179,9 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         raise click.BadParameter(str(error), param_hint="--scenarios") from None
     if engine == "inprocess" and logs is not None:
         raise click.UsageError("--logs is for --engine ros: in process the nodes log to this command's output")
+    if events is not None and not any(node.name == SWITCH_NODE for node in selected.nodes):
+        raise click.BadParameter(f"stack {stack_name!r} has no switch: it records no fallback events",
+                                 param_hint="--events")
     isolate_environment()
 
     def show(row: dict) -> None:
@@ -196,7 +202,7 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         click.echo(f"{entry['scenario']:24} skipped: {entry['reason']}")
 
     report = run_suite(selected, scenarios=[*scenario_names, *files] or None, log_dir=logs, on_result=show,
-                       on_skip=skip, engine=engine)
+                       on_skip=skip, engine=engine, events=events)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     passed = sum(row["success"] for row in report["results"])

@@ -12,6 +12,7 @@ producer of a plan always answers before its consumer, and two runs see the same
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -147,6 +148,20 @@ def stack(name: str) -> Stack:
     if name not in STACKS:
         raise KeyError(f"unknown stack {name!r}; known: {', '.join(sorted(STACKS))}")
     return STACKS[name]
+
+
+#: The node whose fallback-event bags ``with_events_folder`` redirects.
+SWITCH_NODE = "trajectory_switch"
+
+
+def with_events_folder(selected: Stack, folder: Path) -> Stack:
+    """``selected`` with its switch writing the fallback-event bags into ``folder`` (``events.folder``),
+    instead of the shipped parameters' folder relative to the working directory."""
+    if SWITCH_NODE not in {node.name for node in selected.nodes}:
+        raise ValueError(f"stack {selected.name!r} has no {SWITCH_NODE} node: it records no fallback events")
+    nodes = tuple(dataclasses.replace(node, parameters=(*node.parameters, ("events.folder", str(folder))))
+                  if node.name == SWITCH_NODE else node for node in selected.nodes)
+    return dataclasses.replace(selected, nodes=nodes)
 
 
 class StackProcesses:

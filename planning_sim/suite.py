@@ -9,7 +9,7 @@ import numpy as np
 
 from planning_sim.run import run_scenario
 from planning_sim.scenario import MissingDataError, ScenarioError, load_scenario, load_shipped_scenario, shipped_scenarios
-from planning_sim.stacks import Stack
+from planning_sim.stacks import Stack, with_events_folder
 
 
 def result_row(summary: dict) -> dict:
@@ -78,11 +78,17 @@ def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
 
 def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, log_dir: Path | None = None,
               on_result: Callable[[dict], None] | None = None,
-              on_skip: Callable[[dict], None] | None = None, engine: str = "ros") -> dict:
+              on_skip: Callable[[dict], None] | None = None, engine: str = "ros",
+              events: Path | None = None) -> dict:
     """``{"stack": name, "engine": engine, "results": [row, ...], "skipped": [{"scenario", "reason"}, ...],
     "stopping_error": {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every
     shipped one). A scenario whose data is absent (a real map beside the project, ``MissingDataError``), or a
-    file that is no valid scenario, is skipped with the reason, never silently, and the rest runs."""
+    file that is no valid scenario, is skipped with the reason, never silently, and the rest runs.
+
+    ``events``: the switch writes each scenario's fallback-event bags into ``events/<scenario>/`` (the
+    retraining loop's input, ``hplan retrain --events``); a stack without a switch is refused."""
+    if events is not None:
+        with_events_folder(stack, events)  # refuses a stack without a switch before the first drive
     results, skipped = [], []
     for name in scenarios or shipped_scenarios():
         try:
@@ -92,7 +98,8 @@ def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, lo
             if on_skip is not None:
                 on_skip(skipped[-1])
             continue
-        summary = run_scenario(scenario, stack=stack, log_dir=None if log_dir is None else log_dir / scenario.name,
+        selected = stack if events is None else with_events_folder(stack, events / scenario.name)
+        summary = run_scenario(scenario, stack=selected, log_dir=None if log_dir is None else log_dir / scenario.name,
                                engine=engine)
         row = result_row(summary)
         results.append(row)
