@@ -1,5 +1,5 @@
-"""``hplan train``, ``hplan export`` and ``hplan evaluate``: the learned planner's training, ONNX
-export and open-loop evaluation.
+"""``hplan train``, ``hplan export``, ``hplan evaluate`` and ``hplan retrain``: the learned planner's
+training, ONNX export, open-loop evaluation and the retraining loop from fallback events.
 
 torch is imported inside the commands so ``hplan --help`` stays fast.
 """
@@ -158,4 +158,48 @@ def model_publish(run: str, to: str, evaluations: tuple[str, ...], limits: tuple
     click.echo(f"published {folder}: " + ", ".join(sorted(p.name for p in folder.iterdir())))
 
 
-COMMANDS = (train, export, evaluate_command, bench, model_group)
+@click.command("retrain")
+@click.option("--events", "events", default=None, type=click.Path(exists=True, file_okay=False),
+              help="folder of the switch's fallback-event bags (searched recursively; hplan suite --events)")
+@click.option("--recordings", "recordings", default=None, type=click.Path(exists=True, file_okay=False),
+              help="folder of recordings of the stack's own drives (hplan sim/suite --record), relabelled at every "
+                   "recording_stride s (DAgger on every state the stack visited)")
+@click.option("--model", "model", default=None, type=click.Path(exists=True),
+              help="the current model (a models/<name>/ folder or its model.safetensors); default: the node's "
+                   "shipped one")
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False),
+              help="the loop's work folder: imported and relabelled events, their dataset, the fine-tuning run, "
+                   "the report; the same command with the same folder resumes")
+@click.option("--models", "models", default="models", show_default=True, type=click.Path(file_okay=False),
+              help="where a promoted model goes (models/<parent>-r<N>/)")
+@click.option("--config", "config", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="retraining parameters; default: planning_learning/configs/retrain.yaml")
+@click.option("--max-minutes", default=None, type=click.FloatRange(min=0.0),
+              help="stop the fine-tuning after this long (after a checkpoint); the same command goes on")
+def retrain_command(events: str | None, recordings: str | None, model: str | None, out: str, models: str,
+                    config: str | None, max_minutes: float | None) -> None:
+    """The retraining loop: import the fallback events (and recordings), relabel each with the privileged
+    expert re-driven from its state (DAgger), fine-tune the current model on its own data plus the
+    events, evaluate old and new on the same samples, and promote the new one only if it is no worse
+    on any domain (planning_learning.retrain)."""
+    from behavior_planner_node.core import SHIPPED_MODEL
+    from behavior_planner_node.model_file import ModelFileError
+    from planning_common.params import ParameterError
+    from planning_learning.retrain import load_retrain_params, retrain
+    from planning_learning.training_data import DataError
+
+    if events is None and recordings is None:
+        raise click.UsageError("give --events, --recordings or both: the loop needs something to learn from")
+    try:
+        params = load_retrain_params(config) if config else load_retrain_params()
+        report = retrain(events, recordings=recordings, model=model or SHIPPED_MODEL, out=out, models=models,
+                         params=params, max_minutes=max_minutes, echo=click.echo)
+    except (FileNotFoundError, ModelFileError, ParameterError, DataError, ValueError) as error:
+        raise click.ClickException(str(error)) from None
+    if not report.get("finished"):
+        sys.exit(3)
+    verdict = f"promoted into {report['model']}" if report["promoted"] else "not promoted"
+    click.echo(f"report: {out}/retrain_report.md; {verdict}")
+
+
+COMMANDS = (train, export, evaluate_command, bench, model_group, retrain_command)

@@ -158,8 +158,10 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
 @click.option("--events", "events", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="the switch writes each scenario's fallback-event bags into EVENTS/<scenario>/ (for hplan retrain "
                    "--events); default: the switch's parameter file's folder")
+@click.option("--record", "record", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="record each scenario's drive into RECORD/<scenario>/ (rosbag2; for hplan retrain --recordings)")
 def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], scenario_paths: tuple[Path, ...],
-          logs: Path | None, engine: str, events: Path | None) -> None:
+          logs: Path | None, engine: str, events: Path | None, record: Path | None) -> None:
     """Run every shipped scenario (or the given ones) against a stack; print a table and write the results as JSON."""
     from planning_common.isolation import isolate_environment
     from planning_sim.scenario import shipped_scenarios
@@ -202,7 +204,7 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         click.echo(f"{entry['scenario']:24} skipped: {entry['reason']}")
 
     report = run_suite(selected, scenarios=[*scenario_names, *files] or None, log_dir=logs, on_result=show,
-                       on_skip=skip, engine=engine, events=events)
+                       on_skip=skip, engine=engine, events=events, record=record)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     passed = sum(row["success"] for row in report["results"])

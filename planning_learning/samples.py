@@ -19,7 +19,8 @@ Filtering removes samples inconsistent with the driving context, counted by reas
 ``implausible_speed``, ``implausible_yaw_rate``, ``fallback_in_future`` (a generated episode
 whose fallback drove within the future window: not the expert's driving); ``short_future`` and
 ``short_history`` are windows that do not fit. Splits are by log, never by sample (``split_of``: a hash of the log's
-unique id), written into the manifest with the exact logs of each split.
+unique id, or of the recording a DAgger re-drive point was cut from: ``episode.json`` ``split_group``),
+written into the manifest with the exact logs of each split.
 
 Storage: ``shard_NNNNN.npz`` (arrays only, ``allow_pickle=False``) and ``index.json`` with each
 shard's sample count and SHA-256, the split manifest and the filter report. ``load_shards``
@@ -124,9 +125,14 @@ class LogSampler:
         self._column_cache: dict[int, np.ndarray] = {}
         # A generated episode's cycles where the fallback drove (expert_data): not the expert's driving.
         self._fallback_times = np.zeros(0)
+        #: what the log's split is drawn from: its uid, or the recording it was cut from (a DAgger re-drive
+        #: point, ``planning_learning.dagger``), so that one drive's pieces never straddle two splits
+        self.split_key = self.log.uid
         episode = folder / "episode.json"
         if self.simulated and episode.is_file():
-            self._fallback_times = np.asarray(json.loads(episode.read_text()).get("fallback_times", []), dtype=float)
+            record = json.loads(episode.read_text())
+            self._fallback_times = np.asarray(record.get("fallback_times", []), dtype=float)
+            self.split_key = str(record.get("split_group") or self.log.uid)
         if self.simulated:
             plan = self.hdmap.plan_route(scenario.ego.start, scenario.ego.goal)
             self._route, self._goal = tuple(plan.lanelet_ids), scenario.ego.goal
@@ -308,7 +314,7 @@ def build_dataset(roots, out: str | Path, *, stride: float = 0.1, pseudo_ego: bo
                 shards.append(_write_shard(out / f"shard_{len(shards):05d}.npz", rows, row_logs))
                 rows, row_logs = [], []
         manifest.append({"index": index, "uid": uid, "domain": sampler.log.domain, "folder": str(folder),
-                         "split": split_of(uid), "samples": report.kept - before})
+                         "split": split_of(sampler.split_key), "samples": report.kept - before})
     if rows:
         shards.append(_write_shard(out / f"shard_{len(shards):05d}.npz", rows, row_logs))
     wall = time.perf_counter() - started

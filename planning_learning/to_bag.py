@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -131,20 +131,21 @@ def env_records(route: Route, egos: Sequence[EgoState], objects: Sequence[Object
     return records
 
 
-def write_env_bag(log_folder: str | Path, out: str | Path) -> Path:
-    """The environment-model bag of the imported log in ``log_folder``; returns the bag directory."""
-    from planning_common.maps.hdmap import HDMap
+def write_env_bag(log_folder: str | Path, out: str | Path, custom_data: Mapping[str, str] | None = None) -> Path:
+    """The environment-model bag of the imported log in ``log_folder``; returns the bag directory.
+    ``custom_data``: further notes for the bag's metadata (beside its source log and map)."""
     from planning_common.recording import map_note, write_bag
-    from planning_sim.scenario import load_scenario
+    from planning_sim.scenario import load_map, load_scenario
 
     folder = Path(log_folder)
     log = load_log(folder)
     scenario = load_scenario(folder / "scenario.yaml")
-    hdmap = HDMap.load(scenario.map.path, scenario.map.origin)
+    hdmap = load_map(scenario.map)  # the imported log's own map, or a shipped one
     route = hdmap.plan_route(scenario.ego.start, scenario.ego.goal).to_route(0.0)
     records = env_records(route, ego_states(log), object_lists(log), light_states(log))
     return write_bag(out, records, custom_data={"hplan.source_log": log.uid,
-                                                **map_note(str(scenario.map.path), scenario.map.origin)})
+                                                **map_note(scenario.map.label, scenario.map.origin),
+                                                **(custom_data or {})})
 
 
 __all__ = ["ego_state_at", "ego_states", "env_records", "light_states", "object_list_at", "object_lists", "objects_at",

@@ -92,6 +92,8 @@ class TrainConfig:
     threads: int = parameter(2, unit="-", low=1, high=256, description="torch threads (over all processes)")
     network: str = parameter("behavior_planner_node/config/network.yaml", unit="-",
                              description="network configuration file")
+    init_from: str = parameter("", unit="-", description="a model.safetensors whose weights start the run "
+                                                         "(fine-tuning: hplan retrain); empty: from the seed")
     data: DataSelection = field(default_factory=DataSelection)
     validation_samples: int = parameter(2048, unit="-", low=0, high=10**7,
                                         description="validation samples evaluated after every epoch")
@@ -182,6 +184,8 @@ class Trainer:
             raise ValueError(f"{config.network}: decoder limits outside the vehicle's: {'; '.join(problems)}")
         torch.manual_seed(_seed(config.seed, 0))
         self.network = PlannerNetwork(network_config, self.train_set.encoder)
+        if config.init_from:
+            self._initialise_from(config.init_from)
         self.model = self.network
         if self.distributed.world > 1:
             self.model = torch.nn.parallel.DistributedDataParallel(self.network)
@@ -201,6 +205,19 @@ class Trainer:
         self._started = time.monotonic()
         self.manifest = {"train": self.train_set.manifest,
                          "val": self.val_set.manifest if self.val_set is not None else None}
+
+    def _initialise_from(self, path: str) -> None:
+        """Start from the weights of the model file ``path`` (read safely); its network and scene-encoder
+        configurations must be this run's, else the weights would mean something else."""
+        from behavior_planner_node.model_file import load_model
+
+        loaded = load_model(path, self.train_set.encoder)  # ModelFileError names the file and the mismatch
+        ours, theirs = dataclasses.asdict(self.network.config), dataclasses.asdict(loaded.network.config)
+        if ours != theirs:
+            changed = sorted(k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k))
+            raise ValueError(f"init_from {path}: its network differs from {self.config.network} in "
+                             f"{', '.join(changed)}")
+        self.network.load_state_dict(loaded.network.state_dict())
 
     # --------------------------------------------------------------- pieces
 

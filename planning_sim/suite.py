@@ -79,14 +79,15 @@ def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
 def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, log_dir: Path | None = None,
               on_result: Callable[[dict], None] | None = None,
               on_skip: Callable[[dict], None] | None = None, engine: str = "ros",
-              events: Path | None = None) -> dict:
+              events: Path | None = None, record: Path | None = None) -> dict:
     """``{"stack": name, "engine": engine, "results": [row, ...], "skipped": [{"scenario", "reason"}, ...],
     "stopping_error": {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every
     shipped one). A scenario whose data is absent (a real map beside the project, ``MissingDataError``), or a
     file that is no valid scenario, is skipped with the reason, never silently, and the rest runs.
 
     ``events``: the switch writes each scenario's fallback-event bags into ``events/<scenario>/`` (the
-    retraining loop's input, ``hplan retrain --events``); a stack without a switch is refused."""
+    retraining loop's input, ``hplan retrain --events``); a stack without a switch is refused.
+    ``record``: each scenario's drive is recorded into ``record/<scenario>/`` (``hplan retrain --recordings``)."""
     if events is not None:
         with_events_folder(stack, events)  # refuses a stack without a switch before the first drive
     results, skipped = [], []
@@ -100,7 +101,7 @@ def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, lo
             continue
         selected = stack if events is None else with_events_folder(stack, events / scenario.name)
         summary = run_scenario(scenario, stack=selected, log_dir=None if log_dir is None else log_dir / scenario.name,
-                               engine=engine)
+                               engine=engine, record=None if record is None else record / scenario.name)
         row = result_row(summary)
         results.append(row)
         if on_result is not None:

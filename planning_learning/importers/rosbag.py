@@ -144,7 +144,7 @@ def read_own_bag(path: Path, domain: str, map_ref: str | None = None) -> tuple[D
                      city=existing.map_id, notes=(f"recorded at t0 = {t0:.3f} s of the bag's clock",))
     counts = {"agents": len(agents), "dropped_tracks": len(_object_ids(received[OBJECTS_TYPE])) - len(agents),
               "ego_samples": len(egos), "dropped_ego_samples": dropped_ego, "rejected_messages": rejected,
-              "lights": len(log.lights), "routes": len(routes)}
+              "lights": len(log.lights), "routes": len(routes), "clock_start_s": t0}
     return log, existing, counts
 
 

@@ -6,6 +6,7 @@ subscription, and an exception in a stack node's callback ends that node only.""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float32, String
 
@@ -75,3 +76,22 @@ def test_an_exception_in_a_stack_nodes_callback_ends_that_node_only(ros):
     publisher.publish(String(data="b"))
     assert stack_node.ended == 1 and other.ended is None
     assert [m.data for m in seen] == ["a", "b"]  # the others go on; the ended node receives nothing more
+
+
+def test_a_stack_with_an_events_folder_starts_its_switch_writing_event_bags_there(ros, tmp_path):
+    from planning_sim.inprocess import InProcessStack
+    from planning_sim.scenario import load_shipped_scenario
+    from planning_sim.stacks import stack, with_events_folder
+    from planning_sim.suite import run_suite
+
+    selected = with_events_folder(stack("fallback"), tmp_path / "events")
+    running = InProcessStack(selected, InProcessEngine(ros.context), scenario=load_shipped_scenario("stopped_vehicle"))
+    try:
+        switch = next(m.adapter for m in running.members if m.launch.name == "trajectory_switch")
+        assert switch.params.events.folder == str(tmp_path / "events")
+        others = [m.launch.parameters for m in running.members if m.launch.name != "trajectory_switch"]
+        assert all(("events.folder", str(tmp_path / "events")) not in p for p in others)
+    finally:
+        running.close()
+    with pytest.raises(ValueError, match="no trajectory_switch"):  # refused before the first drive
+        run_suite(stack("reference-driver"), scenarios=["stopped_vehicle"], events=tmp_path / "x")
