@@ -160,12 +160,15 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
                    "--events); default: the switch's parameter file's folder")
 @click.option("--record", "record", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="record each scenario's drive into RECORD/<scenario>/ (rosbag2; for hplan retrain --recordings)")
+@click.option("--model", "model", type=click.Path(exists=True, path_type=Path), default=None,
+              help="the behaviour planner runs this model (a models/<name>/ folder or a model file) instead of its "
+                   "parameter file's")
 def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], scenario_paths: tuple[Path, ...],
-          logs: Path | None, engine: str, events: Path | None, record: Path | None) -> None:
+          logs: Path | None, engine: str, events: Path | None, record: Path | None, model: Path | None) -> None:
     """Run every shipped scenario (or the given ones) against a stack; print a table and write the results as JSON."""
     from planning_common.isolation import isolate_environment
     from planning_sim.scenario import shipped_scenarios
-    from planning_sim.stacks import SWITCH_NODE, stack
+    from planning_sim.stacks import PLANNER_NODE, SWITCH_NODE, stack
     from planning_sim.suite import run_suite, scenario_files
 
     try:
@@ -184,6 +187,9 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
     if events is not None and not any(node.name == SWITCH_NODE for node in selected.nodes):
         raise click.BadParameter(f"stack {stack_name!r} has no switch: it records no fallback events",
                                  param_hint="--events")
+    if model is not None and not any(node.name == PLANNER_NODE for node in selected.nodes):
+        raise click.BadParameter(f"stack {stack_name!r} has no behaviour planner: it runs no learned model",
+                                 param_hint="--model")
     isolate_environment()
 
     def show(row: dict) -> None:
@@ -204,7 +210,8 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         click.echo(f"{entry['scenario']:24} skipped: {entry['reason']}")
 
     report = run_suite(selected, scenarios=[*scenario_names, *files] or None, log_dir=logs, on_result=show,
-                       on_skip=skip, engine=engine, events=events, record=record)
+                       on_skip=skip, engine=engine, events=events, record=record,
+                       model=model.resolve() if model is not None else None)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     passed = sum(row["success"] for row in report["results"])

@@ -150,18 +150,32 @@ def stack(name: str) -> Stack:
     return STACKS[name]
 
 
-#: The node whose fallback-event bags ``with_events_folder`` redirects.
+#: The node whose fallback-event bags ``with_events_folder`` redirects, and the one ``with_model`` gives a model.
 SWITCH_NODE = "trajectory_switch"
+PLANNER_NODE = "behavior_planner"
+
+
+def with_node_parameters(selected: Stack, node_name: str, parameters: tuple[tuple[str, str], ...],
+                         why: str) -> Stack:
+    """``selected`` with ``parameters`` (``-p name:=value``) added to its node ``node_name``; a stack
+    without that node is refused (``why``: what the parameters were for)."""
+    if node_name not in {node.name for node in selected.nodes}:
+        raise ValueError(f"stack {selected.name!r} has no {node_name} node: {why}")
+    nodes = tuple(dataclasses.replace(node, parameters=(*node.parameters, *parameters))
+                  if node.name == node_name else node for node in selected.nodes)
+    return dataclasses.replace(selected, nodes=nodes)
 
 
 def with_events_folder(selected: Stack, folder: Path) -> Stack:
     """``selected`` with its switch writing the fallback-event bags into ``folder`` (``events.folder``),
     instead of the shipped parameters' folder relative to the working directory."""
-    if SWITCH_NODE not in {node.name for node in selected.nodes}:
-        raise ValueError(f"stack {selected.name!r} has no {SWITCH_NODE} node: it records no fallback events")
-    nodes = tuple(dataclasses.replace(node, parameters=(*node.parameters, ("events.folder", str(folder))))
-                  if node.name == SWITCH_NODE else node for node in selected.nodes)
-    return dataclasses.replace(selected, nodes=nodes)
+    return with_node_parameters(selected, SWITCH_NODE, (("events.folder", str(folder)),),
+                                "it records no fallback events")
+
+
+def with_model(selected: Stack, model: Path) -> Stack:
+    """``selected`` with its behaviour planner running ``model`` (a models/<name>/ folder or a model file)."""
+    return with_node_parameters(selected, PLANNER_NODE, (("model", str(model)),), "it runs no learned model")
 
 
 class StackProcesses:

@@ -9,7 +9,7 @@ import numpy as np
 
 from planning_sim.run import run_scenario
 from planning_sim.scenario import MissingDataError, ScenarioError, load_scenario, load_shipped_scenario, shipped_scenarios
-from planning_sim.stacks import Stack, with_events_folder
+from planning_sim.stacks import Stack, with_events_folder, with_model
 
 
 def result_row(summary: dict) -> dict:
@@ -79,7 +79,7 @@ def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
 def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, log_dir: Path | None = None,
               on_result: Callable[[dict], None] | None = None,
               on_skip: Callable[[dict], None] | None = None, engine: str = "ros",
-              events: Path | None = None, record: Path | None = None) -> dict:
+              events: Path | None = None, record: Path | None = None, model: Path | None = None) -> dict:
     """``{"stack": name, "engine": engine, "results": [row, ...], "skipped": [{"scenario", "reason"}, ...],
     "stopping_error": {...}}`` for the given scenarios (shipped names or scenario files, ``Path``; default: every
     shipped one). A scenario whose data is absent (a real map beside the project, ``MissingDataError``), or a
@@ -87,7 +87,11 @@ def run_suite(stack: Stack, *, scenarios: Iterable[str | Path] | None = None, lo
 
     ``events``: the switch writes each scenario's fallback-event bags into ``events/<scenario>/`` (the
     retraining loop's input, ``hplan retrain --events``); a stack without a switch is refused.
-    ``record``: each scenario's drive is recorded into ``record/<scenario>/`` (``hplan retrain --recordings``)."""
+    ``record``: each scenario's drive is recorded into ``record/<scenario>/`` (``hplan retrain --recordings``).
+    ``model``: the behaviour planner runs this model instead of its parameter file's (a stack without
+    one is refused)."""
+    if model is not None:
+        stack = with_model(stack, model)
     if events is not None:
         with_events_folder(stack, events)  # refuses a stack without a switch before the first drive
     results, skipped = [], []

@@ -5,6 +5,8 @@ subscription, and an exception in a stack node's callback ends that node only.""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -95,3 +97,24 @@ def test_a_stack_with_an_events_folder_starts_its_switch_writing_event_bags_ther
         running.close()
     with pytest.raises(ValueError, match="no trajectory_switch"):  # refused before the first drive
         run_suite(stack("reference-driver"), scenarios=["stopped_vehicle"], events=tmp_path / "x")
+    with pytest.raises(ValueError, match="no behavior_planner"):
+        run_suite(stack("fallback"), scenarios=["stopped_vehicle"], model=tmp_path / "model")
+
+
+def test_a_stack_given_a_model_starts_its_planner_on_that_model(ros, tmp_path):
+    import shutil
+
+    from behavior_planner_node.core import SHIPPED_MODEL
+    from planning_sim.inprocess import InProcessStack
+    from planning_sim.scenario import load_shipped_scenario
+    from planning_sim.stacks import stack, with_model
+
+    copy = tmp_path / "candidate"
+    shutil.copytree(SHIPPED_MODEL, copy)
+    running = InProcessStack(with_model(stack("hybrid"), copy), InProcessEngine(ros.context),
+                             scenario=load_shipped_scenario("stopped_vehicle"))
+    try:
+        planner = next(m.adapter for m in running.members if m.launch.name == "behavior_planner")
+        assert Path(planner.planner.backend.info.path).parent == copy
+    finally:
+        running.close()
