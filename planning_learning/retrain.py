@@ -17,6 +17,8 @@
    manifest, card) only if ``promotion.judge`` finds it no worse on any domain, with
    ``lineage.json``: its version, its parent (name, version, SHA-256), the events it learned from
    and the metrics of both. The side-by-side table (``retrain_report.md``) says why it was or was not.
+   Promoted or not, the candidate's ONNX export lies beside its weights in ``WORK/run/``, so that
+   ``hplan suite --model WORK/run`` drives it in closed loop.
 
 The node's default model is not switched by a promotion: which model a car runs stays a reviewed
 change of the node's parameters (``model``).
@@ -170,6 +172,7 @@ def retrain(events: str | Path | None, *, model: str | Path, out: str | Path, mo
     (``finished`` false) and the same call goes on from there."""
     from behavior_planner_node.inference import model_file
     from behavior_planner_node.model_file import load_model
+    from planning_learning.export import export_onnx
     from planning_learning.promotion import judge
     from planning_learning.samples import build_dataset
     from planning_learning.train import Trainer, load_train_config
@@ -233,6 +236,8 @@ def retrain(events: str | Path | None, *, model: str | Path, out: str | Path, mo
         (out / REPORT_JSON).write_text(json.dumps(report, indent=1, default=str) + "\n")
         return report
     candidate = out / "run" / "model.safetensors"
+    # the candidate drives in closed loop as it would ship (hplan suite --model WORK/run), promoted or not
+    export_onnx(candidate, out / "run" / "model.onnx")
     sources = [*parent_config.get("data.datasets", []), str(dataset)]
     absent_real = [d for d in params.real_data if not (Path(d) / "index.json").is_file()]
     sources += [d for d in params.real_data if d not in absent_real]

@@ -128,6 +128,7 @@ def test_retrain_fine_tunes_resumably_evaluates_both_on_the_same_samples_and_ref
     table = (out / "retrain_report.md").read_text()
     assert "| domain | metric | current | candidate |" in table and "1 relabelled" in table
     assert not report["promoted"] and "| worse |" in table and "not promoted" in table
+    assert (out / "run" / "model.onnx").is_file()  # the candidate can drive in closed loop all the same
     assert not models.exists() or not (models / "parent-r1").exists()
 
 
