@@ -13,7 +13,7 @@ the switch to the fallback until ``post`` s after it, and names its map and trig
   trajectories judged by the switch's validator as in every demonstration.
 
 The relabelled log is the recording with the ego's track from the trigger on replaced by the
-expert's drive. Its domain is ``events/<map>``; its ``episode.json`` lists the stack's ego times
+expert's drive, cropped to what a sample reads (from ``CROP_BEFORE`` s before the trigger). Its domain is ``events/<map>``; its ``episode.json`` lists the stack's ego times
 before the trigger as ``fallback_times``, so that ``hplan data build`` makes samples only where the
 whole 8 s future is the expert's (the stack's own driving, fallback included, never becomes a
 label), with the stack's history before them: the states the learner visits, labelled by the expert.
@@ -44,7 +44,7 @@ import yaml
 
 from planning_common.maps.hdmap import MAP_ID_SUFFIX
 from planning_common.scene import LightState
-from planning_learning.driving_log import DrivingLog, Track, load_log, log_from_states, save_log
+from planning_learning.driving_log import DrivingLog, LightSeries, Track, load_log, log_from_states, save_log
 from planning_learning.samples import FUTURE_STEP, FUTURE_STEPS
 
 #: Domain prefix of relabelled events (``events/<map>``) and of relabelled recordings (``dagger/<map>``).
@@ -54,6 +54,8 @@ RECORDING_DOMAIN = "dagger"
 #: future after it (the planner's 8 s).
 SAMPLE_HISTORY = 2.0
 SAMPLE_HORIZON = FUTURE_STEPS * FUTURE_STEP
+#: s of the recording kept before a re-drive (the samples' history and a margin)
+CROP_BEFORE = SAMPLE_HISTORY + 0.5
 #: s a re-drive's last recorded light state holds (longer than any recording).
 HOLD_LAST_STATE = 1.0e6
 #: Light states a scenario program can replay.
@@ -158,6 +160,20 @@ def redrive_scenario(log: DrivingLog, imported: dict, at: float, folder: Path, u
     }
 
 
+def _cropped(track: Track, start: float) -> Track | None:
+    """``track`` from its last sample at or before ``start`` on; None where fewer than two samples remain."""
+    first = max(0, int(np.searchsorted(track.t, start, side="right")) - 1)
+    if len(track.t) - first < 2:
+        return None
+    return Track(track.id, track.object_class, track.length, track.width, track.height,
+                 *(getattr(track, name)[first:] for name in ("t", "x", "y", "heading", "vx", "vy")))
+
+
+def _cropped_lights(series: LightSeries, start: float) -> LightSeries:
+    first = max(0, int(np.searchsorted(series.t, start, side="right")) - 1)  # the state at ``start`` stays
+    return LightSeries(series.id, series.lane_ids, series.t[first:], series.state[first:])
+
+
 def _joined(before: Track, after: Track) -> Track:
     keep = before.t < after.t[0] - 1e-6
     return Track(before.id, before.object_class, before.length, before.width, before.height,
@@ -233,15 +249,19 @@ def relabel_at(imported: dict, out: str | Path, at: float, *, reason: str, domai
                            "red light(s): no label")
     shift = [_restamped(e, at) for e in episode.ego]
     expert_ego = log_from_states("", "", "expert", "", shift, ()).ego
+    # only what a sample reads: its history (CROP_BEFORE s before the re-drive) and the re-drive
+    start = at - CROP_BEFORE
+    agents = tuple(a for a in (_cropped(agent, start) for agent in log.agents) if a is not None)
     relabelled = DrivingLog(f"{domain}/{map_name}", log_id, "expert", str(imported["source"]),
-                            _joined(log.ego, expert_ego), log.agents, log.lights, city=log.city,
+                            _cropped(_joined(log.ego, expert_ego), start), agents,
+                            tuple(_cropped_lights(series, start) for series in log.lights), city=log.city,
                             notes=(*log.notes, f"DAgger: the ego from {at:.2f} s on is the privileged expert's "
                                                "re-drive (planning_learning.dagger)"))
     save_log(relabelled, folder)
     (folder / "scenario.yaml").write_text(f"# DAgger re-drive of {imported['source']} (hplan retrain).\n"
                                           + yaml.safe_dump(redrive, sort_keys=False, width=120))
     # the stack's driving before the re-drive and the re-drive's fallback cycles: in no sample's future
-    stack_times = [round(float(t), 6) for t in log.ego.t[log.ego.t < at - 1e-6]]
+    stack_times = [round(float(t), 6) for t in log.ego.t[(log.ego.t < at - 1e-6) & (log.ego.t >= start - 1.0)]]
     refused = [round(ego.stamp, 6) for ego, plan in zip(shift, episode.plans) if plan is None]
     result = Relabelled(relabelled.uid, str(folder), str(imported["source"]), reason, round(at, 3),
                         round(float(episode.summary["sim_time"]), 2), round(episode.valid_share, 4))
@@ -257,5 +277,5 @@ def _restamped(ego, offset: float):
     return dataclasses.replace(ego, stamp=ego.stamp + offset)
 
 
-__all__ = ["EVENT_DOMAIN", "RECORDING_DOMAIN", "RelabelError", "Relabelled", "light_programs", "redrive_points",
-           "redrive_scenario", "relabel_at", "relabel_event", "relabel_recording", "trigger_time"]
+__all__ = ["CROP_BEFORE", "EVENT_DOMAIN", "RECORDING_DOMAIN", "RelabelError", "Relabelled", "light_programs",
+           "redrive_points", "redrive_scenario", "relabel_at", "relabel_event", "relabel_recording", "trigger_time"]

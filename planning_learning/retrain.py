@@ -249,21 +249,20 @@ def retrain(events: str | Path | None, *, model: str | Path, out: str | Path, mo
                   wall_s=round(time.perf_counter() - started, 1))
     table = verdict.table()
     if verdict.promote:
-        report["model"] = str(_promote(out, models / name, parent, report, current_report, candidate_report, echo))
+        report["model"] = str(_promote(out, models / name, report, current_report, candidate_report, echo))
     (out / REPORT_JSON).write_text(json.dumps(report, indent=1, default=str) + "\n")
     (out / REPORT_MARKDOWN).write_text(_markdown(report, table))
     echo(table)
     return report
 
 
-def _promote(out: Path, to: Path, parent, report: dict, current: dict, candidate: dict,
-             echo: Callable[[str], None]) -> Path:
+def _promote(out: Path, to: Path, report: dict, current: dict, candidate: dict, echo: Callable[[str], None]) -> Path:
     from planning_learning.release import publish
 
     title = "validation (hplan retrain: the fine-tuning's datasets and the real data)"
     publish(out / "run", to, {title: candidate, f"{title}, parent {report['parent']['name']}": current},
-            out / "subset", limits=(f"fine-tuned from {report['parent']['name']} on "
-                                    f"{len(report['relabelled'])} relabelled fallback events",), echo=echo)
+            out / "subset", limits=(f"fine-tuned from {report['parent']['name']} on {len(report['relabelled'])} "
+                                    "relabelled fallback events and re-drive points (lineage.json)",), echo=echo)
     lineage = {"name": report["name"], "version": report["name"].rpartition("-r")[2], "parent": report["parent"],
                "events": report["events"], "relabelled": [r["uid"] for r in report["relabelled"]],
                "verdict": report["reasons"], "metrics": {"candidate": candidate["domains"],

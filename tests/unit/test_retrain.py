@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from planning_common.scene import LightState, ObjectClass
-from planning_learning.dagger import RelabelError, light_programs, relabel_event
+from planning_learning.dagger import CROP_BEFORE, RelabelError, light_programs, relabel_event
 from planning_learning.driving_log import DrivingLog, LightSeries, Track, load_log
 from planning_learning.real_import import import_all
 from planning_learning.samples import build_dataset, load_shards
@@ -37,8 +37,10 @@ def test_an_event_is_relabelled_by_the_expert_re_driven_from_its_state_not_by_th
     log = load_log(relabelled.folder)
     recorded = load_log(tmp_path / "ran_red_log")
     before = log.ego.t < TRIGGER - 1e-6
-    # the history is the stack's own drive, untouched ...
-    np.testing.assert_allclose(log.ego.x[before], recorded.ego.x[recorded.ego.t < TRIGGER - 1e-6])
+    # the history a sample reads is the stack's own drive, untouched (cropped to CROP_BEFORE s) ...
+    assert log.ego.t[0] == pytest.approx(TRIGGER - CROP_BEFORE)
+    kept = (recorded.ego.t < TRIGGER - 1e-6) & (recorded.ego.t >= TRIGGER - CROP_BEFORE - 1e-6)
+    np.testing.assert_allclose(log.ego.x[before], recorded.ego.x[kept])
     # ... and from the trigger on the expert drives: where the stack ran the red light at 10 m/s, it stops
     after = ~before
     assert log.ego.t[after][0] == pytest.approx(TRIGGER) and log.ego.x[after][0] == pytest.approx(50.0, abs=0.01)
