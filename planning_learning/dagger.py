@@ -114,19 +114,24 @@ def light_programs(log: DrivingLog, t: float, source: str) -> list[dict]:
 
 
 def _agent_specs(log: DrivingLog, t: float, tracks: Path) -> list[dict]:
-    """Replay specs of the agents still recorded after ``t``, their tracks re-timed to start at ``t``."""
+    """Replay specs of the agents still recorded after ``t``, their tracks re-timed to start at ``t``
+    (an agent already there starts from its state interpolated at ``t``)."""
     tracks.mkdir(parents=True, exist_ok=True)
     specs = []
     for number, agent in enumerate(log.agents, start=1):
         if agent.t[-1] <= t:
             continue
-        first = max(0, int(np.searchsorted(agent.t, t, side="right")) - 1)  # the sample before t too
+        later = agent.t > t + (1e-3 if agent.t[0] < t else 0.0)  # (1 ms: the start row's stamp stays unique)
+        times, columns = agent.t[later] - t, [agent.x[later], agent.y[later], agent.heading[later], agent.speed[later]]
+        if agent.t[0] < t:  # there at the re-drive's start: its state then
+            times = np.concatenate(([0.0], times))
+            columns = [np.concatenate(([np.interp(t, agent.t, values)], column))
+                       for values, column in zip((agent.x, agent.y, agent.heading, agent.speed), columns)]
         name = f"{number:04d}.csv"
         with (tracks / name).open("w", newline="") as stream:
             writer = csv.writer(stream)
             writer.writerow(["t", "x", "y", "heading", "v"])
-            for row in zip(agent.t[first:] - t, agent.x[first:], agent.y[first:], agent.heading[first:],
-                           agent.speed[first:]):
+            for row in zip(times, *columns):
                 writer.writerow([f"{value:.4f}" for value in row])
         specs.append({"id": number, "type": agent.object_class.name.lower(),
                       "size": {"length": round(agent.length, 3), "width": round(agent.width, 3),

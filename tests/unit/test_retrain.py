@@ -204,3 +204,29 @@ def test_a_recording_is_relabelled_at_every_stride_and_its_pieces_share_one_spli
     assert len({entry["split"] for entry in index["logs"]}) == 1  # one drive, one split
     times = np.sort(load_shards(tmp_path / "dataset", echo=lambda _: None)["time"])
     assert times[0] == pytest.approx(2.0) and times[-1] == pytest.approx(5.9) and len(times) == 40
+
+
+def test_a_re_drive_starts_every_agent_from_its_recorded_state_at_the_re_drive_point(tmp_path):
+    import csv
+
+    from planning_learning.dagger import redrive_scenario
+    from planning_sim.scenario import parse_scenario
+
+    t = np.arange(0.0, 20.0, 0.1)
+    ego = Track("ego", ObjectClass.CAR, 4.8, 1.9, 1.5, t, 10.0 * t, t * 0, t * 0, np.full_like(t, 10.0), t * 0)
+    lead = Track("7", ObjectClass.CAR, 4.5, 1.8, 1.5, t[::3], 30.0 + 8.0 * t[::3], t[::3] * 0, t[::3] * 0,
+                 np.full_like(t[::3], 8.0), t[::3] * 0)  # its own rate: no sample at the re-drive point
+    late = Track("8", ObjectClass.CAR, 4.5, 1.8, 1.5, t[150:], 200.0 + t[150:], t[150:] * 0, t[150:] * 0,
+                 np.ones(50), t[150:] * 0)
+    gone = Track("9", ObjectClass.CAR, 4.5, 1.8, 1.5, t[:20], t[:20], t[:20] * 0, t[:20] * 0, np.ones(20), t[:20] * 0)
+    log = DrivingLog("d", "l", "rosbag2", "src", ego, (lead, late, gone))
+    imported = {"name": "unit", "map": "test_track", "ego": {"goal": {"x": 400.0, "y": 0.0, "heading": 0.0}}}
+    document = redrive_scenario(log, imported, 5.05, tmp_path)
+    assert [a["id"] for a in document["agents"]] == [1, 2]  # the agent gone before 5.05 s is not replayed
+    rows = list(csv.DictReader((tmp_path / "tracks" / "0001.csv").open()))
+    assert float(rows[0]["t"]) == 0.0 and float(rows[0]["x"]) == pytest.approx(30.0 + 8.0 * 5.05, abs=1e-3)
+    assert float(rows[1]["t"]) > 0.0
+    later = list(csv.DictReader((tmp_path / "tracks" / "0002.csv").open()))
+    assert float(later[0]["t"]) == pytest.approx(15.0 - 5.05)  # enters later, at its own time
+    assert document["ego"]["start"]["x"] == pytest.approx(50.5) and document["duration"] == pytest.approx(14.85)
+    parse_scenario({**document, "map": "test_track"}, base_dir=tmp_path)  # a valid scenario (no negative times)
