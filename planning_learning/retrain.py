@@ -34,7 +34,7 @@ from typing import Callable
 
 import yaml
 
-from planning_common.params import load_parameters, parameter
+from planning_common.params import load_parameters, parameter, unflatten
 
 #: The shipped retraining parameters.
 RETRAIN_CONFIG = Path(__file__).resolve().parent / "configs" / "retrain.yaml"
@@ -67,18 +67,6 @@ def load_retrain_params(path: str | Path = RETRAIN_CONFIG) -> RetrainParams:
     return load_parameters(RetrainParams, path)
 
 
-def _nested(flat: dict) -> dict:
-    """``{"a.b": 1}`` -> ``{"a": {"b": 1}}`` (a training config record back into a parameter file)."""
-    nested: dict = {}
-    for key, value in flat.items():
-        *parents, leaf = key.split(".")
-        node = nested
-        for name in parents:
-            node = node.setdefault(name, {})
-        node[leaf] = value
-    return nested
-
-
 def next_name(parent: str, models: Path) -> str:
     """``<base>-r<N>``: the next free retraining version of ``parent``'s line in ``models``."""
     base, _, number = parent.rpartition("-r")
@@ -94,7 +82,7 @@ def fine_tune_config(parent_config: dict, *, name: str, out: Path, init_from: Pa
                      params: RetrainParams) -> dict:
     """The fine-tuning's parameter document: the parent's own training config (its data manifest's
     datasets and domains) plus the relabelled events, starting from the parent's weights."""
-    config = _nested(parent_config)
+    config = unflatten(parent_config)  # the training config record back into a parameter file
     data = config.setdefault("data", {})
     data["datasets"] = [*data.get("datasets", []), str(events_dataset)]
     if data.get("domains"):
