@@ -63,7 +63,7 @@ REPLAYABLE_STATES = {LightState.RED, LightState.RED_YELLOW, LightState.YELLOW, L
 
 
 class RelabelError(ValueError):
-    """An event that cannot be relabelled; the message names the event and the reason."""
+    """An event or re-drive point that cannot be relabelled; the message names the bag and the reason."""
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,8 @@ class Relabelled:
     uid: str
     folder: str
     source: str
-    reason: str  # why the switch fell back (the bag's note)
-    trigger_s: float  # s into the log
+    reason: str  # why the switch fell back (an event bag's note), or which re-drive point of a recording
+    trigger_s: float  # s into the log where the expert took over
     redrive_s: float  # s the expert drove
     expert_valid_share: float  # of the re-drive's expert cycles the validator accepted
 
@@ -127,6 +127,8 @@ def _agent_specs(log: DrivingLog, t: float, tracks: Path) -> list[dict]:
             times = np.concatenate(([0.0], times))
             columns = [np.concatenate(([np.interp(t, agent.t, values)], column))
                        for values, column in zip((agent.x, agent.y, agent.heading, agent.speed), columns)]
+        if len(times) < 2:  # leaves within a millisecond: nothing to replay
+            continue
         name = f"{number:04d}.csv"
         with (tracks / name).open("w", newline="") as stream:
             writer = csv.writer(stream)
