@@ -13,8 +13,9 @@ the switch to the fallback until ``post`` s after it, and names its map and trig
   trajectories judged by the switch's validator as in every demonstration.
 
 The relabelled log is the recording with the ego's track from the trigger on replaced by the
-expert's drive, cropped to what a sample reads (from ``CROP_BEFORE`` s before the trigger). Its domain is ``events/<map>``; its ``episode.json`` lists the stack's ego times
-before the trigger as ``fallback_times``, so that ``hplan data build`` makes samples only where the
+expert's drive, cropped to what a sample reads (from ``CROP_BEFORE`` s before the trigger). Its
+domain is ``events/<map>``; its ``episode.json`` lists the stack's ego times before the trigger as
+``fallback_times``, so that ``hplan data build`` makes samples only where the
 whole 8 s future is the expert's (the stack's own driving, fallback included, never becomes a
 label), with the stack's history before them: the states the learner visits, labelled by the expert.
 
@@ -31,7 +32,6 @@ replay (an ``UNKNOWN`` state) or that ends before the trigger.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
@@ -44,7 +44,9 @@ import yaml
 
 from planning_common.maps.hdmap import MAP_ID_SUFFIX
 from planning_common.scene import LightState
-from planning_learning.driving_log import DrivingLog, LightSeries, Track, load_log, log_from_states, save_log
+from planning_learning.driving_log import (TRACK_FIELDS, DrivingLog, LightSeries, Track, load_log, log_from_states,
+                                           save_log)
+from planning_learning.real_import import replay_agent
 from planning_learning.samples import FUTURE_STEP, FUTURE_STEPS
 
 #: Domain prefix of relabelled events (``events/<map>``) and of relabelled recordings (``dagger/<map>``).
@@ -129,16 +131,7 @@ def _agent_specs(log: DrivingLog, t: float, tracks: Path) -> list[dict]:
                        for values, column in zip((agent.x, agent.y, agent.heading, agent.speed), columns)]
         if len(times) < 2:  # leaves within a millisecond: nothing to replay
             continue
-        name = f"{number:04d}.csv"
-        with (tracks / name).open("w", newline="") as stream:
-            writer = csv.writer(stream)
-            writer.writerow(["t", "x", "y", "heading", "v"])
-            for row in zip(times, *columns):
-                writer.writerow([f"{value:.4f}" for value in row])
-        specs.append({"id": number, "type": agent.object_class.name.lower(),
-                      "size": {"length": round(agent.length, 3), "width": round(agent.width, 3),
-                               "height": round(agent.height, 3)},
-                      "behaviour": {"kind": "replay", "track": f"tracks/{name}"}})
+        specs.append(replay_agent(tracks, number, agent, times, columns))
     return specs
 
 
@@ -173,7 +166,7 @@ def _cropped(track: Track, start: float) -> Track | None:
     if len(track.t) - first < 2:
         return None
     return Track(track.id, track.object_class, track.length, track.width, track.height,
-                 *(getattr(track, name)[first:] for name in ("t", "x", "y", "heading", "vx", "vy")))
+                 *(getattr(track, name)[first:] for name in TRACK_FIELDS))
 
 
 def _cropped_lights(series: LightSeries, start: float) -> LightSeries:
@@ -184,8 +177,7 @@ def _cropped_lights(series: LightSeries, start: float) -> LightSeries:
 def _joined(before: Track, after: Track) -> Track:
     keep = before.t < after.t[0] - 1e-6
     return Track(before.id, before.object_class, before.length, before.width, before.height,
-                 *(np.concatenate((getattr(before, name)[keep], getattr(after, name)))
-                   for name in ("t", "x", "y", "heading", "vx", "vy")))
+                 *(np.concatenate((getattr(before, name)[keep], getattr(after, name))) for name in TRACK_FIELDS))
 
 
 def relabel_event(imported: dict, out: str | Path) -> Relabelled:
@@ -209,30 +201,34 @@ def relabel_recording(imported: dict, out: str | Path, stride: float) -> tuple[l
     samples of ``stride`` s, the expert's re-drive from there being their 8 s futures. Returns the
     relabelled points and the refused ones (with the reason)."""
     log = load_log(imported["folder"])
+    document = yaml.safe_load((Path(imported["folder"]) / "scenario.yaml").read_text())
     done, refused = [], []
     for at in redrive_points(log, stride):
         try:
             done.append(relabel_at(imported, out, at, reason=f"re-drive point {at:.1f} s", domain=RECORDING_DOMAIN,
-                                   until=at + stride + SAMPLE_HORIZON, suffix=f"__t{at:07.2f}"))
+                                   until=at + stride + SAMPLE_HORIZON, suffix=f"__t{at:07.2f}", log=log,
+                                   document=document))
         except RelabelError as error:
             refused.append({"source": imported["source"], "at": at, "reason": str(error)})
     return done, refused
 
 
 def relabel_at(imported: dict, out: str | Path, at: float, *, reason: str, domain: str, until: float | None = None,
-               suffix: str = "") -> Relabelled:
+               suffix: str = "", log: DrivingLog | None = None, document: dict | None = None) -> Relabelled:
     """The imported log relabelled from ``at`` on: ``out/<domain>/<map>/<id><suffix>/``. Its split is
     drawn from ``<domain>/<map>/<id>`` (``episode.json`` ``split_group``): every point of one recording
-    lands in the same split."""
+    lands in the same split. ``log`` and ``document`` (its scenario) are read from the imported
+    folder unless the caller, relabelling many points of it, has them already."""
     from planning_sim.expert import drive_episode
     from planning_sim.scenario import ScenarioError, parse_scenario
     from planning_sim.world import World
 
     source = Path(imported["folder"])
-    log = load_log(source)
-    document = yaml.safe_load((source / "scenario.yaml").read_text())
+    log = log if log is not None else load_log(source)
+    document = document if document is not None else yaml.safe_load((source / "scenario.yaml").read_text())
     map_name = imported["map_id"].replace("/", "_")
-    log_id = f"{log.domain.replace('/', '__')}__{log.log_id}{suffix}"
+    recording_id = f"{log.domain.replace('/', '__')}__{log.log_id}"
+    log_id = recording_id + suffix
     folder = Path(out) / domain / map_name / log_id
     if folder.exists():
         shutil.rmtree(folder)
@@ -242,11 +238,12 @@ def relabel_at(imported: dict, out: str | Path, at: float, *, reason: str, domai
     try:
         redrive = redrive_scenario(log, document, at, folder, until)
         world = World(parse_scenario(redrive, base_dir=folder))
-    except (RelabelError, ScenarioError) as error:
+    except ScenarioError as error:
         shutil.rmtree(folder)
-        if isinstance(error, RelabelError):
-            raise
         raise RelabelError(f"{imported['source']}: its re-drive is no valid scenario ({error})") from None
+    except RelabelError:
+        shutil.rmtree(folder)
+        raise
     episode = drive_episode(world)
     metrics = episode.summary["metrics"]
     if metrics["at_fault_collisions"] or metrics["red_light_violations"]:
@@ -272,8 +269,8 @@ def relabel_at(imported: dict, out: str | Path, at: float, *, reason: str, domai
     refused = [round(ego.stamp, 6) for ego, plan in zip(shift, episode.plans) if plan is None]
     result = Relabelled(relabelled.uid, str(folder), str(imported["source"]), reason, round(at, 3),
                         round(float(episode.summary["sim_time"]), 2), round(episode.valid_share, 4))
-    group = f"{domain}/{map_name}/{log_id[:len(log_id) - len(suffix)] if suffix else log_id}"
-    (folder / "episode.json").write_text(json.dumps({**result.__dict__, "split_group": group,
+    (folder / "episode.json").write_text(json.dumps({**result.__dict__,
+                                                     "split_group": f"{domain}/{map_name}/{recording_id}",
                                                      "fallback_times": stack_times + refused,
                                                      "failures": episode.failures,
                                                      "summary": episode.summary}, indent=1, default=str) + "\n")

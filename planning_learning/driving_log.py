@@ -113,7 +113,8 @@ class DrivingLog:
         return states
 
 
-_TRACK_FIELDS = ("t", "x", "y", "heading", "vx", "vy")
+#: A track's per-sample arrays, in order.
+TRACK_FIELDS = ("t", "x", "y", "heading", "vx", "vy")
 
 
 def save_log(log: DrivingLog, folder: str | Path) -> Path:
@@ -123,7 +124,7 @@ def save_log(log: DrivingLog, folder: str | Path) -> Path:
     tracks = (log.ego, *log.agents)
     lengths = np.array([len(tr.t) for tr in tracks], dtype=np.int64)
     arrays = {f"track_{name}": np.concatenate([getattr(tr, name) for tr in tracks]).astype(np.float64)
-              for name in _TRACK_FIELDS}
+              for name in TRACK_FIELDS}
     arrays["track_lengths"] = lengths
     arrays["track_boxes"] = np.array([[tr.length, tr.width, tr.height] for tr in tracks], dtype=np.float64)
     arrays["track_classes"] = np.array([int(tr.object_class) for tr in tracks], dtype=np.int64)
@@ -167,7 +168,7 @@ def load_log(folder: str | Path) -> DrivingLog:
             part = slice(int(bounds[k]), int(bounds[k + 1]))
             length, width, height = (float(v) for v in arrays["track_boxes"][k])
             tracks.append(Track(str(track_id), ObjectClass(int(arrays["track_classes"][k])), length, width, height,
-                                *(arrays[f"track_{name}"][part] for name in _TRACK_FIELDS)))
+                                *(arrays[f"track_{name}"][part] for name in TRACK_FIELDS)))
         light_bounds = np.concatenate(([0], np.cumsum(arrays["light_lengths"])))
         lights = tuple(LightSeries(str(spec["id"]), tuple(spec["lane_ids"]),
                                    arrays["light_t"][light_bounds[k]:light_bounds[k + 1]],
@@ -224,11 +225,11 @@ def log_from_states(domain: str, log_id: str, source_format: str, source: str, e
 
 def finite_track(track: Track) -> Track:
     """``track`` without its non-finite samples (a source's gaps)."""
-    keep = np.all(np.isfinite(np.vstack([getattr(track, name) for name in _TRACK_FIELDS])), axis=0)
+    keep = np.all(np.isfinite(np.vstack([getattr(track, name) for name in TRACK_FIELDS])), axis=0)
     if keep.all():
         return track
     return Track(track.id, track.object_class, track.length, track.width, track.height,
-                 *(getattr(track, name)[keep] for name in _TRACK_FIELDS))
+                 *(getattr(track, name)[keep] for name in TRACK_FIELDS))
 
 
 __all__ = ["DrivingLog", "LightSeries", "LightState", "LogFormatError", "Track", "finite_track", "load_log",

@@ -150,6 +150,21 @@ def logged_progress(hdmap: HDMap, ego: Track, goal: Pose2D) -> float:
     return max(float(np.max(s) - s[0]), 0.0)
 
 
+def replay_agent(tracks: Path, number: int, agent: Track, times, columns) -> dict:
+    """The scenario spec of ``agent`` as replay agent ``number``, its track (``times`` and the x, y,
+    heading, speed ``columns``) written to ``tracks/<number>.csv``."""
+    name = f"{number:04d}.csv"
+    with (tracks / name).open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(["t", "x", "y", "heading", "v"])
+        for row in zip(times, *columns):
+            writer.writerow([f"{value:.4f}" for value in row])
+    return {"id": number, "type": agent.object_class.name.lower(),
+            "size": {"length": round(agent.length, 3), "width": round(agent.width, 3),
+                     "height": round(agent.height, 3)},
+            "behaviour": {"kind": "replay", "track": f"tracks/{name}"}}
+
+
 def write_scenario(log: DrivingLog, hdmap: HDMap, folder: Path,
                    origin: tuple[float, float] = DEFAULT_ORIGIN) -> Path:
     """``scenario.yaml`` (and the agents' track files) for ``log`` on the map in ``folder``
@@ -159,18 +174,8 @@ def write_scenario(log: DrivingLog, hdmap: HDMap, folder: Path,
         raise SourceError(f"{log.source_path}: the ego's last recorded pose is on no lanelet of the imported map")
     tracks = folder / "tracks"
     tracks.mkdir(parents=True, exist_ok=True)
-    agents = []
-    for number, agent in enumerate(log.agents, start=1):
-        name = f"{number:04d}.csv"
-        with (tracks / name).open("w", newline="") as stream:
-            writer = csv.writer(stream)
-            writer.writerow(["t", "x", "y", "heading", "v"])
-            for row in zip(agent.t, agent.x, agent.y, agent.heading, agent.speed):
-                writer.writerow([f"{value:.4f}" for value in row])
-        agents.append({"id": number, "type": agent.object_class.name.lower(),
-                       "size": {"length": round(agent.length, 3), "width": round(agent.width, 3),
-                                "height": round(agent.height, 3)},
-                       "behaviour": {"kind": "replay", "track": f"tracks/{name}"}})
+    agents = [replay_agent(tracks, number, agent, agent.t, (agent.x, agent.y, agent.heading, agent.speed))
+              for number, agent in enumerate(log.agents, start=1)]
     with (tracks / "index.csv").open("w", newline="") as stream:  # scenario agent id -> the source's track id
         writer = csv.writer(stream)
         writer.writerow(["id", "source_id", "class"])
