@@ -10,7 +10,7 @@ PYTEST := $(VENV)/bin/python -m pytest
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: setup demo test test-long test-under-load lock clean
+.PHONY: setup demo test test-long test-under-load images-test images-smoke lock clean
 
 setup:
 	@$(PYTHON) tools/setup_env.py
@@ -27,6 +27,15 @@ test-long: setup
 	@$(HPLAN) isolate -- $(PYTEST) tests -m long; status=$$?; \
 	if [ $$status -eq 5 ]; then echo "make test-long: the slow tier holds no tests yet (nothing to run)"; exit 0; fi; \
 	exit $$status
+
+# The stack in Docker containers: builds every image offline (wheelhouse, debootstrap base images,
+# a dockerd of its own under build/docker), then runs tests/containers; stops what it started.
+images-test: setup
+	@$(HPLAN) isolate -- $(HPLAN) images test
+
+# What CI runs of it: the two lightest images (no torch, no CasADi, no JIT cache) and their smoke test.
+images-smoke: setup
+	@$(HPLAN) isolate -- $(HPLAN) images test --image safety-fallback --image ackermann-controller --no-supervision-jit
 
 # `make test` twice in a row while busy loops keep every core occupied (hplan under-load).
 test-under-load: setup

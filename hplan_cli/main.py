@@ -187,6 +187,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hplan_cli.supervision_commands",
     "hplan_cli.data_commands",
     "hplan_cli.learning_commands",
+    "hplan_cli.images_commands",
 )
 
 

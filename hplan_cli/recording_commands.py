@@ -86,11 +86,20 @@ def _topics(count: int) -> str:
               help="record this topic (repeatable); default: every interface topic that has publishers")
 @click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), metavar="S",
               help="stop after S seconds (default: at Ctrl-C or SIGTERM)")
-def record(output_dir: Path, topics: tuple[str, ...], duration: float | None) -> None:
+@click.option("--can-interface", type=click.Choice(["udp_multicast", "socketcan"]), default=None,
+              help="also log every frame on this vehicle bus, to OUTPUT_DIR/can.log (candump format)")
+@click.option("--can-channel", default=None, metavar="CHANNEL",
+              help="the bus's channel (socketcan: e.g. can0; udp_multicast: the group, default the stack's)")
+def record(output_dir: Path, topics: tuple[str, ...], duration: float | None, can_interface: str | None,
+           can_channel: str | None) -> None:
     """Record topics into a rosbag2 bag OUTPUT_DIR (metadata.yaml + MCAP), readable by ros2 bag.
 
-    Stops at Ctrl-C, SIGTERM or after --duration, always leaving a complete bag.
+    Stops at Ctrl-C, SIGTERM or after --duration, always leaving a complete bag. With --can-interface
+    the frames on the vehicle bus go to OUTPUT_DIR/can.log beside it (python-can's ``can.LogReader``
+    and can-utils' ``canplayer`` read it), each line with its wall-clock receive time.
     """
+    if can_channel is not None and can_interface is None:
+        raise click.UsageError("--can-channel needs --can-interface")
     if output_dir.exists() and (not output_dir.is_dir() or any(output_dir.iterdir())):
         raise click.UsageError(f"output directory {output_dir} exists and is not empty")
     bad = [t for t in topics if not t.startswith("/")]
@@ -101,11 +110,14 @@ def record(output_dir: Path, topics: tuple[str, ...], duration: float | None) ->
     with _failures_reported(), _ros_node("hplan_recorder") as (_context, node, executor), _stop_requested() as stop:
         recorder = Recorder(node, output_dir, list(topics) or None,
                             on_subscribed=lambda topic, msg_type: click.echo(f"recording {topic} ({msg_type})"))
+        can_log = CanLog(output_dir / "can.log", can_interface, can_channel) if can_interface else None
         started = time.monotonic()
         next_report = started + PROGRESS_INTERVAL_S
         try:
             while not stop.is_set() and (duration is None or time.monotonic() - started < duration):
-                executor.spin_once(timeout_sec=0.05)
+                executor.spin_once(timeout_sec=0.02 if can_log else 0.05)
+                if can_log is not None:
+                    can_log.drain()
                 if time.monotonic() >= next_report:
                     next_report += PROGRESS_INTERVAL_S
                     waiting = recorder.waiting_for or ([] if recorder.types else ["publishers on the interface topics"])
@@ -113,8 +125,39 @@ def record(output_dir: Path, topics: tuple[str, ...], duration: float | None) ->
                                + (f"  (waiting for {', '.join(waiting)})" if waiting else ""))
         finally:
             path = recorder.stop()  # whatever ended the loop, the bag is finished
+            if can_log is not None:
+                can_log.close()
         counts = recorder.writer.topic_counts()
-    click.echo(f"wrote {sum(counts.values())} messages on {_topics(len(counts))} to {path}")
+    click.echo(f"wrote {sum(counts.values())} messages on {_topics(len(counts))} to {path}"
+               + (f"; {can_log.frames} CAN frames to {can_log.path}" if can_log is not None else ""))
+
+
+class CanLog:
+    """Every frame on a vehicle bus, appended to a candump-format log as it arrives."""
+
+    def __init__(self, path: Path, interface: str, channel: str | None) -> None:
+        import can
+
+        from planning_common.vehicle_interface.transport import open_bus
+
+        try:
+            self.bus = open_bus(interface, channel)
+        except (OSError, ValueError, can.CanError) as error:
+            raise click.ClickException(f"cannot open the {interface} bus {channel or '(default channel)'}: "
+                                       f"{error}") from None
+        self.path = path
+        self.writer = can.CanutilsLogWriter(str(path), channel=channel or interface)
+        self.frames = 0
+
+    def drain(self) -> None:
+        while (frame := self.bus.recv(timeout=0.0)) is not None:
+            self.writer.on_message_received(frame)
+            self.frames += 1
+
+    def close(self) -> None:
+        self.drain()
+        self.writer.stop()
+        self.bus.shutdown()
 
 
 def _remap(_ctx: click.Context, _param: click.Parameter, rules: tuple[str, ...]) -> dict[str, str]:

@@ -27,12 +27,19 @@ def _scenario(value: str):
 @click.argument("scenario_name", metavar="SCENARIO")
 @click.option("--stack", "stack_name", default=None, help="start this stack's nodes, one process each (see --list-stacks)")
 @click.option("--participant", "participants", multiple=True, metavar="NODE",
-              help="an already running lock-step node to wait for, e.g. /safety_fallback (repeatable)")
-@click.option("--no-lockstep", is_flag=True, help="do not wait for the nodes; step freely (see --realtime)")
+              help="an already running node to wait for, e.g. /safety_fallback (repeatable): in lock-step at "
+                   "every step; with --no-lockstep until it is up and subscribed, before the start")
+@click.option("--lockstep/--no-lockstep", default=True, show_default=True,
+              help="advance time only when the nodes answered; --no-lockstep: step freely (see --realtime)")
 @click.option("--realtime", default=0.0, show_default=True, type=click.FloatRange(min=0.0),
               help="without lock-step: simulated/wall time ratio (0 = as fast as possible)")
 @click.option("--step-timeout", default=5.0, show_default=True, type=click.FloatRange(min=0.01),
               help="wall seconds to wait for a node before recording a missed deadline")
+@click.option("--startup-timeout", default=30.0, show_default=True, type=click.FloatRange(min=0.1),
+              help="wall seconds to wait for the nodes before the start")
+@click.option("--can-sender", "can_senders", multiple=True, metavar="NODE",
+              help="a --participant that sends CAN frames every cycle (the controller): in lock-step each step "
+                   "waits for its frames (repeatable; a --stack's are known)")
 @click.option("--can-interface", default="udp_multicast", show_default=True,
               type=click.Choice(["udp_multicast", "virtual"]), help="CAN transport to the nodes")
 @click.option("--record", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -44,8 +51,8 @@ def _scenario(value: str):
 @click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
               help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
                    "stepped in this process, without DDS (identical commands, for scale)")
-def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...], no_lockstep: bool, realtime: float,
-        step_timeout: float, can_interface: str, record: Path | None, summary_path: Path | None,
+def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...], lockstep: bool, realtime: float,
+        step_timeout: float, startup_timeout: float, can_senders: tuple[str, ...], can_interface: str, record: Path | None, summary_path: Path | None,
         logs: Path | None, engine: str) -> None:
     """Run SCENARIO (a shipped name or a .yaml file) in the closed-loop simulator.
 
@@ -62,10 +69,10 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
         selected = stack(stack_name) if stack_name else None
     except KeyError as error:
         raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
-    if not no_lockstep and selected is None and not participants:
+    if lockstep and selected is None and not participants:
         raise click.UsageError("lock-step needs nodes to wait for: give --stack or --participant, or --no-lockstep")
     if engine == "inprocess":
-        refused = [option for option, given in (("--participant", participants), ("--no-lockstep", no_lockstep),
+        refused = [option for option, given in (("--participant", participants), ("--no-lockstep", not lockstep),
                                                 ("--logs", logs), ("--can-interface", can_interface != "udp_multicast"))
                    if given]
         if selected is None or refused:
@@ -73,7 +80,11 @@ def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...
                                    "to its output, CAN on an in-process bus)" +
                                    (f"; it takes no {', '.join(refused)}" if refused else ""))
     isolate_environment()
-    params = SimulatorParams(lockstep=not no_lockstep, realtime_factor=realtime, step_timeout=step_timeout,
+    unknown = [name for name in can_senders if name not in participants]
+    if unknown:
+        raise click.UsageError(f"--can-sender {', '.join(unknown)}: not a --participant")
+    params = SimulatorParams(lockstep=lockstep, realtime_factor=realtime, step_timeout=step_timeout,
+                             startup_timeout=startup_timeout, can_senders=can_senders if lockstep else (),
                              can_interface=can_interface)
     with click.progressbar(length=int(scenario.duration * 10), label=f"simulating {scenario.name}",
                            file=click.get_text_stream("stderr")) as bar:

@@ -43,7 +43,7 @@ from planning_msgs.msg import StepAck
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from planning_common.interfaces import T
+from planning_common.interfaces import NODE_PORTS, T
 from planning_common.params import parameter
 from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, route_to_msg, seconds_to_time,
                                              time_to_nanoseconds, traffic_lights_to_msg, trajectory_from_msg)
@@ -68,8 +68,9 @@ LIVENESS_PERIOD = 0.1  # s of wall time between checks for participants whose pr
 @dataclass(frozen=True)
 class SimulatorParams:
     lockstep: bool = parameter(True, unit="-", description="advance /clock only when the participants answered")
-    participants: tuple[str, ...] = parameter((), unit="-",
-                                              description="fully qualified names of the lock-step nodes to wait for")
+    participants: tuple[str, ...] = parameter((), unit="-", description=(
+        "fully qualified names of the nodes to wait for: in lock-step at every step; without it only before the "
+        "start, until they are up and subscribed to the simulator's topics (nodes driving in real time)"))
     # Generous: in lock-step a deadline is about a node that hangs or died, not about real-time
     # budgets (those are measured by benchmarks); a loaded 2-core machine can stall a node for 1 s.
     step_timeout: float = parameter(5.0, unit="s", low=0.01, high=60.0,
@@ -222,8 +223,10 @@ class Simulator:
         self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1
 
     def wait_for_participants(self) -> None:
-        """Block until every participant announced its first deadline; RuntimeError naming the absent ones."""
+        """Block until every participant announced its first deadline (in lock-step), or is up and subscribed
+        (without it); RuntimeError naming the absent ones."""
         if self.book is None:
+            self._wait_for_free_running_participants()
             return
         if self._in_process is not None:
             # The nodes were built before this one and announced themselves; their latched answers arrive now.
@@ -251,6 +254,34 @@ class Simulator:
         if unmatched():
             raise RuntimeError(f"lock-step participants' subscriptions never matched within "
                                f"{self.params.startup_timeout} s: {', '.join(unmatched())}")
+
+    def _wait_for_free_running_participants(self) -> None:
+        """Without lock-step, nodes that run on their own (containers on the vehicle PC, against ``/clock``)
+        are waited for only once: until each is in the ROS graph and every simulator topic has as many
+        subscriptions as the interface table gives those nodes (a node creates them while it starts, after
+        loading its map and model). Otherwise the scenario's handover at t = 0 would find nobody driving."""
+        if not self.params.participants:
+            return
+        expected: dict[str, int] = {}
+        for name in self.params.participants:
+            for port in NODE_PORTS.get(name.lstrip("/"), ()):
+                if port.is_input:
+                    expected[port.topic.value] = expected.get(port.topic.value, 0) + 1
+
+        def absent() -> list[str]:
+            present = {f"{namespace.rstrip('/')}/{node}" for node, namespace in
+                       self.node.get_node_names_and_namespaces()}
+            missing = [name for name in self.params.participants if name not in present]
+            missing += [f"{p.topic_name} ({p.get_subscription_count()} of {expected[p.topic_name]} subscriptions)"
+                        for p in self._publishers.values()
+                        if p.get_subscription_count() < expected.get(p.topic_name, 0)]
+            return missing
+
+        deadline = time.monotonic() + self.params.startup_timeout
+        while absent() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        if absent():
+            raise RuntimeError(f"participants not up within {self.params.startup_timeout} s: {', '.join(absent())}")
 
     # ------------------------------------------------------------ one step
 

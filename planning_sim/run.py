@@ -49,8 +49,9 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
                          "heard (use udp_multicast, or the in-process engine)")
     if stack is not None:
         participants = tuple(dict.fromkeys(stack.participants + participants))
-    if params.lockstep:
-        senders = tuple(n.fully_qualified_name for n in stack.nodes if n.can_bus) if stack is not None else ()
+    if params.lockstep or participants:  # without lock-step they are waited for before the start only
+        senders = (tuple(n.fully_qualified_name for n in stack.nodes if n.can_bus)
+                   if stack is not None and params.lockstep else ())
         params = dataclasses.replace(params, participants=participants, can_senders=params.can_senders or senders)
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -62,7 +63,8 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
             simulator = Simulator(World(scenario), params, context=context, exited=in_process.exited_participants,
                                   in_process=in_process)
         else:
-            processes = StackProcesses(stack, scenario=scenario, log_dir=log_dir) if stack is not None else None
+            processes = (StackProcesses(stack, scenario=scenario, log_dir=log_dir, lockstep=params.lockstep)
+                         if stack is not None else None)
             simulator = Simulator(World(scenario), params, context=context,
                                   exited=processes.exited_participants if processes is not None else None)
         if record is not None:

@@ -54,25 +54,27 @@ class NodeLaunch:
         return f"/{self.name}"
 
     def command(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
-                after: tuple[str, ...] = ()) -> list[str]:
+                after: tuple[str, ...] = (), lockstep: bool = True) -> list[str]:
         """The node's command line (see :meth:`ros_arguments`)."""
-        return [sys.executable, "-m", self.module, *self.ros_arguments(scenario=scenario, extra=extra, after=after)]
+        return [sys.executable, "-m", self.module,
+                *self.ros_arguments(scenario=scenario, extra=extra, after=after, lockstep=lockstep)]
 
     def ros_arguments(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
-                      after: tuple[str, ...] = ()) -> list[str]:
-        """``--ros-args ...``: the interface table's remappings, simulated time and lock-step; nodes declaring
-        ``map`` or ``scenario`` parameters take them from the scenario (a node on the car is given its map the
-        same way); ``after`` are the nodes whose cycle at the same time runs first."""
+                      after: tuple[str, ...] = (), lockstep: bool = True) -> list[str]:
+        """``--ros-args ...``: the interface table's remappings, simulated time and lock-step (or, with
+        ``lockstep=False``, cycles on their own timers against the simulator's ``/clock``, as on the car); nodes
+        declaring ``map`` or ``scenario`` parameters take them from the scenario (a node on the car is given its
+        map the same way); ``after`` are the nodes whose cycle at the same time runs first (lock-step only)."""
         args = ["--ros-args"]
         for rule in self.remap_rules():
             args += ["-r", rule]
-        args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", "lockstep:=true"]
+        args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", f"lockstep:={str(lockstep).lower()}"]
         if scenario is not None:
             if "scenario" in self.scenario_parameters:
                 args += ["-p", f"scenario:={scenario.source}"]
             if "map" in self.scenario_parameters:
                 args += ["-p", f"map:={scenario.map.label}"]
-        if after:
+        if after and lockstep:
             args += ["-p", "lockstep_after:=[" + ", ".join(f"'{name}'" for name in after) + "]"]
         for name, value in self.parameters:
             args += ["-p", f"{name}:={value}"]
@@ -182,8 +184,9 @@ class StackProcesses:
     """The running processes of a stack; a context manager that always stops them."""
 
     def __init__(self, selected: Stack, *, scenario: Scenario | None = None, log_dir: Path | None = None,
-                 env: dict | None = None) -> None:
+                 env: dict | None = None, lockstep: bool = True) -> None:
         self.stack = selected
+        self._lockstep = lockstep
         self._scenario = scenario
         self._log_dir = log_dir
         self._env = dict(os.environ if env is None else env)
@@ -198,7 +201,8 @@ class StackProcesses:
             else:
                 log = subprocess.DEVNULL
             self._logs[node.name] = log
-            command = node.command(scenario=self._scenario, after=self.stack.predecessors(node))
+            command = node.command(scenario=self._scenario, after=self.stack.predecessors(node),
+                                   lockstep=self._lockstep)
             self.processes[node.name] = subprocess.Popen(command, env=self._env,
                                                          stdout=log, stderr=subprocess.STDOUT)
         return self

@@ -24,7 +24,9 @@ the compiler command with its flags. On a cache hit no code is generated and not
 compiled: a start is faster than without JIT (no symbolic differentiation either). A build
 writes a temporary file in the cache folder and renames it into place atomically, under an
 exclusive ``flock`` on the key's lock file, so two processes starting at once compile each
-library once and never load a half-written one. Each library has a sidecar ``.sha256`` with
+library once and never load a half-written one. A valid entry is used without creating the folder
+or the lock file, so a cache prebuilt into a read-only container image works
+(``python -m trajectory_supervision_node.jit DIR`` prebuilds one). Each library has a sidecar ``.sha256`` with
 its digest; a library whose digest does not match (a truncated or corrupted file) is rebuilt
 with a logged warning.
 
@@ -191,10 +193,16 @@ def ensure_library(plugin: str, nlp: dict, opts: dict, directory: Path) -> Build
     command = compiler_command()
     with _CASADI_LOCK:
         key = problem_key(nlp, plugin, opts, command)
-    directory.mkdir(parents=True, exist_ok=True)
     library, manifest, lockfile = _library_paths(directory, plugin, key)
     generate_time = compile_time = 0.0
     hit = True
+    if _valid(library, manifest):
+        # A valid entry is only read: no folder is created and no lock file opened, so a cache
+        # prebuilt into a read-only image (or mounted read-only) works. A library is only ever
+        # renamed into place complete, with its digest written after it, so reading without the
+        # lock never sees a half-written one.
+        return BuildInfo(library, key, hit, generate_time, compile_time, 0.0)
+    directory.mkdir(parents=True, exist_ok=True)
     with open(lockfile, "a+") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # another process compiling the same key: wait for it
         try:
@@ -261,3 +269,34 @@ def compiled_nlpsol(name: str, plugin: str, nlp: dict, opts: dict, directory: Pa
     except RuntimeError as exc:
         raise JitError(f"loading the JIT library {info.library} failed: {exc}") from exc
     return solver, dataclasses.replace(info, load_time=time.perf_counter() - started)
+
+
+def prebuild(directory: Path, params_file: str | None = None, vehicle_file: str | None = None) -> list[BuildInfo]:
+    """Compile the libraries the supervision's solvers load with ``params_file`` (default: the shipped
+    parameters) and the vehicle file, into ``directory``; what a container image does at build time."""
+    from planning_common.vehicle import load_vehicle
+    from trajectory_supervision_node.ocp import SupervisionOCP
+    from trajectory_supervision_node.params import load_supervision_params
+
+    params = load_supervision_params(params_file)
+    solver = dataclasses.replace(params.solver, jit=True, jit_cache_dir=str(directory))
+    ocp = SupervisionOCP(dataclasses.replace(params, solver=solver), load_vehicle(vehicle_file))
+    return list(ocp.jit_builds)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="prebuild the supervision's JIT cache (e.g. into an image)")
+    parser.add_argument("directory", type=Path, help="the cache folder (solver.jit_cache_dir)")
+    parser.add_argument("--params-file", default=None, help="supervision parameters (default: the shipped ones)")
+    parser.add_argument("--vehicle-file", default=None, help="vehicle file (default: the shipped one)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    for info in prebuild(args.directory, args.params_file, args.vehicle_file):
+        print(f"{info.library}: {'cached' if info.cache_hit else f'compiled in {info.compile_time:.0f} s'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -288,3 +288,45 @@ def test_hplan_replay_rejects_a_topic_the_bag_lacks(tmp_path, capsys):
     assert main(["replay", str(bag_path), "--topic", "/nowhere", "--wait", "0"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "no topic /nowhere" in err and "it has /env/ego_state" in err
+
+
+@pytest.mark.timeout(60)
+def test_hplan_record_logs_the_frames_on_the_vehicle_bus(ros, tmp_path):
+    """--can-interface: every frame another process sends on the bus lands in OUTPUT_DIR/can.log, in
+    order, with its id and data (the container test's proof that frames crossed between containers)."""
+    import can
+
+    from planning_common.vehicle_interface.transport import open_bus
+
+    source = ros.node("source")
+    publisher = create_topic_publisher(source, T.EGO_STATE)
+    source.create_timer(0.05, lambda: publisher.publish(_sample(T.EGO_STATE, 1)))
+    process = _hplan("record", str(tmp_path / "bag"), "--topic", T.EGO_STATE.value, "--can-interface", "udp_multicast")
+    bus = open_bus("udp_multicast")
+    sent = [can.Message(arbitration_id=0x100 + i % 3, data=bytes([i, 255 - i, 7]), is_extended_id=False)
+            for i in range(30)]
+    try:
+        assert ros.spin_until(lambda: publisher.get_subscription_count() > 0 or process.poll() is not None,
+                              20.0), "hplan record did not subscribe"
+        ros.spin_for(0.5)  # its bus was opened before its subscriptions
+        for message in sent:
+            bus.send(message)
+            ros.spin_for(0.01)
+        ros.spin_for(0.5)
+        process.send_signal(signal.SIGINT)
+        assert ros.spin_until(lambda: process.poll() is not None, 20.0)
+    finally:
+        bus.shutdown()
+        if process.poll() is None:
+            process.kill()
+        output = process.stdout.read()
+    assert process.returncode == 0, output
+    logged = [(m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(tmp_path / "bag" / "can.log"))]
+    assert logged == [(m.arbitration_id, bytes(m.data)) for m in sent]
+    assert f"{len(sent)} CAN frames to" in output
+
+
+def test_hplan_record_refuses_a_can_channel_without_an_interface(tmp_path):
+    process = _hplan("record", str(tmp_path / "bag"), "--can-channel", "can0")
+    output, _ = process.communicate(timeout=30)
+    assert process.returncode != 0 and "--can-channel needs --can-interface" in output

@@ -173,3 +173,25 @@ def test_the_initial_actuator_state_holds_for_one_command_timeout_then_the_silen
     # braking jerk before any node was due); after it, the driver-less brake takes over.
     assert all(a == 0.0 for t, a in accelerations if t <= timeout + 0.02)
     assert accelerations[-1][1] < -1.0
+
+
+def test_without_lockstep_the_simulator_waits_until_its_participants_are_up_and_subscribed(ros, channel):
+    """Nodes driving in real time (the containers): the run starts only once each named node is in the graph
+    with its subscriptions to the simulator's topics; one that never comes is named."""
+    scenario = load_shipped_scenario("test_track_demo")
+    params = SimulatorParams(lockstep=False, can_interface="virtual", can_channel=channel,
+                             participants=("/safety_fallback",), startup_timeout=1.0)
+    simulator = Simulator(World(scenario), params, context=ros.context)
+    try:
+        with pytest.raises(RuntimeError, match=r"participants not up within 1.0 s: /safety_fallback, /env/ego_state "
+                                               r"\(0 of 1 subscriptions\)"):
+            simulator.wait_for_participants()
+        stand_in = ros.node("safety_fallback")
+        for key in (T.EGO_STATE, T.OBJECTS, T.TRAFFIC_LIGHTS):
+            stand_in.create_subscription(*_sub_args(key, []))
+        with pytest.raises(RuntimeError, match=r"/env/route \(0 of 1 subscriptions\)"):
+            simulator.wait_for_participants()
+        stand_in.create_subscription(*_sub_args(T.ROUTE, []))
+        simulator.wait_for_participants()  # returns: everything it waits for is there
+    finally:
+        simulator.close()

@@ -156,6 +156,44 @@ def test_corrupted_library_is_rebuilt(built, cache, caplog):
     assert jit._valid(library, library.with_suffix(".sha256"))
 
 
+def test_valid_cache_on_a_read_only_filesystem_is_used_without_writing(built, cache, tmp_path, monkeypatch):
+    """A cache prebuilt into a container image with a read-only root: a valid entry is loaded
+    without creating the folder or opening a lock file (every write there fails with EROFS)."""
+    import builtins
+    import errno
+    import shutil
+
+    read_only = tmp_path / "image" / "jit-cache"
+    read_only.mkdir(parents=True)
+    for entry in list(cache.glob("*.so")) + list(cache.glob("*.sha256")):
+        shutil.copy2(entry, read_only / entry.name)
+
+    def refuse(path) -> None:
+        if Path(path).resolve().is_relative_to(read_only.parent):
+            raise OSError(errno.EROFS, "Read-only file system", str(path))
+
+    real_open, real_mkdir = builtins.open, Path.mkdir
+
+    def guarded_open(file, mode="r", *args, **kwargs):
+        if isinstance(file, (str, os.PathLike)) and any(flag in mode for flag in "wax+"):
+            refuse(file)
+        return real_open(file, mode, *args, **kwargs)
+
+    def guarded_mkdir(self, *args, **kwargs):
+        refuse(self)
+        return real_mkdir(self, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", guarded_open)
+    monkeypatch.setattr(Path, "mkdir", guarded_mkdir)
+    ocp = SupervisionOCP(small_params(read_only), VEHICLE)
+    assert [b.cache_hit for b in ocp.jit_builds] == [True, True]
+    assert {b.library.parent for b in ocp.jit_builds} == {read_only}
+    assert not list(read_only.glob("*.lock"))
+    # A missing entry there must be built, and the read-only folder is named in the error.
+    with pytest.raises(OSError, match="Read-only"):
+        SupervisionOCP(small_params(read_only / "missing"), VEHICLE)
+
+
 def test_missing_compiler_raises_clearly(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", "/nonexistent/bin/cc")
     with pytest.raises(jit.JitError, match="not found"):
