@@ -33,9 +33,11 @@ test-long: setup
 images-test: setup
 	@$(HPLAN) isolate -- $(HPLAN) images test
 
-# What CI runs of it: the two lightest images (no torch, no CasADi, no JIT cache) and their smoke test.
+# What CI runs of it: the two lightest images (no torch, no CasADi, no JIT cache) and their smoke test;
+# where no Docker daemon can be started it says why and passes (a failure after that fails).
 images-smoke: setup
-	@$(HPLAN) isolate -- $(HPLAN) images test --image safety-fallback --image ackermann-controller --no-supervision-jit
+	@$(HPLAN) isolate -- $(HPLAN) images test --image safety-fallback --image ackermann-controller --no-supervision-jit \
+		--skip-without-docker
 
 # `make test` twice in a row while busy loops keep every core occupied (hplan under-load).
 test-under-load: setup

@@ -96,7 +96,10 @@ def build(image_names: tuple[str, ...], tag: str, supervision_jit: bool, keep_da
 @_IMAGE_OPTION
 @_JIT_OPTION
 @click.option("--pytest-args", default="", help="extra arguments for pytest (e.g. -k drive)")
-def test(image_names: tuple[str, ...], supervision_jit: bool, pytest_args: str) -> None:
+@click.option("--skip-without-docker", is_flag=True,
+              help="where no Docker daemon can be had (not root, dockerd cannot start), say why and exit 0 "
+                   "instead of failing (CI); once a daemon runs, every failure fails")
+def test(image_names: tuple[str, ...], supervision_jit: bool, pytest_args: str, skip_without_docker: bool) -> None:
     """Build the images, then run the container tests (tests/containers, marker `containers`): the stack in
     containers against the simulator, from a fresh daemon state to everything stopped again."""
     import shlex
@@ -107,6 +110,12 @@ def test(image_names: tuple[str, ...], supervision_jit: bool, pytest_args: str) 
     daemon = DockerDaemon()
     try:
         daemon.start()
+    except ImageError as error:
+        if not skip_without_docker:
+            raise click.ClickException(str(error)) from None
+        click.echo(f"[images] SKIPPED, no Docker daemon here: {error}")
+        return
+    try:
         _report(_build(_names(image_names), "latest", supervision_jit, daemon))
         click.echo(f"[images] images built in {time.monotonic() - started:.0f} s; running the container tests")
         env = dict(os.environ, DOCKER_HOST=daemon.host, HPLAN_CONTAINER_TESTS="required",
@@ -117,7 +126,7 @@ def test(image_names: tuple[str, ...], supervision_jit: bool, pytest_args: str) 
         raise click.ClickException(str(error)) from None
     finally:
         daemon.stop()
-    click.echo(f"[images] make images-test took {time.monotonic() - started:.0f} s")
+    click.echo(f"[images] hplan images test took {time.monotonic() - started:.0f} s")
     if status != 0:
         raise click.ClickException(f"container tests failed (pytest exit {status})")
 

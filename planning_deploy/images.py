@@ -18,12 +18,14 @@ names (``hplan/<image>``, a compose project of the caller's), and is removed by 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,8 +150,12 @@ class DockerDaemon:
 
     def __init__(self, state_dir: Path = STATE_DIR) -> None:
         self.state_dir = state_dir
-        self.socket = state_dir / "docker.sock"
-        self.pidfile = state_dir / "dockerd.pid"
+        # The socket and the daemon's run-time state live under a short path of their own: unix socket
+        # paths are limited to 107 bytes, and containerd's sockets sit deep inside the exec root.
+        digest = hashlib.sha256(str(state_dir.resolve()).encode()).hexdigest()[:10]
+        self.runtime_dir = Path(tempfile.gettempdir()) / f"hplan-docker-{digest}"
+        self.socket = self.runtime_dir / "docker.sock"
+        self.pidfile = self.runtime_dir / "dockerd.pid"
         self.started_here = False
         self.host = os.environ.get("DOCKER_HOST", "")
 
@@ -172,21 +178,25 @@ class DockerDaemon:
         ensure_host_tools(("dockerd", "docker"))
         if os.geteuid() != 0:
             raise ImageError("starting dockerd needs root; or set DOCKER_HOST to a daemon you may use")
-        for folder in ("data-root", "exec-root", "logs"):
-            (self.state_dir / folder).mkdir(parents=True, exist_ok=True)
+        for folder in (self.state_dir / "data-root", self.state_dir / "logs", self.runtime_dir / "exec"):
+            folder.mkdir(parents=True, exist_ok=True)
         self.socket.unlink(missing_ok=True)
         log = open(self.state_dir / "logs" / "dockerd.log", "a")  # noqa: SIM115 -- the daemon's, kept open
         # No bridge and no iptables: every container of the stack uses the host's network, and the
         # daemon changes nothing in the host's firewall.
-        subprocess.Popen(["dockerd", "--storage-driver", "vfs", "--data-root", str(self.state_dir / "data-root"),
-                          "--exec-root", str(self.state_dir / "exec-root"), "--host", self.host,
-                          "--pidfile", str(self.pidfile), "--iptables=false", "--ip-masq=false", "--bridge=none"],
-                         stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        daemon = subprocess.Popen(["dockerd", "--storage-driver", "vfs", "--data-root", str(self.state_dir / "data-root"),
+                          "--exec-root", str(self.runtime_dir / "exec"), "--host", self.host,
+                                   "--pidfile", str(self.pidfile), "--iptables=false", "--ip-masq=false",
+                                   "--bridge=none"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + timeout
         while not self.answers():
-            if time.monotonic() > deadline:
-                raise ImageError(f"dockerd did not answer on {self.host} within {timeout:.0f} s; see "
-                                 f"{self.state_dir / 'logs' / 'dockerd.log'}")
+            if time.monotonic() > deadline or daemon.poll() is not None:
+                exited = daemon.poll()
+                if exited is None:
+                    daemon.terminate()  # ours, and useless: do not leave it behind
+                raise ImageError(f"dockerd did not answer on {self.host} within {timeout:.0f} s"
+                                 + (f" (it exited with status {exited})" if exited is not None else "")
+                                 + f"; see {self.state_dir / 'logs' / 'dockerd.log'}")
             time.sleep(0.5)
         self.started_here = True
         print(f"[images] dockerd started (vfs storage, {self.state_dir}); DOCKER_HOST={self.host}", flush=True)
