@@ -14,10 +14,6 @@ from planning_deploy.images import COMPOSE_FILE, ImageError, run
 #: The stack's node services, in the compose file.
 NODE_SERVICES = ("behavior-planner", "trajectory-supervision", "safety-fallback", "trajectory-switch",
                  "ackermann-controller")
-#: Their ROS node names, as the simulator waits for them.
-NODE_NAMES = {"behavior-planner": "/behavior_planner", "trajectory-supervision": "/trajectory_supervision",
-              "safety-fallback": "/safety_fallback", "trajectory-switch": "/trajectory_switch",
-              "ackermann-controller": "/ackermann_controller"}
 RECORDINGS = "/var/lib/hplan/recordings"
 
 

@@ -26,7 +26,7 @@ import pytest
 from planning_common.interfaces import T
 from planning_common.recording import BagReader, deserialize
 from planning_common.vehicle_interface import COMMAND_IDS, STATUS_IDS
-from planning_deploy.stack import NODE_NAMES, NODE_SERVICES, RECORDINGS, ComposeProject
+from planning_deploy.stack import NODE_SERVICES, RECORDINGS, ComposeProject
 
 pytestmark = [pytest.mark.containers, pytest.mark.timeout(1800)]
 

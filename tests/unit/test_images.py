@@ -9,7 +9,6 @@ import json
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import yaml
@@ -78,6 +77,17 @@ def installed_dist_info() -> set[str]:
             if not str(getattr(d, "_path", "")).endswith(".egg-info")}
 
 
+def assert_within_image(image_name: str, loaded: dict) -> None:
+    """What a process loaded (``distributions``, top-level ``modules``) is all in the image."""
+    image = SPEC.images[image_name]
+    needed = {d.lower().replace("_", "-") for d in loaded["distributions"]} & installed_dist_info()
+    needed.discard("hplan")  # the repository's packages, checked below
+    provided = closure(SPEC.common_requirements + image.requirements)
+    assert needed <= provided, f"{image_name} lacks {sorted(needed - provided)} (docker/images.yaml)"
+    project = {module for module in loaded["modules"] if module in PROJECT_PACKAGES}
+    assert project <= set(image.packages), f"{image_name} lacks packages {sorted(project - set(image.packages))}"
+
+
 def test_every_node_of_the_stack_has_one_image_and_one_compose_service():
     assert {image.node for image in NODE_IMAGES.values()} == set(HYBRID)
     for name, image in NODE_IMAGES.items():
@@ -119,14 +129,7 @@ def test_a_node_needs_nothing_beyond_its_images_list(image_name):
     proc = subprocess.run([sys.executable, "-c", LOADED_SCRIPT, launch.name, launch.module, json.dumps(arguments)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    loaded = json.loads(proc.stdout.strip().splitlines()[-1])
-    pip_installed = installed_dist_info()
-    needed = {d.lower().replace("_", "-") for d in loaded["distributions"]} & pip_installed
-    needed.discard("hplan")  # the repository's packages, checked below
-    provided = closure(SPEC.common_requirements + image.requirements)
-    assert needed <= provided, f"{image_name} lacks {sorted(needed - provided)} (docker/images.yaml)"
-    project = {module for module in loaded["modules"] if module in PROJECT_PACKAGES}
-    assert project <= set(image.packages), f"{image_name} lacks packages {sorted(project - set(image.packages))}"
+    assert_within_image(image_name, json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
 #: Runs an hplan command in this process and prints what it loaded, as LOADED_SCRIPT does.
@@ -149,18 +152,12 @@ COMMAND_RUNS = {
 
 @pytest.mark.parametrize("image_name", sorted(COMMAND_RUNS))
 def test_a_command_image_needs_nothing_beyond_its_list(image_name, tmp_path):
-    image = SPEC.images[image_name]
     proc = subprocess.run([sys.executable, "-c", COMMAND_SCRIPT, json.dumps(COMMAND_RUNS[image_name](tmp_path))],
                           capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     loaded = json.loads(proc.stdout.strip().splitlines()[-1])
     assert loaded["status"] in (0, None), proc.stdout[-2000:]
-    needed = {d.lower().replace("_", "-") for d in loaded["distributions"]} & installed_dist_info()
-    needed.discard("hplan")
-    provided = closure(SPEC.common_requirements + image.requirements)
-    assert needed <= provided, f"{image_name} lacks {sorted(needed - provided)} (docker/images.yaml)"
-    project = {module for module in loaded["modules"] if module in PROJECT_PACKAGES}
-    assert project <= set(image.packages), f"{image_name} lacks packages {sorted(project - set(image.packages))}"
+    assert_within_image(image_name, loaded)
 
 
 def test_the_dockerfile_builds_on_a_public_python_311_slim_base_by_default():
