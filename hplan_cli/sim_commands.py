@@ -52,7 +52,8 @@ def _scenario(value: str):
               help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
                    "stepped in this process, without DDS (identical commands, for scale)")
 def sim(scenario_name: str, stack_name: str | None, participants: tuple[str, ...], lockstep: bool, realtime: float,
-        step_timeout: float, startup_timeout: float, can_senders: tuple[str, ...], can_interface: str, record: Path | None, summary_path: Path | None,
+        step_timeout: float, startup_timeout: float, can_senders: tuple[str, ...], can_interface: str,
+        record: Path | None, summary_path: Path | None,
         logs: Path | None, engine: str) -> None:
     """Run SCENARIO (a shipped name or a .yaml file) in the closed-loop simulator.
 

@@ -278,10 +278,10 @@ class Simulator:
             return missing
 
         deadline = time.monotonic() + self.params.startup_timeout
-        while absent() and time.monotonic() < deadline:
+        while missing := absent():
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f"participants not up within {self.params.startup_timeout} s: {', '.join(missing)}")
             self.executor.spin_once(timeout_sec=0.05)
-        if absent():
-            raise RuntimeError(f"participants not up within {self.params.startup_timeout} s: {', '.join(absent())}")
 
     # ------------------------------------------------------------ one step
 
