@@ -10,7 +10,7 @@ missing -> stale (the validator's age check) -> invalid (any other critical
 check) -> SupervisionStatus missing or stale -> status reports failure ->
 status answers another sequence number -> a rule vetoes -> hysteresis. A
 status is *confirmation*: without one that answers exactly this trajectory's
-sequence number, the supervised plan is not used. The rules (geofence, competence) are
+sequence number, the supervised plan is not used. The rules (geofence, competence, progress) are
 about the learned planner: they judge a supervised plan whose status names a learned reference
 (or names none), not one supervised from the fallback's reference.
 
@@ -89,9 +89,12 @@ class SwitchInputs:
 
 
 class SwitchRule(Protocol):
-    """A pluggable veto on the supervised trajectory; rules run in list order."""
+    """A pluggable veto on the supervised trajectory; rules run in list order. An ``advisory`` rule's veto
+    prefers the fallback but does not distrust the supervised plan: when the fallback is unusable the
+    supervised plan is driven rather than nothing."""
 
     name: str
+    advisory: bool
 
     def veto(self, trajectory: Trajectory, inputs: SwitchInputs) -> str:
         """Why the supervised ``trajectory`` must not be used; "" to allow it."""
@@ -103,6 +106,7 @@ class GeofenceRule:
 
     polygon: np.ndarray  # (M, 2), M >= 3
     name: str = "geofence"
+    advisory: bool = False  # outside its competence the learned plan is not trusted at all
 
     def __post_init__(self) -> None:
         polygon = np.asarray(self.polygon, dtype=np.float64).reshape(-1, 2)
@@ -124,11 +128,87 @@ class CompetenceRule:
 
     max_speed: float  # m/s
     name: str = "competence"
+    advisory: bool = False
 
     def veto(self, trajectory: Trajectory, inputs: SwitchInputs) -> str:
         ego_speed = abs(inputs.ego.velocity) if inputs.ego is not None else 0.0
         speed = max(float(np.abs(trajectory.velocity).max()), ego_speed)
         return f"speed {speed:.2f} m/s above the competence limit {self.max_speed:.2f}" if speed > self.max_speed else ""
+
+
+class ProgressRule:
+    """A learned planner that freezes: the ego has stood for ``stall_time`` s on supervised plans that keep it
+    (nearly) there, while the fallback plan would drive on. The fallback is the deterministic planner that
+    yields and stops by rule, so its wish to go says the way is free; the learned plan then makes no
+    progress for no reason it could state. Seen on the shipped model at the real-map T-junction and
+    roundabout: each cycle's plan waits 1.6 s and then sets off, so it never comes to rest in its horizon,
+    and the ego stood for the rest of the run.
+
+    "Falls short": over the next ``window`` s the supervised plan travels at least ``min_gain`` m less
+    than the fallback's, and at most ``max_share`` of its distance. Once the veto fires it holds, whatever
+    the ego's speed, as long as the supervised plan still falls short: releasing it as soon as the ego
+    rolls would hand the plan back to the planner that just stopped it, and the ego would stop and go. It
+    releases when the supervised plan keeps up (a plan a little slower than the fallback's does); the
+    switch's hysteresis then returns to it. Stateful: one instance per switch. A pause in the evaluations
+    (the supervised plan missing, or one from the fallback's reference, which no rule judges) starts it
+    afresh. Advisory: a plan that keeps the ego standing is safe, so with the fallback unusable (its plan
+    from where the ego stands may fail validation, e.g. too tight a turn) the supervised plan is driven
+    rather than nothing."""
+
+    name = "progress"
+    advisory = True
+
+    def __init__(self, stall_time: float, window: float, min_gain: float, max_share: float,
+                 standstill_speed: float, max_gap: float = 0.5) -> None:
+        self.stall_time = stall_time  # s
+        self.window = window  # s
+        self.min_gain = min_gain  # m
+        self.max_share = max_share  # -
+        self.standstill_speed = standstill_speed  # m/s
+        self.max_gap = max_gap  # s: evaluations further apart than this do not continue one another
+        self.holding_since: float | None = None  # s: since when the ego has stood on plans that fall short
+        self.latched = False
+        self.last_evaluation: float | None = None
+
+    def veto(self, trajectory: Trajectory, inputs: SwitchInputs) -> str:
+        if self.last_evaluation is not None and inputs.now - self.last_evaluation > self.max_gap:
+            self.holding_since, self.latched = None, False
+        self.last_evaluation = inputs.now
+        shortfall = self._shortfall(trajectory, inputs)
+        if shortfall is None:
+            self.holding_since, self.latched = None, False
+            return ""
+        if self.latched:
+            return f"since the stall the learned plan still falls short: {shortfall}"
+        if inputs.ego is None or abs(inputs.ego.velocity) > self.standstill_speed:
+            self.holding_since = None
+            return ""
+        if self.holding_since is None:
+            self.holding_since = inputs.now
+        held = inputs.now - self.holding_since
+        if held < self.stall_time:
+            return ""
+        self.latched = True
+        return f"the learned plans have held the ego at rest for {held:.1f} s: {shortfall}"
+
+    def _shortfall(self, trajectory: Trajectory, inputs: SwitchInputs) -> str | None:
+        """How the supervised plan falls short of the fallback's, in words; None when it does not (or there
+        is no fallback to compare with)."""
+        if inputs.fallback is None or len(inputs.fallback) < 2 or len(trajectory) < 2:
+            return None
+        supervised, fallback = self._distance(trajectory, inputs.now), self._distance(inputs.fallback, inputs.now)
+        if fallback - supervised < self.min_gain or supervised > self.max_share * fallback:
+            return None
+        return f"it travels {supervised:.1f} m in the next {self.window:.1f} s, the fallback {fallback:.1f} m"
+
+    def _distance(self, trajectory: Trajectory, now: float) -> float:
+        """Path length (m) a plan covers from ``now`` to ``now + window`` (held at its ends)."""
+        from planning_common.geometry import cumulative_arc_length
+
+        arc = cumulative_arc_length(np.column_stack((trajectory.x, trajectory.y)))
+        start = now - trajectory.stamp
+        covered = np.interp([start, start + self.window], trajectory.t, arc)
+        return float(covered[1] - covered[0])
 
 
 # --------------------------------------------------------------------------- parameters
@@ -169,11 +249,29 @@ class CompetenceParams:
 
 
 @dataclass(frozen=True)
+class ProgressParams:
+    enable: bool = parameter(True, unit="-", description="apply the progress rule (a learned plan that freezes)")
+    stall_time: float = parameter(3.0, unit="s", low=0.1, high=60.0,
+                                  description="the ego at rest this long on supervised plans that fall short of "
+                                              "the fallback's vetoes them")
+    window: float = parameter(3.0, unit="s", low=0.5, high=10.0,
+                              description="the plans' distances are compared over this much of their future")
+    min_gain: float = parameter(3.0, unit="m", low=0.1, high=100.0,
+                                description="a supervised plan falls short when it travels at least this much less "
+                                            "than the fallback's over the window ...")
+    max_share: float = parameter(0.5, unit="-", low=0.0, high=1.0,
+                                 description="... and at most this share of the fallback's distance")
+    standstill_speed: float = parameter(0.1, unit="m/s", low=0.0, high=2.0,
+                                        description="the ego this slow is at rest")
+
+
+@dataclass(frozen=True)
 class RuleParams:
-    """The shipped rules, applied in this order: geofence, then competence."""
+    """The shipped rules, applied in this order: geofence, competence, progress."""
 
     geofence: GeofenceParams = field(default_factory=GeofenceParams)
     competence: CompetenceParams = field(default_factory=CompetenceParams)
+    progress: ProgressParams = field(default_factory=ProgressParams)
 
 
 def build_rules(params: RuleParams) -> list[SwitchRule]:
@@ -185,6 +283,10 @@ def build_rules(params: RuleParams) -> list[SwitchRule]:
         rules.append(GeofenceRule(np.array(params.geofence.polygon)))
     if params.competence.enable:
         rules.append(CompetenceRule(params.competence.max_speed))
+    if params.progress.enable:
+        progress = params.progress
+        rules.append(ProgressRule(progress.stall_time, progress.window, progress.min_gain, progress.max_share,
+                                  progress.standstill_speed))
     return rules
 
 
@@ -220,6 +322,7 @@ class TrajectorySwitch:
         self.failure_cycles = 0  # consecutive cycles without the supervised plan (diagnostics)
         self.previous: Trajectory | None = None
         self.seen_input = False
+        self._advisory_veto = False  # this cycle's veto came from an advisory rule
 
     def step(self, inputs: SwitchInputs) -> Decision:
         """Decide one cycle."""
@@ -247,6 +350,7 @@ class TrajectorySwitch:
 
     def _judge_supervised(self, inputs: SwitchInputs, result: ValidationResult | None) -> tuple[Reason | None, str]:
         """Why the supervised trajectory cannot be used this cycle; (None, "") when it can."""
+        self._advisory_veto = False  # set by the rule that vetoes, if any
         supervised, status = inputs.supervised, inputs.status
         if supervised is None or result is None:
             return Reason.SUPERVISED_MISSING, "no supervised trajectory received"
@@ -276,6 +380,7 @@ class TrajectorySwitch:
         for rule in () if deterministic else self.rules:
             veto = rule.veto(supervised, inputs)
             if veto:
+                self._advisory_veto = rule.advisory
                 return Reason.RULE, f"rule {rule.name}: {veto}"
         return None, ""
 
@@ -283,19 +388,32 @@ class TrajectorySwitch:
         self.on_supervised = True
         self.failure_cycles = 0
         self.previous = inputs.supervised
+        lost = self._fallback_lost(inputs)
+        if lost:  # nothing to fall back on if the supervised plan fails next: say so, keep driving
+            return Decision(inputs.supervised, Reason.SUPERVISED_OK, f"{reason}; {lost}", Level.WARN, result)
         return Decision(inputs.supervised, Reason.SUPERVISED_OK, reason, Level.OK, result)
+
+    def _fallback_lost(self, inputs: SwitchInputs) -> str:
+        """Why there is no fallback to switch to (none received, or older than the validator's age limit);
+        "" while there is one. Only its age is judged here: it is validated when it is needed."""
+        if inputs.fallback is None:
+            return "fallback lost: no fallback trajectory received"
+        age = inputs.now - inputs.fallback.stamp
+        limit = self.validator.params.age.max_age
+        return f"fallback lost: the latest fallback trajectory is {age:.2f} s old (limit {limit:.2f} s)" \
+            if age > limit else ""
 
     def _select_fallback(self, inputs: SwitchInputs, context: ValidationContext, reason_code: Reason, reason: str,
                          supervised_result: ValidationResult | None) -> Decision:
         fallback = inputs.fallback
         fallback_result = self.validator.validate(fallback, context) if fallback is not None else None
         if fallback is None or not fallback_result.valid:
-            if reason_code == Reason.HYSTERESIS:
-                # The supervised plan passed everything this cycle; driving it
+            if reason_code == Reason.HYSTERESIS or self._advisory_veto:
+                # The supervised plan passed every check this cycle; driving it
                 # beats publishing nothing because the fallback is unusable.
+                why = "before the hysteresis elapsed" if reason_code == Reason.HYSTERESIS else f"despite {reason}"
                 return self._select_supervised(inputs, supervised_result,
-                                               "fallback unusable; validated supervised trajectory used before "
-                                               "the hysteresis elapsed")
+                                               f"fallback unusable; validated supervised trajectory used {why}")
             self._count_failure(reason_code)
             self.previous = None  # nothing selected: the next candidate is not compared with an old plan
             why = "no fallback received" if fallback is None else f"fallback failed validation: {fallback_result.summary()}"
@@ -319,7 +437,7 @@ class TrajectorySwitch:
 
 
 __all__ = [
-    "CompetenceParams", "CompetenceRule", "Decision", "GeofenceParams", "GeofenceRule", "Level", "Reason",
-    "RuleParams", "SupervisionVerdict", "SwitchInputs", "SwitchParams", "SwitchRule", "TrajectorySwitch",
+    "CompetenceParams", "CompetenceRule", "Decision", "GeofenceParams", "GeofenceRule", "Level", "ProgressParams",
+    "ProgressRule", "Reason", "RuleParams", "SupervisionVerdict", "SwitchInputs", "SwitchParams", "SwitchRule", "TrajectorySwitch",
     "build_rules", "points_in_polygon",
 ]

@@ -21,9 +21,10 @@ from planning_common.scene import EgoState, ObjectList, Pose2D
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import load_vehicle
 from trajectory_switch_node.events import EventParams, EventRecorder, MessageRingBuffer, BufferedMessage, NS
-from trajectory_switch_node.switch import (CompetenceRule, GeofenceRule, Level, Reason, RuleParams, GeofenceParams,
-                                           SupervisionVerdict, SwitchInputs, SwitchParams, TrajectorySwitch,
-                                           build_rules)
+from planning_common.resampling import from_kinematic_rollout
+from trajectory_switch_node.switch import (CompetenceParams, CompetenceRule, GeofenceRule, Level, ProgressParams,
+                                           ProgressRule, Reason, RuleParams, GeofenceParams, SupervisionVerdict,
+                                           SwitchInputs, SwitchParams, TrajectorySwitch, build_rules)
 from planning_common.geometry import points_in_polygon
 from trajectory_switch_node.validator import TrajectoryValidator, ValidatorParams
 
@@ -158,6 +159,16 @@ def test_selected_trajectory_is_the_received_one_and_never_an_old_one_restamped(
     assert nothing.trajectory is None and nothing.reason_code == Reason.BOTH_INVALID
 
 
+@pytest.mark.parametrize("fallback_kind, lost", [("good", ""), ("missing", "no fallback trajectory received"),
+                                                 ("stale", "the latest fallback trajectory is 0.50 s old")])
+def test_driving_the_supervised_plan_without_a_fallback_behind_it_is_a_warning(fallback_kind, lost):
+    switch = make_switch(hysteresis_cycles=1)
+    decision = switch.step(good_inputs(10.0, fallback=fallback_kind))
+    assert decision.trajectory.source == TrajectorySource.SUPERVISED and decision.reason_code == Reason.SUPERVISED_OK
+    assert decision.level == (Level.WARN if lost else Level.OK)
+    assert (f"fallback lost: {lost}" in decision.reason) if lost else "fallback lost" not in decision.reason
+
+
 def test_diagnostics_escalate_with_consecutive_failures_and_recover():
     switch = make_switch(hysteresis_cycles=2, warn_after=2, error_after=4)
     levels = [switch.step(good_inputs(10.0 + k * PERIOD, supervised="missing")).level for k in range(5)]
@@ -212,6 +223,117 @@ def test_the_learned_planner_rules_judge_only_a_plan_supervised_from_a_learned_r
     assert decision.trajectory is (inputs.fallback if vetoed else inputs.supervised)
 
 
+# --------------------------------------------------------------------------- the progress rule (a freezing planner)
+
+
+def rollout(now: float, speed: float, accel, source: TrajectorySource, sequence_number: int) -> Trajectory:
+    """5 s at 0.1 s from the origin along x, from ``speed`` (m/s) at ``accel`` (m/s^2: one value, or one per
+    step), no reversing."""
+    return from_kinematic_rollout(0.0, 0.0, 0.0, speed, np.broadcast_to(accel, (50,)), np.zeros(50), 0.1, 2.8,
+                                  now - LAG, source, sequence_number=sequence_number)
+
+
+def stall_inputs(now: float, *, ego_speed: float = 0.0, supervised_accel=0.0,
+                 fallback_accel: float = 1.0) -> SwitchInputs:
+    """The ego on the origin at ``ego_speed``; both plans start from that speed: the supervised one at rest,
+    braking (``supervised_accel`` < 0) or driving off, the fallback driving off (> 0) or as still as it."""
+    ego = EgoState(now - LAG, Pose2D(0.0, 0.0, 0.0), ego_speed, 0.0, 0.0, 0.0)
+    return SwitchInputs(now=now, supervised=rollout(now, ego_speed, supervised_accel, TrajectorySource.SUPERVISED,
+                                                    SUPERVISED_SEQ),
+                        status=SupervisionVerdict(now - LAG, SUPERVISED_SEQ, True,
+                                                  reference_source=TrajectorySource.LEARNED_REFERENCE),
+                        fallback=rollout(now, ego_speed, fallback_accel, TrajectorySource.FALLBACK, 7),
+                        ego=ego, objects=ObjectList(now - LAG))
+
+
+def progress_rule(stall_time: float) -> ProgressRule:
+    return ProgressRule(stall_time=stall_time, window=3.0, min_gain=3.0, max_share=0.5, standstill_speed=0.1)
+
+
+def stall_switch(stall_time: float = 1.0) -> TrajectorySwitch:
+    switch = make_switch(hysteresis_cycles=3)
+    switch.rules = [progress_rule(stall_time)]
+    return switch
+
+
+def run_cycles(switch: TrajectorySwitch, start: float, cycles: int, **inputs) -> list:
+    return [switch.step(stall_inputs(start + k * PERIOD, **inputs)) for k in range(cycles)]
+
+
+def test_a_learned_plan_that_holds_the_ego_at_rest_while_the_fallback_would_drive_is_vetoed_after_the_stall_time():
+    switch = stall_switch(stall_time=1.0)
+    decisions = run_cycles(switch, 10.0, 15)
+    reasons = [d.reason_code for d in decisions]
+    # 3 cycles of hysteresis, then the still plan is driven (a stop is allowed) until it has held for 1 s.
+    assert reasons[:2] == [Reason.HYSTERESIS] * 2 and reasons[2:10] == [Reason.SUPERVISED_OK] * 8, reasons
+    assert reasons[10:] == [Reason.RULE] * 5, reasons
+    assert decisions[10].trajectory.source == TrajectorySource.FALLBACK
+    assert ("held the ego at rest for 1.0 s: it travels 0.0 m in the next 3.0 s, the fallback 4.6 m"
+            in decisions[10].reason)
+    assert decisions[10].left_supervised  # the stall is a fallback event: its bag becomes training data
+
+
+def test_the_veto_holds_while_the_ego_rolls_on_the_fallback_and_the_learned_plan_still_stops_then_releases():
+    switch = stall_switch(stall_time=0.5)
+    assert run_cycles(switch, 10.0, 12)[-1].reason_code == Reason.RULE
+    # Rolling on the fallback at 0.5 m/s, the learned plan still brakes to rest 0.5 m ahead: still vetoed.
+    rolling = run_cycles(switch, 11.2, 10, ego_speed=0.5, supervised_accel=-0.25, fallback_accel=0.5)
+    assert {d.reason_code for d in rolling} == {Reason.RULE}, [d.reason for d in rolling]
+    assert "still falls short: it travels 0.5 m in the next 3.0 s, the fallback 3.8 m" in rolling[0].reason
+    # The learned plan drives on: released, and the hysteresis brings it back.
+    back = run_cycles(switch, 12.2, 4, ego_speed=0.5, supervised_accel=0.5, fallback_accel=0.5)
+    assert [d.reason_code for d in back] == [Reason.HYSTERESIS] * 2 + [Reason.SUPERVISED_OK] * 2
+
+
+def test_plans_that_always_wait_before_setting_off_are_a_stall_too():
+    # What the shipped model did at the real-map T-junction: every cycle's plan waits 1.6 s, then sets off.
+    wait_then_go = np.r_[np.zeros(16), np.full(34, 0.25)]
+    decisions = run_cycles(stall_switch(stall_time=1.0), 10.0, 15, supervised_accel=wait_then_go)
+    assert [d.reason_code for d in decisions][10:] == [Reason.RULE] * 5, [d.reason for d in decisions]
+    assert "it travels 0.3 m in the next 3.0 s, the fallback 4.6 m" in decisions[10].reason
+
+
+def test_a_plan_a_little_slower_than_the_fallbacks_is_no_shortfall():
+    rule = progress_rule(stall_time=0.5)
+    for k in range(20):  # at rest, both setting off; the learned plan at 0.6 of the fallback's acceleration
+        inputs = stall_inputs(10.0 + k * PERIOD, supervised_accel=0.6)
+        assert rule.veto(inputs.supervised, inputs) == ""
+
+
+@pytest.mark.parametrize("case", ["fallback_stops_too", "ego_rolling"])
+def test_no_stall_when_the_fallback_stops_as_soon_or_the_ego_is_not_at_rest(case):
+    switch = stall_switch(stall_time=0.5)
+    inputs = ({"fallback_accel": 0.0} if case == "fallback_stops_too"  # e.g. both wait at a red light
+              else {"ego_speed": 0.5, "supervised_accel": -0.25})  # braking to a stop is no stall yet
+    decisions = run_cycles(switch, 10.0, 30, **inputs)
+    assert {d.reason_code for d in decisions[3:]} == {Reason.SUPERVISED_OK}, [d.reason for d in decisions]
+
+
+def test_with_the_fallback_unusable_the_stalled_plan_is_driven_rather_than_nothing():
+    # The Karlsruhe roundabout: where the learned plan parked the ego the fallback's path turns too tightly.
+    switch = stall_switch(stall_time=0.5)
+    assert run_cycles(switch, 10.0, 12)[-1].reason_code == Reason.RULE
+    inputs = stall_inputs(11.2)
+    kinked = inputs.fallback.with_points(curvature=np.full(len(inputs.fallback), 1.0))  # far above the limit
+    decision = switch.step(dataclasses.replace(inputs, fallback=kinked))
+    assert decision.trajectory is inputs.supervised and decision.reason_code == Reason.SUPERVISED_OK
+    assert "fallback unusable; validated supervised trajectory used despite rule progress" in decision.reason
+    # A distrusting rule (competence) still publishes nothing when the fallback is unusable.
+    switch.rules = [RULES["competence_low"]()]
+    moving = good_inputs(11.3)
+    decision = switch.step(dataclasses.replace(moving, fallback=moving.fallback.with_points(
+        curvature=np.full(len(moving.fallback), 1.0))))
+    assert decision.trajectory is None and decision.reason_code == Reason.BOTH_INVALID
+
+
+def test_a_pause_in_the_evaluations_starts_the_stall_time_afresh():
+    rule = progress_rule(stall_time=1.0)
+    inputs = [stall_inputs(10.0 + k * PERIOD) for k in range(8)]
+    assert all(rule.veto(i.supervised, i) == "" for i in inputs)  # held 0.7 s
+    later = [stall_inputs(11.5 + k * PERIOD) for k in range(11)]  # after 0.8 s without an evaluation
+    assert [bool(rule.veto(i.supervised, i)) for i in later] == [False] * 10 + [True]  # 1.0 s after the pause
+
+
 def test_points_in_polygon():
     square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
     inside = points_in_polygon(np.array([[1.0, 1.0], [3.0, 1.0], [1.0, -0.5], [1.9, 1.9]]), square)
@@ -219,9 +341,11 @@ def test_points_in_polygon():
 
 
 def test_build_rules_from_parameters():
-    assert build_rules(RuleParams()) == []
-    fence = RuleParams(geofence=GeofenceParams(enable=True, polygon=(0.0, 0.0, 1.0, 0.0, 1.0, 1.0)))
-    assert [rule.name for rule in build_rules(fence)] == ["geofence"]
+    assert [rule.name for rule in build_rules(RuleParams())] == ["progress"]  # the shipped default
+    assert build_rules(RuleParams(progress=ProgressParams(enable=False))) == []
+    every = RuleParams(geofence=GeofenceParams(enable=True, polygon=(0.0, 0.0, 1.0, 0.0, 1.0, 1.0)),
+                       competence=CompetenceParams(enable=True))
+    assert [rule.name for rule in build_rules(every)] == ["geofence", "competence", "progress"]
     with pytest.raises(ValueError, match="even number"):
         build_rules(RuleParams(geofence=GeofenceParams(enable=True, polygon=(0.0, 0.0, 1.0))))
 
