@@ -154,37 +154,87 @@ def run_demo_drive(scenario_name: str, output: Path, *, stack_name: str = "hybri
     return summary
 
 
-@click.command()
-@click.option("--stack", "stack_name", required=True, help="the stack to run every scenario against")
+class _RunByDefault(click.Group):
+    """A group whose ``run`` subcommand is also its default: ``hplan suite --stack X ...`` is
+    ``hplan suite run --stack X ...``, as it was before the suite gained subcommands."""
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        if not args or (args[0] not in self.commands and args[0] not in ctx.help_option_names):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+@click.group(cls=_RunByDefault)
+def suite() -> None:
+    """Scenario suites: `hplan suite [run] --stack NAME ... --json PATH` drives every scenario with every stack
+    (see `hplan suite run --help`); `hplan suite compare A.json B.json` shows what changed between two runs."""
+
+
+@suite.command("run")
+@click.option("--stack", "stack_names", required=True, multiple=True,
+              help="a stack to run every scenario against (repeatable: one run per stack)")
 @click.option("--json", "json_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="write {\"stack\": ..., \"results\": [...], \"skipped\": [...], \"stopping_error\": {...}} here")
+              help="write {\"runs\": [{\"stack\", \"engine\", \"results\": [...], \"skipped\", \"errors\", "
+                   "\"stopping_error\"}, ...], \"provenance\": {...}} here")
 @click.option("--scenario", "scenario_names", multiple=True, help="only these shipped scenarios (repeatable)")
 @click.option("--scenarios", "scenario_paths", multiple=True, type=click.Path(exists=True, path_type=Path),
               help="scenario files, or folders searched recursively for them (imported real scenes, generated "
                    "scenarios), instead of the shipped ones (repeatable)")
 @click.option("--logs", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="node logs, one folder per scenario (engine ros)")
+              help="node logs, one folder per scenario (engine ros; LOGS/<stack>/<scenario> with several stacks)")
 @click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
               help="ros: one process per node, lock-step over DDS (the deployed wiring); inprocess: the same nodes "
                    "stepped in this process, without DDS (identical commands, for scale)")
 @click.option("--events", "events", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="the switch writes each scenario's fallback-event bags into EVENTS/<scenario>/ (for hplan retrain "
-                   "--events); default: the switch's parameter file's folder")
+                   "--events; EVENTS/<stack>/<scenario>/ with several stacks); default: the switch's parameter "
+                   "file's folder")
 @click.option("--record", "record", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="record each scenario's drive into RECORD/<scenario>/ (rosbag2; for hplan retrain --recordings)")
+              help="record each scenario's drive into RECORD/<scenario>/ (rosbag2; for hplan retrain --recordings; "
+                   "RECORD/<stack>/<scenario>/ with several stacks)")
 @click.option("--model", "model", type=click.Path(exists=True, path_type=Path), default=None,
               help="the behaviour planner runs this model (a models/<name>/ folder or a model file) instead of its "
-                   "parameter file's")
-def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], scenario_paths: tuple[Path, ...],
-          logs: Path | None, engine: str, events: Path | None, record: Path | None, model: Path | None) -> None:
-    """Run every shipped scenario (or the given ones) against a stack; print a table and write the results as JSON."""
+                   "parameter file's, in every stack that has one")
+@click.option("--workers", default=None, type=click.IntRange(min=1),
+              help="drives at a time, each worker process in a ROS domain of its own; 1: one after the other in "
+                   "this process  [default: one per CPU core]")
+@click.option("--ray", "ray_address", default=None, metavar="ADDRESS",
+              help="run the drives as Ray tasks instead of a process pool: 'local' starts a Ray instance on this "
+                   "machine (WORKERS CPUs, loopback only, no dashboard); else the address of a running cluster "
+                   "(every node needs this project installed, e.g. the same image or venv, and the scenario files "
+                   "and data at the same paths)")
+@click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="also write the tables (one per stack) to this markdown file")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="also write a self-contained HTML report into this folder (REPORT/index.html): the tables, and per "
+                   "scenario the driven paths on the map and speed and acceleration over time, the stacks overlaid")
+@click.option("--reference/--no-reference", default=True, show_default=True,
+              help="drive each scenario's reference (the privileged expert in process; an imported log's own ego "
+                   "progress) for the progress ratio and the score")
+def suite_run(stack_names: tuple[str, ...], json_path: Path, scenario_names: tuple[str, ...],
+              scenario_paths: tuple[Path, ...], logs: Path | None, engine: str, events: Path | None,
+              record: Path | None, model: Path | None, workers: int | None, ray_address: str | None,
+              markdown_path: Path | None, report_dir: Path | None, reference: bool) -> None:
+    """Run every shipped scenario (or the given ones) against each stack; print a table per stack and write
+    the results, with their provenance, as JSON. Exits non-zero when a drive failed (an error entry in the
+    JSON) or a node process died.
+
+    The drives run on every core by default: a pool of --workers processes, each with a ROS domain id of its
+    own; the lock-step makes the rows identical whatever the parallelism, apart from the wall-clock fields
+    (planning_sim.suite.WALL_CLOCK_FIELDS). With --ray they are Ray tasks. On a real cluster: start it
+    (`ray start --head` on one node, `ray start --address=HEAD:6379` on the others) with this project
+    installed on every node, then give --ray HEAD:6379 (or ray://HEAD:10001 for the Ray client); Ray's own
+    network settings govern which addresses it uses.
+    """
+    import os
+
     from planning_common.isolation import isolate_environment
     from planning_sim.scenario import shipped_scenarios
-    from planning_sim.stacks import PLANNER_NODE, SWITCH_NODE, stack
-    from planning_sim.suite import run_suite, scenario_files
+    from planning_sim.stacks import stack
+    from planning_sim.suite import import_ray, markdown_report, run_suite, scenario_files
 
     try:
-        selected = stack(stack_name)
+        selected = [stack(name) for name in stack_names]
     except KeyError as error:
         raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
     unknown = sorted(set(scenario_names) - set(shipped_scenarios()))
@@ -196,24 +246,23 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
         raise click.BadParameter(str(error), param_hint="--scenarios") from None
     if engine == "inprocess" and logs is not None:
         raise click.UsageError("--logs is for --engine ros: in process the nodes log to this command's output")
-    if events is not None and not any(node.name == SWITCH_NODE for node in selected.nodes):
-        raise click.BadParameter(f"stack {stack_name!r} has no switch: it records no fallback events",
-                                 param_hint="--events")
-    if model is not None and not any(node.name == PLANNER_NODE for node in selected.nodes):
-        raise click.BadParameter(f"stack {stack_name!r} has no behaviour planner: it runs no learned model",
-                                 param_hint="--model")
+    if ray_address is not None:
+        try:
+            import_ray()
+        except RuntimeError as error:
+            raise click.UsageError(str(error)) from None
+    workers = workers or os.cpu_count() or 1
     isolate_environment()
 
-    def show(row: dict) -> None:
-        def number(value, unit=""):
-            return "-" if value is None else f"{value:.2f}{unit}"
+    def number(value, unit=""):
+        return "-" if value is None else f"{value:.2f}{unit}"
 
-        click.echo(f"{row['scenario']:24} success {str(row['success']):5} collisions {row['collisions']} "
-                   f"(at fault {row['at_fault_collisions']}) "
+    def show(row: dict) -> None:
+        click.echo(f"{row['stack']:>14} {row['scenario']:24} success {str(row['success']):5} "
+                   f"collisions {row['collisions']} (at fault {row['at_fault_collisions']}) "
                    f"min TTC {number(row['min_ttc_s'], ' s'):>8} red {row['red_light_violations']} "
+                   f"right of way {row['right_of_way_violations']} "
                    f"progress {row['progress_m']:7.1f} m goal {number(row['time_to_goal_s'], ' s'):>8} "
-                   f"|a| {number(row['max_abs_long_accel'])}/{number(row['max_abs_lat_accel'])} "
-                   f"|jerk| {number(row['max_abs_jerk'])} "
                    f"fallback {number(row['fallback_share'])} lat RMS {number(row['lateral_error_rms_m'], ' m')} "
                    f"stops {row['standstills']} |stop error| {number(row['max_abs_stopping_error_m'], ' m')} "
                    f"line gap {number(row['min_stop_line_gap_m'], ' m')}")
@@ -221,21 +270,71 @@ def suite(stack_name: str, json_path: Path, scenario_names: tuple[str, ...], sce
     def skip(entry: dict) -> None:
         click.echo(f"{entry['scenario']:24} skipped: {entry['reason']}")
 
-    report = run_suite(selected, scenarios=[*scenario_names, *files] or None, log_dir=logs, on_result=show,
-                       on_skip=skip, engine=engine, events=events, record=record,
-                       model=model.resolve() if model is not None else None)
+    def failed(entry: dict) -> None:
+        click.echo(f"{entry['stack']:>14} {entry['scenario']:24} error: {entry['error']}", err=True)
+
+    try:
+        report = run_suite(selected, scenarios=[*scenario_names, *files] or None, log_dir=logs, on_result=show,
+                           on_skip=skip, on_error=failed, engine=engine, events=events, record=record,
+                           model=model.resolve() if model is not None else None, workers=workers, ray=ray_address,
+                           reference=reference)
+    # refused before the first drive: a stack given twice, two scenarios of one name, --events or --model
+    # for stacks without the node they need
+    except ValueError as error:
+        raise click.UsageError(str(error)) from None
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-    passed = sum(row["success"] for row in report["results"])
-    stopping = report["stopping_error"]
-    if stopping["compared"]:
-        click.echo(f"stopping error over {stopping['compared']} standstills ({stopping['unplanned']} without a plan to "
-                   f"compare): median {stopping['median']:.4f} m, p99 {stopping['p99']:.4f} m, max {stopping['max']:.4f} m")
-    skipped = f", {len(report['skipped'])} skipped (reasons above)" if report["skipped"] else ""
-    click.echo(f"stack {selected.name}: {passed} of {len(report['results'])} scenarios met their success criteria"
-               f"{skipped}; {json_path}")
-    if any(row["node_deaths"] for row in report["results"]):
+    tables = markdown_report(report)
+    click.echo("\n" + tables)
+    if markdown_path is not None:
+        markdown_path.parent.mkdir(parents=True, exist_ok=True)
+        markdown_path.write_text(tables)
+    if report_dir is not None:
+        from planning_sim.report import write_report
+
+        click.echo(f"report: {write_report(report, report_dir)}")
+    for run in report["runs"]:
+        passed = sum(row["success"] for row in run["results"])
+        stopping = run["stopping_error"]
+        if stopping["compared"]:
+            click.echo(f"stack {run['stack']}: stopping error over {stopping['compared']} standstills "
+                       f"({stopping['unplanned']} without a plan to compare): median {stopping['median']:.4f} m, "
+                       f"p99 {stopping['p99']:.4f} m, max {stopping['max']:.4f} m")
+        skipped = f", {len(run['skipped'])} skipped (reasons above)" if run["skipped"] else ""
+        errors = f", {len(run['errors'])} failed to run" if run["errors"] else ""
+        score = "" if run["score"] is None else f"; score {run['score']:.3f}"
+        click.echo(f"stack {run['stack']}: {passed} of {len(run['results'])} scenarios met their success criteria"
+                   f"{skipped}{errors}{score}")
+    click.echo(f"results: {json_path}" + (f"; tables: {markdown_path}" if markdown_path is not None else ""))
+    failures = sum(len(run["errors"]) for run in report["runs"])
+    if failures:
+        raise click.ClickException(f"{failures} drive(s) failed to run (see errors in the JSON)")
+    if any(row["node_deaths"] for run in report["runs"] for row in run["results"]):
         raise click.ClickException("node processes died during the suite (see node_deaths in the JSON)")
+
+
+@suite.command("compare")
+@click.argument("before", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("after", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+def suite_compare(before: Path, after: Path) -> None:
+    """Print what changed from BEFORE to AFTER (two `hplan suite --json` files), per stack and scenario found in
+    both: success, collisions, red-light violations, time to goal, progress and fallback share when they
+    changed at all, any other numeric row field that changed by more than 1 % (never the wall-clock fields),
+    and the stacks and scenarios only one of them has. Exits 0 whatever changed."""
+    from planning_sim.suite import compare_reports
+
+    reports = []
+    for path in (before, after):
+        try:
+            report = json.loads(path.read_text())
+        except (OSError, ValueError) as error:
+            raise click.BadParameter(f"{path}: not readable JSON ({error})") from None
+        if not isinstance(report, dict) or not isinstance(report.get("runs"), list):
+            raise click.BadParameter(f"{path}: no suite report ({{\"runs\": [...], ...}}); older single-stack files "
+                                     "need running again")
+        reports.append(report)
+    for line in compare_reports(*reports, before_label=str(before), after_label=str(after)):
+        click.echo(line)
 
 
 @click.group()

@@ -33,7 +33,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +43,7 @@ import numpy as np
 from planning_common.geometry import OrientedBox, boxes_overlap, wrap_angle
 from planning_common.maps.corridor import StopKind
 from planning_common.planning import PlanningInput
+from planning_common.provenance import git_state
 from planning_common.scene import LightState, Pose2D, TrafficLight, TrafficLightStates
 from planning_common.vehicle import load_vehicle
 from planning_learning.samples import FUTURE_STEP, FUTURE_STEPS, LogSampler, find_logs
@@ -410,15 +410,8 @@ def _domain_of(domain: str, depth: int) -> str:
 
 def _git_commit() -> str:
     """The checkout's commit, with ``-dirty`` where tracked files differ from it."""
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                                cwd=here).stdout.strip()
-        changed = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                                 text=True, check=True, cwd=here).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return commit + ("-dirty" if changed else "")
+    state = git_state()
+    return state["commit"] + ("-dirty" if state["dirty"] else "")
 
 
 FIGURES_PER_DOMAIN = 3

@@ -192,6 +192,7 @@ def write_scenario(log: DrivingLog, hdmap: HDMap, folder: Path,
         "description": f"imported {log.source_format} log {log.log_id} ({log.domain}{', ' + log.city if log.city else ''})",
         "map": {"file": "map.osm", "origin": list(origin)},
         "duration": round(float(ego.t[-1] - ego.t[0]), 2),
+        "reference_progress": round(progress, 2),  # the logged ego's: the suite's progress ratio
         "ego": {"start": {"x": round(float(ego.x[0]), 4), "y": round(float(ego.y[0]), 4),
                           "heading": round(float(ego.heading[0]), 6)},
                 "velocity": round(float(ego.speed[0]), 3),

@@ -495,12 +495,52 @@ class PedestrianAgent(_PathAgent):
 
 
 @dataclass(frozen=True)
-class _Junction:
-    """What a lane follower watches before one yield or all-way-stop line."""
+class Junction:
+    """What a driver watches before one yield or all-way-stop line of its route."""
 
     stop: StopPoint
     approaches: dict[int, tuple[PathFrame, float]]  # lanelet -> its centerline, distance from its end to the junction
     conflicts: frozenset[int]  # lanelets crossing or merging with the movement behind the line
+
+    def priority_arrivals(self, view: TrafficView, own_id: int) -> list[tuple[int, float]]:
+        """``(body id, seconds)`` for every other body on a right-of-way approach (a lanelet given way to,
+        or one of its predecessors within ``APPROACH_LOOKBACK`` m): when it reaches the junction entry at
+        its speed (``distance / max(speed, 0.1 m/s)``); empty before an all-way stop."""
+        arrivals = []
+        for index, body in enumerate(view.bodies):
+            if body.id == own_id:
+                continue
+            for lanelet in view.lanelets_of(body) & self.approaches.keys():
+                frame, offset = self.approaches[lanelet]
+                s, _ = frame.project(view.centres[index])
+                to_entry = offset + frame.length - float(s[0]) - 0.5 * body.box.length
+                arrivals.append((body.id, to_entry / max(body.speed, _MIN_TIME_SPEED)))
+        return arrivals
+
+    def occupied(self, view: TrafficView, own_id: int) -> bool:
+        """Whether another body is on a lanelet that conflicts with the movement behind the line."""
+        return any(b.id != own_id and view.lanelets_of(b) & self.conflicts for b in view.bodies)
+
+
+def junction_at(hdmap: HDMap, route: Sequence[int], stop: StopPoint) -> Junction:
+    """The junction behind ``stop`` (a yield or all-way-stop line) of the route ``route`` (lanelet ids)."""
+    after = list(route).index(stop.lanelet_id) + 1
+    conflicts = frozenset(hdmap.conflicting(route[after])) if after < len(route) else frozenset()
+    rule = hdmap.regulatory_element(stop.regulatory_element_id)
+    approaches: dict[int, tuple[PathFrame, float]] = {}
+    if isinstance(rule, RightOfWayRule):
+        # Walk upstream from the right-of-way lanelets: traffic on their predecessors is approaching too.
+        frontier = [(lanelet, 0.0) for lanelet in rule.right_of_way_lanelet_ids]
+        while frontier:
+            lanelet, offset = frontier.pop()
+            if lanelet in approaches or offset > APPROACH_LOOKBACK:
+                continue
+            lane = hdmap.lane(lanelet)
+            approaches[lanelet] = (PathFrame(lane.centerline), offset)
+            frontier.extend((p, offset + hdmap.lane(p).length) for p in hdmap.predecessors(lanelet))
+    elif not isinstance(rule, AllWayStopRule):
+        raise TypeError(f"stop {stop} is neither a yield nor an all-way stop")
+    return Junction(stop, approaches, conflicts)
 
 
 class LaneFollower(_PathAgent):
@@ -515,7 +555,7 @@ class LaneFollower(_PathAgent):
         curve = np.sqrt(self.driver.lateral_acceleration / np.maximum(np.abs(profile.curvature), 1e-9))
         self._envelope = speed_envelope(frame.s, np.minimum(limit, curve), self.driver.b)
         self._stops = self.corridor.stops
-        self._junctions = {i: self._junction(hdmap, stop) for i, stop in enumerate(self._stops)
+        self._junctions = {i: junction_at(hdmap, self.corridor.lanelet_ids, stop) for i, stop in enumerate(self._stops)
                            if stop.kind in (StopKind.YIELD, StopKind.ALL_WAY_STOP)}
         self._committed: set[int] = set()  # stops it has decided to pass
         self._started = behaviour.trigger is None
@@ -528,26 +568,6 @@ class LaneFollower(_PathAgent):
         return self.s + 0.5 * self.spec.size.length
 
     # ------------------------------------------------------------ set-up
-
-    def _junction(self, hdmap: HDMap, stop: StopPoint) -> _Junction:
-        route = self.corridor.lanelet_ids
-        after = route.index(stop.lanelet_id) + 1
-        conflicts = frozenset(hdmap.conflicting(route[after])) if after < len(route) else frozenset()
-        rule = hdmap.regulatory_element(stop.regulatory_element_id)
-        approaches: dict[int, tuple[PathFrame, float]] = {}
-        if isinstance(rule, RightOfWayRule):
-            # Walk upstream from the right-of-way lanelets: traffic on their predecessors is approaching too.
-            frontier = [(lanelet, 0.0) for lanelet in rule.right_of_way_lanelet_ids]
-            while frontier:
-                lanelet, offset = frontier.pop()
-                if lanelet in approaches or offset > APPROACH_LOOKBACK:
-                    continue
-                lane = hdmap.lane(lanelet)
-                approaches[lanelet] = (PathFrame(lane.centerline), offset)
-                frontier.extend((p, offset + hdmap.lane(p).length) for p in hdmap.predecessors(lanelet))
-        elif not isinstance(rule, AllWayStopRule):
-            raise TypeError(f"stop {stop} is neither a yield nor an all-way stop")
-        return _Junction(stop, approaches, conflicts)
 
     # ------------------------------------------------------------ motion
 
@@ -649,24 +669,14 @@ class LaneFollower(_PathAgent):
         self._committed.add(index)  # too close to stop: go through, and do not reconsider
         return False
 
-    def _in_conflict_zone(self, junction: _Junction, view: TrafficView) -> bool:
-        return any(b.id != self.id and view.lanelets_of(b) & junction.conflicts for b in view.bodies)
-
     def _must_yield(self, index: int, view: TrafficView) -> bool:
         junction = self._junctions[index]
-        if self._in_conflict_zone(junction, view):
+        if junction.occupied(view, self.id):
             return True
         distance = max(junction.stop.s - self.front_s, 0.0)
         own_arrival = distance / max(self.v, 1.0)
-        for body in view.bodies:
-            if body.id == self.id:
-                continue
-            for lanelet in view.lanelets_of(body) & junction.approaches.keys():
-                frame, offset = junction.approaches[lanelet]
-                s, _ = frame.project(view.centres[view.bodies.index(body)])
-                to_entry = offset + frame.length - float(s[0]) - 0.5 * body.box.length
-                if to_entry / max(body.speed, _MIN_TIME_SPEED) < own_arrival + self.driver.critical_gap:
-                    return True
+        if any(arrival < own_arrival + self.driver.critical_gap for _, arrival in junction.priority_arrivals(view, self.id)):
+            return True
         if not self._can_stop(junction.stop, self.driver.b):
             self._committed.add(index)  # the gap is taken: no more braking for this line
         return False
@@ -675,7 +685,7 @@ class LaneFollower(_PathAgent):
         junction = self._junctions[index]
         rule_id = junction.stop.regulatory_element_id
         arrived = view.arrivals.arrival(rule_id, self.id)
-        if arrived is None or self._in_conflict_zone(junction, view):
+        if arrived is None or junction.occupied(view, self.id):
             return True
         waited = (view.time_ns - arrived) / NS_PER_S
         if view.arrivals.first(rule_id) != self.id and waited < ALL_WAY_PATIENCE:
@@ -707,7 +717,7 @@ def build_agent(spec: AgentSpec, hdmap: HDMap, *, lookahead: float = LOOKAHEAD) 
 
 
 __all__ = [
-    "ALL_WAY_PATIENCE", "APPROACH_LOOKBACK", "ARRIVAL_DISTANCE", "Agent", "ArrivalBook", "Body", "EGO_ID",
+    "ALL_WAY_PATIENCE", "APPROACH_LOOKBACK", "ARRIVAL_DISTANCE", "Agent", "ArrivalBook", "Body", "EGO_ID", "Junction",
     "LATERAL_MARGIN", "LOOKAHEAD", "LaneFollower", "PathFrame", "PedestrianAgent", "ReplayAgent", "STOP_MARGIN",
-    "ScriptedAgent", "TrafficView", "build_agent", "speed_envelope",
+    "ScriptedAgent", "TrafficView", "build_agent", "junction_at", "speed_envelope",
 ]

@@ -25,15 +25,16 @@ collision classes (nuPlan's; ``CollisionEvent.kind`` and ``at_fault``)
 minimum distance
     The smallest box-to-box distance (``geometry.box_distance``) to any agent
     over the run; 0 after a collision.
-time to collision (TTC)
-    Per agent and update: the box gap divided by the closing speed of the box
-    centres along their line of sight, ``closing = -(v_agent - v_ego) . u``
-    with ``u`` the unit vector from the ego's box centre to the agent's. Both
-    bodies are assumed to keep their velocity vectors; the ego's is ``v`` along
-    its heading (the rotation of the box about the rear axle is neglected).
-    TTC is only defined while closing (``closing > 0``); while the boxes
-    overlap it is 0. The run's minimum TTC is None when no agent was ever
-    closing.
+time to collision (TTC), as nuPlan computes it
+    Per agent and update: the ego's and the agent's oriented boxes are moved forward at their
+    current velocity vectors (headings held; the ego's velocity is ``v`` along its heading) in
+    steps of ``MetricsParams.ttc_step`` s up to ``MetricsParams.ttc_horizon`` s; TTC is the
+    first step at which they overlap (touching counts), 0 while they overlap now, undefined
+    when they do not within the horizon. An oncoming car passing in its own lane never
+    overlaps: no TTC. As nuPlan does, no TTC is taken while the ego stands (below
+    ``MetricsParams.stopped_speed``: what runs into a standing car is not the ego's doing) nor for
+    an agent whose box centre is behind the ego's rear axle (a follower's TTC is its driver's).
+    The run's minimum TTC is None when no agent ever had one.
 accelerations and jerks
     Longitudinal acceleration is the ego state's; lateral acceleration is
     ``v * yaw_rate``. Jerks are backward finite differences of those over
@@ -42,12 +43,24 @@ accelerations and jerks
     plant stops instantaneously (a braking car's body acceleration jumps to 0
     in one step), which is no jerk a passenger feels from the planner.
     RMS values are over samples (the simulator steps at a fixed rate).
+comfort (nuPlan's limits, ``COMFORT_LIMITS``)
+    ``comfort_exceedances`` names every signal whose peak left its bound: longitudinal
+    acceleration below -4.05 or above 2.40 m/s^2, |lateral acceleration| above 4.89 m/s^2,
+    |longitudinal jerk| above 4.13 m/s^3, |yaw rate| above 0.95 rad/s; ``comfortable`` when none did (None before any update).
 progress
     The caller's arc length along the route at the last update minus that at
     the first (m); negative if the ego ended behind where it started.
 speed-limit exceedance
     Time (s) with the ego's speed above the posted limit (the caller's ``speed_limit``) by more
     than ``MetricsParams.speed_tolerance`` (5 %), and the number of such episodes.
+lane departure
+    Time (s) with a corner of the ego's box off every drivable lanelet (the caller's ``off_lanes``),
+    and the number of such episodes.
+right-of-way violations (the caller's ``add_right_of_way_violation``)
+    The ego's front bumper crossed a yield line while a vehicle with priority (on a lanelet given
+    way to, or upstream of it) would reach the junction entry at its speed within
+    ``MetricsParams.right_of_way_gap`` s; or crossed an all-way-stop line while another vehicle was
+    first in the order of arrival. (Traffic lights are the red-light count's.)
 red-light violations
     Counted from the caller's per-step flag; ``crossed_stop_line`` is the
     geometric test for it.
@@ -97,6 +110,15 @@ class AgentBox:
                                                          obj.width), obj.velocity)
 
 
+#: nuPlan's comfort bounds: (summary key of the peak, bound, True for a lower bound).
+COMFORT_LIMITS: tuple[tuple[str, float, bool], ...] = (
+    ("min_longitudinal_acceleration", -4.05, True),  # m/s^2
+    ("max_longitudinal_acceleration", 2.40, False),  # m/s^2
+    ("max_abs_lateral_acceleration", 4.89, False),  # m/s^2
+    ("max_abs_longitudinal_jerk", 4.13, False),  # m/s^3
+    ("max_abs_yaw_rate", 0.95, False),  # rad/s
+)
+
 #: Collision classes that are the ego's fault (a lateral one only while it is not within one lane).
 AT_FAULT_KINDS = ("stopped_track", "active_front")
 
@@ -139,6 +161,13 @@ class MetricsParams:
                                   description="a contact this close to a bumper is a front or rear collision")
     speed_tolerance: float = parameter(0.05, unit="-", low=0.0, high=1.0,
                                        description="speed above the limit by more than this share is an exceedance")
+    right_of_way_gap: float = parameter(2.0, unit="s", low=0.1, high=20.0,
+                                        description="a vehicle with priority this close to the junction entry when "
+                                                    "the ego crosses its yield line is a right-of-way violation")
+    ttc_horizon: float = parameter(3.0, unit="s", low=0.1, high=20.0,
+                                   description="how far ahead the boxes are projected for the time to collision")
+    ttc_step: float = parameter(0.1, unit="s", low=0.01, high=1.0,
+                                description="the projection's time step (the TTC's resolution)")
 
 
 @dataclass(frozen=True)
@@ -234,16 +263,31 @@ def _inside(box: OrientedBox, point) -> bool:
     return abs(dx * c + dy * s) <= box.length / 2.0 + 1e-9 and abs(-dx * s + dy * c) <= box.width / 2.0 + 1e-9
 
 
-def _time_to_collision(ego: OrientedBox, ego_velocity: np.ndarray, agent: AgentBox, gap: float) -> float | None:
-    """Constant-velocity TTC (s) on the box gap; None when not closing, 0 when overlapping."""
+def _half_extent(box: OrientedBox, axes: np.ndarray) -> np.ndarray:
+    """Half the box's extent along each unit vector of ``axes`` (``(A, 2)``), m."""
+    c, s = math.cos(box.heading), math.sin(box.heading)
+    along, across = axes @ np.array([c, s]), axes @ np.array([-s, c])
+    return 0.5 * box.length * np.abs(along) + 0.5 * box.width * np.abs(across)
+
+
+def _projected_ttc(ego: OrientedBox, ego_velocity: np.ndarray, agent: AgentBox, gap: float, horizon: float,
+                   step: float) -> float | None:
+    """The first of the times 0, step, ..., horizon (s) at which the boxes, each moved at its constant
+    velocity, overlap (separating-axis test on their relative offset, all steps at once); None when
+    they do not. ``gap`` is their distance now (m), for the cheap rejection of what cannot reach."""
     if gap <= 0.0:
         return 0.0
-    line = np.array([agent.box.x - ego.x, agent.box.y - ego.y])
-    norm = float(np.hypot(*line))
-    if norm == 0.0:
-        return None  # unreachable (concentric boxes overlap), but there is no line of sight to divide by
-    closing = -float(np.dot(np.asarray(agent.velocity, dtype=np.float64) - ego_velocity, line / norm))
-    return gap / closing if closing > _MIN_CLOSING_SPEED else None
+    relative_velocity = np.asarray(agent.velocity, dtype=np.float64) - ego_velocity
+    reach = float(np.hypot(*relative_velocity)) * horizon
+    if reach <= _MIN_CLOSING_SPEED * horizon or gap > reach:
+        return None  # not closing in any direction, or too far to touch within the horizon
+    times = np.arange(int(math.floor(horizon / step + 1e-9)) + 1) * step
+    offsets = np.array([agent.box.x - ego.x, agent.box.y - ego.y]) + times[:, None] * relative_velocity  # (K, 2)
+    axes = np.array([[math.cos(h), math.sin(h)] for b in (ego, agent.box) for h in (b.heading, b.heading + math.pi / 2)])
+    limits = _half_extent(ego, axes) + _half_extent(agent.box, axes)  # (4,)
+    overlapping = np.all(np.abs(offsets @ axes.T) <= limits + 1e-9, axis=1)
+    first = np.flatnonzero(overlapping)
+    return float(times[first[0]]) if len(first) else None
 
 
 class _Signal:
@@ -268,6 +312,23 @@ class _Signal:
 
     def peak(self) -> float | None:
         return self.max_abs if self.count else None
+
+
+class _Episodes:
+    """Time (s) and count of the episodes in which a per-sample condition held; a sample that holds counts
+    until the next sample (zero-order hold)."""
+
+    def __init__(self) -> None:
+        self.time = 0.0
+        self.episodes = 0
+        self._last: float | None = None  # s, time of the previous sample if it held
+
+    def update(self, t: float, holds: bool) -> None:
+        if self._last is not None:
+            self.time += t - self._last
+        elif holds:
+            self.episodes += 1
+        self._last = t if holds else None
 
 
 @dataclass(frozen=True)
@@ -374,13 +435,14 @@ class RunMetrics:
         self.start_progress: float | None = None
         self.progress_s: float | None = None  # m, the latest arc length
         self.red_light_violation_times: list[float] = []
+        self.right_of_way_violations: list[dict] = []
         self.goal_time: float | None = None
         self._long_acc, self._lat_acc = _Signal(), _Signal()
         self._long_jerk, self._lat_jerk = _Signal(), _Signal()
+        self._yaw_rate = _Signal()
         self._previous: tuple[float, float, float, float] | None = None  # time, speed, a_long, a_lat
-        self.speeding_time = 0.0  # s above the limit by more than the tolerance
-        self.speeding_episodes = 0
-        self._speeding_last: float | None = None  # s, time of the previous sample if it was above
+        self._speeding = _Episodes()  # above the limit by more than the tolerance
+        self._off_lanes = _Episodes()  # a corner of the box off every drivable lanelet
 
     def ego_box(self, ego: EgoState) -> OrientedBox:
         """The ego's body box at its rear-axle pose."""
@@ -393,7 +455,8 @@ class RunMetrics:
 
     def update(self, ego: EgoState, agents: Iterable[AgentBox], *, progress: float,
                crossed_red_light: bool = False, goal_reached: bool = False, time: float | None = None,
-               speed_limit: float | None = None, in_lane: Callable[[], bool] | None = None) -> None:
+               speed_limit: float | None = None, in_lane: Callable[[], bool] | None = None,
+               off_lanes: bool = False) -> None:
         """Take one simulator step into account.
 
         ``time`` (s) defaults to ``ego.stamp`` and must increase from update to
@@ -414,21 +477,20 @@ class RunMetrics:
         self.steps += 1
         self._update_agents(t, ego, agents, in_lane)
         self._update_dynamics(t, ego)
-        self._update_speeding(t, ego, speed_limit)
+        self._speeding.update(t, speed_limit is not None and math.isfinite(speed_limit)
+                              and ego.velocity > speed_limit * (1.0 + self.params.speed_tolerance))
+        self._off_lanes.update(t, off_lanes)
         if crossed_red_light:
             self.red_light_violation_times.append(t)
         if goal_reached and self.goal_time is None:
             self.goal_time = t
 
-    def _update_speeding(self, t: float, ego: EgoState, speed_limit: float | None) -> None:
-        """A sample above the limit counts until the next sample (zero-order hold)."""
-        above = (speed_limit is not None and math.isfinite(speed_limit)
-                 and ego.velocity > speed_limit * (1.0 + self.params.speed_tolerance))
-        if self._speeding_last is not None:  # the previous sample was above
-            self.speeding_time += t - self._speeding_last
-        elif above:
-            self.speeding_episodes += 1
-        self._speeding_last = t if above else None
+    def add_right_of_way_violation(self, time: float, rule_id: int, agent_id: int, arrival: float | None) -> None:
+        """The ego went ahead of ``agent_id`` at the junction of regulatory element ``rule_id`` at ``time``
+        (s); ``arrival``: when the agent would have reached the entry (s; None at an all-way stop)."""
+        self.right_of_way_violations.append({"time": float(time), "regulatory_element_id": int(rule_id),
+                                             "agent_id": int(agent_id),
+                                             "agent_arrival_s": None if arrival is None else float(arrival)})
 
     def classify(self, ego: EgoState, box: OrientedBox, agent: AgentBox,
                  in_lane: Callable[[], bool] | None) -> tuple[str, bool]:
@@ -449,7 +511,9 @@ class RunMetrics:
     def _update_agents(self, t: float, ego: EgoState, agents: Iterable[AgentBox],
                        in_lane: Callable[[], bool] | None = None) -> None:
         box = self.ego_box(ego)
-        ego_velocity = ego.velocity * np.array([math.cos(ego.pose.heading), math.sin(ego.pose.heading)])
+        heading = np.array([math.cos(ego.pose.heading), math.sin(ego.pose.heading)])
+        ego_velocity = ego.velocity * heading
+        ego_moving = abs(ego.velocity) >= self.params.stopped_speed
         overlapping = set()
         for agent in agents:
             if boxes_overlap(box, agent.box):
@@ -463,7 +527,9 @@ class RunMetrics:
                 gap = box_distance(box, agent.box)
             if self.min_distance is None or gap < self.min_distance:
                 self.min_distance, self.min_distance_agent = gap, agent.id
-            ttc = _time_to_collision(box, ego_velocity, agent, gap)
+            ahead = (agent.box.x - ego.pose.x) * heading[0] + (agent.box.y - ego.pose.y) * heading[1] >= 0.0
+            ttc = (_projected_ttc(box, ego_velocity, agent, gap, self.params.ttc_horizon, self.params.ttc_step)
+                   if ego_moving and ahead else None)
             if ttc is not None and (self.min_ttc is None or ttc < self.min_ttc):
                 self.min_ttc, self.min_ttc_agent = ttc, agent.id
         self._overlapping = overlapping
@@ -473,6 +539,7 @@ class RunMetrics:
         a_lat = ego.velocity * ego.yaw_rate
         self._long_acc.add(a_long)
         self._lat_acc.add(a_lat)
+        self._yaw_rate.add(ego.yaw_rate)
         if self._previous is not None:
             t0, v0, a_long0, a_lat0 = self._previous
             still = self.params.standstill_speed
@@ -491,7 +558,7 @@ class RunMetrics:
         def num(value: float | None) -> float | None:
             return None if value is None else float(value)
 
-        return {
+        summary = {
             "steps": self.steps,
             "duration": num(None if self.start_time is None else self.time - self.start_time),
             "collisions": len(self.collisions),
@@ -500,8 +567,10 @@ class RunMetrics:
             "collision_events": [{"time": e.time, "agent_id": e.agent_id, "object_class": e.object_class.name,
                                   "ego_speed": e.ego_speed, "kind": e.kind, "at_fault": e.at_fault}
                                  for e in self.collisions],
-            "speed_limit_exceedance_time": float(self.speeding_time),
-            "speed_limit_exceedances": self.speeding_episodes,
+            "speed_limit_exceedance_time": float(self._speeding.time),
+            "speed_limit_exceedances": self._speeding.episodes,
+            "lane_departure_time": float(self._off_lanes.time),
+            "lane_departures": self._off_lanes.episodes,
             "min_distance": num(self.min_distance),
             "min_distance_agent": self.min_distance_agent,
             "min_ttc": num(self.min_ttc),
@@ -517,11 +586,18 @@ class RunMetrics:
             "rms_longitudinal_jerk": num(self._long_jerk.rms()),
             "max_abs_lateral_jerk": num(self._lat_jerk.peak()),
             "rms_lateral_jerk": num(self._lat_jerk.rms()),
+            "max_abs_yaw_rate": num(self._yaw_rate.peak()),
             "red_light_violations": len(self.red_light_violation_times),
             "red_light_violation_times": list(self.red_light_violation_times),
+            "right_of_way_violations": len(self.right_of_way_violations),
+            "right_of_way_violation_events": list(self.right_of_way_violations),
             "goal_reached": self.goal_reached,
             "time_to_goal": num(None if self.goal_time is None else self.goal_time - self.start_time),
         }
+        summary["comfort_exceedances"] = [key for key, bound, lower in COMFORT_LIMITS if summary[key] is not None
+                                          and (summary[key] < bound if lower else summary[key] > bound)]
+        summary["comfortable"] = None if not self.steps else not summary["comfort_exceedances"]
+        return summary
 
     def evaluate(self, criteria: SuccessCriteria) -> Evaluation:
         """The run against ``criteria``: success, and every failed criterion with its value.
@@ -553,6 +629,6 @@ class RunMetrics:
 
 
 __all__ = [
-    "AT_FAULT_KINDS", "AgentBox", "CollisionEvent", "Evaluation", "FailedCriterion", "MetricsParams", "RunMetrics", "Standstill",
+    "AT_FAULT_KINDS", "AgentBox", "COMFORT_LIMITS", "CollisionEvent", "Evaluation", "FailedCriterion", "MetricsParams", "RunMetrics", "Standstill",
     "StandstillLog", "SuccessCriteria", "crossed_stop_line",
 ]

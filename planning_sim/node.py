@@ -28,9 +28,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import struct
 import time
-from collections import deque
+from collections import Counter, defaultdict, deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable
@@ -90,6 +91,12 @@ class SimulatorParams:
                                           description="wall time to wait for the frames owed by can_senders")
     can_interface: str = parameter("udp_multicast", unit="-", description="python-can interface: virtual, udp_multicast")
     can_channel: str = parameter("", unit="-", description="bus channel; empty = the interface's default")
+
+
+def failure_kind(reason: str) -> str:
+    """A supervision failure's reason with its numbers left out ("ends # m past the reference's standstill
+    point"): failures of one kind count together however far they missed."""
+    return re.sub(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?", "#", reason.strip()) or "no reason given"
 
 
 class _Actuators:
@@ -162,6 +169,11 @@ class Simulator:
         self.reference_deviations: list[np.ndarray] = []  # m, per supervised plan, per point
         create_topic_subscription(self.node, T.REFERENCE, self._on_reference)
         create_topic_subscription(self.node, T.SUPERVISED, self._on_supervised)
+        # Why the supervision failed, by kind of reason; each node's cycle times (wall clock) from its diagnostics.
+        self.supervision_failures: Counter[str] = Counter()
+        create_topic_subscription(self.node, T.SUPERVISION_STATUS, self._on_supervision_status)
+        self.node_cycle_ms: dict[str, list[float]] = defaultdict(list)
+        create_topic_subscription(self.node, T.DIAGNOSTICS, self._on_diagnostics, depth=100)
         self.book = LockstepBook(params.participants) if params.lockstep else None
         if self.book is not None:
             create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)
@@ -219,6 +231,18 @@ class Simulator:
         except ValueError:
             pass  # an unusable plan: the switch rejects it, and there is nothing to compare
 
+    def _on_supervision_status(self, status: Any) -> None:
+        if not status.success:
+            for part in (status.reason or "no reason given").split("; "):
+                self.supervision_failures[failure_kind(part)] += 1
+
+    def _on_diagnostics(self, array: Any) -> None:
+        for status in array.status:
+            for kv in status.values:
+                # the planning nodes and the switch: one status per cycle; the controller: its period's mean
+                if kv.key in ("cycle_time_ms", "processing_time_mean_ms"):
+                    self.node_cycle_ms[status.name.lstrip("/")].append(float(kv.value))
+
     def _on_decision(self, decision: Any) -> None:
         self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1
 
@@ -230,7 +254,9 @@ class Simulator:
             return
         if self._in_process is not None:
             # The nodes were built before this one and announced themselves; their latched answers arrive now.
+            # One that could not start is retired, as a process that exited before announcing itself.
             self._in_process.engine.deliver_history()
+            self._retire_exited(now_ns=0, force=True)
             if self.book.unannounced():
                 raise RuntimeError(f"lock-step participants of the in-process stack never announced themselves: "
                                    f"{', '.join(self.book.unannounced())}")
@@ -469,6 +495,10 @@ class Simulator:
                        if source in (TrajectorySource.FALLBACK, TrajectorySource.SAFE_STOP))
         summary["switch_decisions"] = {TrajectorySource(k).name: v for k, v in sorted(self.selected_sources.items())}
         summary["fallback_share"] = fallback / decisions if decisions else None
+        summary["supervision_failures"] = dict(sorted(self.supervision_failures.items()))
+        summary["node_cycle_ms"] = {name: {"p50": float(np.percentile(times, 50)), "p99": float(np.percentile(times, 99)),
+                                           "samples": len(times)}
+                                    for name, times in sorted(self.node_cycle_ms.items()) if times}
         deviations = np.concatenate(self.reference_deviations) if self.reference_deviations else np.zeros(0)
         summary["reference_deviation"] = ({"median_m": float(np.median(deviations)),
                                            "p95_m": float(np.percentile(deviations, 95)),

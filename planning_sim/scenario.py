@@ -18,6 +18,8 @@ their default)::
     # map: {data: maps/x.osm, origin?: [..]}   # .osm in the data folder (data_dir()); MissingDataError where absent
     seed?: 0                       # recorded in the summary; nothing in the simulation is random
     duration: 60.0                 # s of simulated time, (0, 3600]
+    reference_progress?: null      # m the reference drive made along the route (an imported log: the logged
+                                   # ego's); the suite's progress ratio; without it the suite drives the expert
     ego:
       start: POSE                  # rear-axle pose
       velocity?: 0.0               # m/s, initial speed
@@ -334,6 +336,7 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     success: SuccessCriteria = field(default_factory=SuccessCriteria)
     source: Path | None = None  # the file it was loaded from
+    reference_progress: float | None = None  # m along the route of the reference drive (the logged ego's)
 
 
 # --------------------------------------------------------------------------- maps and shipped files
@@ -502,7 +505,8 @@ def parse_scenario(document: Any, *, base_dir: Path) -> Scenario:
     resolved against ``base_dir``. Raises ScenarioError naming the field."""
     root = _Value(document, "")
     f = root.fields(required=("name", "description", "map", "duration", "ego"),
-                    optional=("seed", "traffic_lights", "traffic_light_default", "agents", "faults", "success"))
+                    optional=("seed", "traffic_lights", "traffic_light_default", "agents", "faults", "success",
+                              "reference_progress"))
     # In the order of the file, so the first error reported is the first one in it.
     name, description = f["name"].text(), f["description"].text()
     map_spec = _map_spec(f["map"], base_dir)
@@ -531,6 +535,8 @@ def parse_scenario(document: Any, *, base_dir: Path) -> Scenario:
         agents=agents,
         faults=tuple(_fault(v) for v in f["faults"].items()) if "faults" in f else (),
         success=f["success"].parameters(SuccessCriteria) if "success" in f else SuccessCriteria(),
+        reference_progress=(f["reference_progress"].number(low=0.0, high=1e6) if "reference_progress" in f
+                            and f["reference_progress"].raw is not None else None),
     )
 
 

@@ -54,7 +54,8 @@ from planning_common.params import parameter
 from planning_common.prediction import PredictionParams, predict_objects
 from planning_common.scene import EgoState, ObjectClass, ObjectList, PredictedPath, Route, TrafficLightStates
 from planning_common.vehicle import VehicleParams, load_vehicle
-from planning_sim.agents import EGO_ID, ArrivalBook, Body, PathFrame, PedestrianAgent, TrafficView, build_agent
+from planning_sim.agents import (EGO_ID, ArrivalBook, Body, PathFrame, PedestrianAgent, TrafficView, build_agent,
+                                 junction_at)
 from planning_sim.conflicts import PassageLog, conflict_zones
 from planning_sim.lights import NS_PER_S, STOP_STATES, LightSchedule, seconds_to_ns
 from planning_sim.metrics import AgentBox, RunMetrics, StandstillLog, crossed_stop_line
@@ -67,6 +68,9 @@ _PROGRESS_WINDOW = (10.0, 60.0)
 
 #: Stop lines farther than this (m) from the front bumper are not tested for a crossing.
 _STOP_LINE_RANGE = 25.0
+
+#: ns between the samples of the ego's drive in the summary (``ego_track``: t, x, y, velocity, acceleration).
+TRACK_PERIOD_NS = 200_000_000
 
 
 @dataclass(frozen=True)
@@ -115,6 +119,9 @@ class World:
                         self.hdmap.stop_line(stop.regulatory_element_id, stop.lanelet_id))
             for stop in self.corridor.stops if stop.kind == StopKind.TRAFFIC_LIGHT)
         self._all_way_stops = tuple(stop for stop in self.corridor.stops if stop.kind == StopKind.ALL_WAY_STOP)
+        #: The junctions behind the ego route's yield and all-way-stop lines: the right-of-way check.
+        self._junctions = tuple(junction_at(self.hdmap, self.corridor.lanelet_ids, stop) for stop in self.corridor.stops
+                                if stop.kind in (StopKind.YIELD, StopKind.ALL_WAY_STOP))
         self._agents = tuple(build_agent(spec, self.hdmap, lookahead=self.params.agent_lookahead)
                              for spec in scenario.agents)
         self._arrivals = ArrivalBook()
@@ -131,6 +138,8 @@ class World:
         # Rear-axle offset from the route's reference line, for the tracking-error RMS.
         self._lateral_squares, self._lateral_samples = 0.0, 0
         self._max_speed = 0.0  # m/s
+        # The ego's drive, every TRACK_PERIOD s: the suite report's paths and speed plots.
+        self._track: list[tuple[float, float, float, float, float]] = []  # t, x, y, v, a
         self._objects: tuple[int, ObjectList] | None = None
         self._record_metrics(crossed_red_light=False)
 
@@ -168,6 +177,7 @@ class World:
         view = TrafficView(self.time_ns, self.bodies(include_ego=True), self._lights, self.hdmap, self._arrivals)
         self._record_arrivals(view)
         front_before = self.metrics.front_bumper(self.ego_state())
+        front_s_before = self._s + self._dims.rear_axle_to_front_bumper
         stop_lights = {light.regulatory_element_id for light in self._route_lights
                        if self._lights.state(light.regulatory_element_id, self.time_ns) in STOP_STATES}
         self._plant.step(*self._command, dt=dt_ns / NS_PER_S)
@@ -183,6 +193,26 @@ class World:
                           for light in self._route_lights if light.regulatory_element_id in stop_lights
                           and abs(light.s - ahead) <= _STOP_LINE_RANGE)
         self._record_metrics(crossed_red_light=crossed)
+        front_s_after = self._s + self._dims.rear_axle_to_front_bumper
+        for junction in self._junctions:
+            if front_s_before < junction.stop.s <= front_s_after:
+                self._judge_right_of_way(junction, view)
+
+    def _judge_right_of_way(self, junction, view: TrafficView) -> None:
+        """The ego's front bumper crossed ``junction``'s line in this step (``view``: the step's start). Before
+        a yield line it must not go ahead of a vehicle with priority that is about to arrive (within
+        ``MetricsParams.right_of_way_gap`` s); before an all-way stop, of one that arrived there before it."""
+        rule_id = junction.stop.regulatory_element_id
+        if junction.stop.kind == StopKind.ALL_WAY_STOP:
+            first = self._arrivals.first(rule_id)
+            if first is not None and first != EGO_ID:
+                self.metrics.add_right_of_way_violation(self.time, rule_id, first, None)
+            return
+        gap = self.metrics.params.right_of_way_gap
+        arrivals = [(t, agent) for agent, t in junction.priority_arrivals(view, EGO_ID) if t < gap]
+        if arrivals:
+            seconds, agent = min(arrivals)
+            self.metrics.add_right_of_way_violation(self.time, rule_id, agent, seconds)
 
     def _record_arrivals(self, view: TrafficView) -> None:
         for agent in self._agents:
@@ -200,13 +230,15 @@ class World:
         self._lateral_squares += float(lateral[0]) ** 2
         self._lateral_samples += 1
         self._max_speed = max(self._max_speed, ego.velocity)
+        if self.time_ns % TRACK_PERIOD_NS == 0:
+            self._track.append((self.time, ego.pose.x, ego.pose.y, ego.velocity, ego.acceleration))
         goal = self.scenario.ego.goal
         at_goal = math.hypot(ego.pose.x - goal.x, ego.pose.y - goal.y) <= self.scenario.ego.goal_tolerance
         agents = [AgentBox(b.id, b.object_class, b.box, b.velocity) for b in self.bodies()]
         self.passages.update(self.time, self.metrics.ego_box(ego), [(a.id, a.box) for a in agents])
         self.metrics.update(ego, agents, progress=self._s, crossed_red_light=crossed_red_light, goal_reached=at_goal,
                             time=self.time, speed_limit=float(self.corridor.at(self._s).speed_limit[0]),
-                            in_lane=lambda: self.within_one_lane(ego))
+                            in_lane=lambda: self.within_one_lane(ego), off_lanes=not self.on_drivable_lanes(ego))
         front = self._s + self._dims.rear_axle_to_front_bumper
         nearest = min(self._route_lights, key=lambda light: abs(light.s - front), default=None)
         line = None if nearest is None or abs(nearest.s - front) > _STOP_LINE_RANGE else (
@@ -228,19 +260,24 @@ class World:
             velocity = min(velocity, max(state.velocity, limit))
         self._plant.reset(replace(state, x=x, y=y, heading=state.heading + heading, velocity=velocity))
 
+    def _corner_lanelets(self, ego: EgoState) -> list[set[int]]:
+        """Per corner of the ego's box, the drivable lanelets it lies in."""
+        layer = self.hdmap.lanelet_map.laneletLayer
+        return [{int(ll.id) for d, ll in lanelet2.geometry.findWithin2d(layer, BasicPoint2d(float(c[0]), float(c[1])), 0.0)
+                 if self.hdmap.traffic_rules.canPass(ll)} for c in box_corners(self.metrics.ego_box(ego))]
+
+    def on_drivable_lanes(self, ego: EgoState) -> bool:
+        """Whether every corner of the ego's box lies on a drivable lanelet (lane departure otherwise)."""
+        return all(self._corner_lanelets(ego))
+
     def within_one_lane(self, ego: EgoState) -> bool:
         """Whether the ego's box lies within one lane: every corner inside a drivable lanelet, and
         the corners' lanelets one after another (not side by side: a lane change; not none: off
         its lane). What a lateral collision's fault depends on (``metrics``)."""
         layer, graph = self.hdmap.lanelet_map.laneletLayer, self.hdmap.routing_graph
-        under = []
-        for corner in box_corners(self.metrics.ego_box(ego)):
-            point = BasicPoint2d(float(corner[0]), float(corner[1]))
-            ids = {int(ll.id) for d, ll in lanelet2.geometry.findWithin2d(layer, point, 0.0)
-                   if self.hdmap.traffic_rules.canPass(ll)}
-            if not ids:
-                return False
-            under.append(ids)
+        under = self._corner_lanelets(ego)
+        if not all(under):
+            return False
 
         def in_line(a: int, b: int) -> bool:  # one after the other, no lane change between them
             return a == b or any(graph.shortestPath(layer[u], layer[v], 0, False) is not None
@@ -345,6 +382,8 @@ class World:
             "final_speed": self._plant.state.velocity,
             "lateral_error_rms": math.sqrt(self._lateral_squares / self._lateral_samples) if self._lateral_samples else None,
             "missed_deadlines": None,
+            "ego_track": {key: [round(float(sample[k]), 3) for sample in self._track]
+                          for k, key in enumerate(("t", "x", "y", "velocity", "acceleration"))},
         }
 
 

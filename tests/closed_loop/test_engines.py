@@ -11,13 +11,14 @@ import pytest
 from planning_sim.run import run_scenario
 from planning_sim.scenario import Fault, load_shipped_scenario
 from planning_sim.stacks import NodeLaunch, Stack, stack
+from planning_sim.suite import WALL_CLOCK_FIELDS
 
-#: What may differ between two engines: wall-clock figures and the engine's name.
-WALL_CLOCK_FIELDS = ("wall_time_s", "wall_breakdown_s", "engine")
+#: What may differ between two engines: the wall-clock figures and the engine's name.
+ENGINE_DEPENDENT_FIELDS = (*WALL_CLOCK_FIELDS, "engine")
 
 
 def _comparable(summary: dict) -> dict:
-    return {key: value for key, value in summary.items() if key not in WALL_CLOCK_FIELDS}
+    return {key: value for key, value in summary.items() if key not in ENGINE_DEPENDENT_FIELDS}
 
 
 def _differences(first, second, path: str = "") -> list[str]:

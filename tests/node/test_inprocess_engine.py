@@ -96,9 +96,9 @@ def test_a_stack_with_an_events_folder_starts_its_switch_writing_event_bags_ther
     finally:
         running.close()
     with pytest.raises(ValueError, match="no trajectory_switch"):  # refused before the first drive
-        run_suite(stack("reference-driver"), scenarios=["stopped_vehicle"], events=tmp_path / "x")
+        run_suite([stack("reference-driver")], scenarios=["stopped_vehicle"], events=tmp_path / "x")
     with pytest.raises(ValueError, match="no behavior_planner"):
-        run_suite(stack("fallback"), scenarios=["stopped_vehicle"], model=tmp_path / "model")
+        run_suite([stack("fallback")], scenarios=["stopped_vehicle"], model=tmp_path / "model")
 
 
 def test_a_stack_given_a_model_starts_its_planner_on_that_model(ros, tmp_path):

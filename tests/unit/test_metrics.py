@@ -116,7 +116,7 @@ def test_a_run_that_makes_too_little_progress_fails_min_progress():
 # --------------------------------------------------------------------------- time to collision
 
 
-def test_head_on_ttc_is_gap_over_closing_speed():
+def test_head_on_ttc_is_when_the_projected_boxes_first_touch():
     m = metrics()
     gap, v_ego, v_agent = 30.0, 10.0, 5.0
     tracked = TrackedObject(4, ObjectClass.CAR, Pose2D(FRONT + gap + 2.25, 0.0, math.pi), (-v_agent, 0.0),
@@ -142,6 +142,38 @@ def test_ttc_is_zero_in_contact():
     assert m.summary()["min_ttc"] == 0.0
 
 
+def test_an_oncoming_car_passing_in_its_own_lane_has_no_ttc():
+    # What the line-of-sight TTC got wrong (0.14 s): 3.5 m to the left, 10 m ahead, closing at 20 m/s.
+    m = metrics()
+    m.update(ego(0.0, v=10.0), [car(7, FRONT + 10.0 + 2.25, y=3.5, heading=math.pi, velocity=(-10.0, 0.0))],
+             progress=0.0)
+    assert m.summary()["min_ttc"] is None
+
+
+def test_a_crossing_car_has_the_ttc_of_the_projected_boxes_meeting():
+    # A car crossing from the right at 5 m/s, its centre 20 m ahead of the ego's front bumper and
+    # its nose 5.5 m right of the ego's centreline; the ego at 10 m/s.
+    m = metrics()
+    width = DIMENSIONS.width
+    centre_y = -(5.5 + 2.25)  # the car's centre, heading +y (coming from the right)
+    x = FRONT + 20.0
+    m.update(ego(0.0, v=10.0), [car(8, x, y=centre_y, heading=math.pi / 2, velocity=(0.0, 5.0))], progress=0.0)
+    # The boxes overlap across the path once the nose has reached the ego's side, along it once the
+    # ego's front has reached the car's near side (the car is 1.8 m wide along the ego's path): both from
+    expected = max((abs(centre_y) - 2.25 - width / 2) / 5.0, (20.0 - 0.9) / 10.0)
+    assert m.summary()["min_ttc"] == pytest.approx(math.ceil(expected / 0.1 - 1e-9) * 0.1)
+
+
+@pytest.mark.parametrize("case", ["beyond_horizon", "behind", "ego_standing"])
+def test_no_ttc_beyond_the_horizon_for_a_follower_or_while_the_ego_stands(case):
+    m = metrics()
+    agent, speed = {"beyond_horizon": (car(9, FRONT + 60.0 + 2.25, velocity=(-5.0, 0.0)), 10.0),  # 4 s away
+                    "behind": (car(9, -20.0, velocity=(15.0, 0.0)), 5.0),  # closing from behind
+                    "ego_standing": (car(9, FRONT + 10.0 + 2.25, velocity=(-5.0, 0.0)), 0.0)}[case]
+    m.update(ego(0.0, v=speed), [agent], progress=0.0)
+    assert m.summary()["min_ttc"] is None
+
+
 # --------------------------------------------------------------------------- dynamics
 
 
@@ -165,6 +197,28 @@ def test_max_and_rms_of_a_known_sequence():
     assert s["rms_lateral_jerk"] == pytest.approx(math.sqrt((0 + 400 + 400) / 3))
     assert s["progress"] == pytest.approx(3.0)
     assert s["duration"] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("accel, yaw_rate, exceeded", [
+    ([0.0, 0.2, 0.4], 0.05, []),  # gentle: jerk 2 m/s^3, yaw rate 0.05 rad/s
+    ([0.0, 0.2, 2.5], 0.05, ["max_longitudinal_acceleration", "max_abs_longitudinal_jerk"]),  # 2.5 > 2.40
+    ([0.0, -0.2, -0.4], 0.5, ["max_abs_lateral_acceleration"]),  # 10 m/s * 0.5 rad/s = 5 > 4.89
+    ([0.0, 0.0, 0.0], 0.96, ["max_abs_lateral_acceleration", "max_abs_yaw_rate"]),  # 0.96 > 0.95 rad/s
+])
+def test_comfort_is_judged_against_nuplans_limits(accel, yaw_rate, exceeded):
+    m = metrics()
+    for k, a in enumerate(accel):
+        m.update(ego(k * DT, x=k, v=10.0, a=a, yaw_rate=yaw_rate), [], progress=float(k))
+    s = m.summary()
+    assert s["max_abs_yaw_rate"] == pytest.approx(yaw_rate)
+    assert s["comfort_exceedances"] == exceeded and s["comfortable"] == (not exceeded)
+
+
+def test_hard_braking_beyond_nuplans_bound_is_uncomfortable():
+    m = metrics()
+    for k, (v, a) in enumerate([(10.0, -3.0), (9.6, -4.1), (9.2, -4.1)]):
+        m.update(ego(k * DT, x=k, v=v, a=a), [], progress=float(k))
+    assert "min_longitudinal_acceleration" in m.summary()["comfort_exceedances"]
 
 
 def test_jerk_skips_samples_at_standstill():

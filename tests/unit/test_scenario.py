@@ -194,9 +194,9 @@ def test_a_map_can_come_from_the_data_folder(tmp_path, monkeypatch):
 
 def test_the_suite_skips_a_scenario_whose_data_is_absent(tmp_path, monkeypatch):
     monkeypatch.setenv("HPLAN_DATA_DIR", str(tmp_path / "nowhere"))
-    report = run_suite(stack("fallback"), scenarios=["karlsruhe_roundabout"])
-    assert report["results"] == []
-    [skipped] = report["skipped"]
+    [run] = run_suite([stack("fallback")], scenarios=["karlsruhe_roundabout"])["runs"]
+    assert run["results"] == [] and run["errors"] == []
+    [skipped] = run["skipped"]
     assert skipped["scenario"] == "karlsruhe_roundabout"
     assert "map.data: no map file at" in skipped["reason"] and str(tmp_path / "nowhere") in skipped["reason"]
 
@@ -217,8 +217,8 @@ def test_the_suite_takes_scenario_files_and_folders_searched_recursively(tmp_pat
     with pytest.raises(ValueError, match="no such file"):
         scenario_files([tmp_path / "absent"])
     # a file that is no scenario is skipped with the loader's reason, and the rest goes on
-    report = run_suite(stack("fallback"), scenarios=[tmp_path / "single.yaml"])
-    assert report["results"] == [] and str(tmp_path / "single.yaml") in report["skipped"][0]["reason"]
+    [run] = run_suite([stack("fallback")], scenarios=[tmp_path / "single.yaml"])["runs"]
+    assert run["results"] == [] and str(tmp_path / "single.yaml") in run["skipped"][0]["reason"]
 
 # --------------------------------------------------------------------------- malformed files
 

@@ -217,3 +217,41 @@ def test_a_displaced_ego_is_moved_left_turned_and_never_made_faster_than_the_lim
     assert moved.velocity == pytest.approx(0.8 * before.velocity)
     world.displace_ego(0.0, 0.0, 100.0)  # far above the posted limit: held at it
     assert before.velocity < world.ego_state().velocity <= DISPLACED_SPEED_SHARE * limit + 1e-9
+
+
+def test_an_ego_pushed_off_the_road_is_a_lane_departure_for_as_long_as_it_is_off():
+    world = World(load_shipped_scenario("urban_lane_following"))
+    assert world.on_drivable_lanes(world.ego_state()) and world.within_one_lane(world.ego_state())
+    world.apply_command(0.0, 0.0)
+    steps(world, 0.2)
+    world.displace_ego(30.0, 0.0, 1.0)  # 30 m to the left: beyond any lane of the street
+    assert not world.on_drivable_lanes(world.ego_state()) and not world.within_one_lane(world.ego_state())
+    steps(world, 0.5)
+    metrics = world.metrics.summary()
+    assert metrics["lane_departures"] == 1
+    # the displaced ego is sampled from the next step on; each sample off counts until the next
+    assert metrics["lane_departure_time"] == pytest.approx(0.5 - world.step_ns * 1e-9)
+
+
+def drive_with_reference_driver(world: World) -> dict:
+    driver = ReferenceDriver(world.corridor, world.vehicle)
+    while not world.finished():
+        if world.time_ns % 100_000_000 == 0:
+            objects, lights = world.objects(), world.traffic_lights()
+        world.apply_command(*driver.command(world.ego_state(), objects, lights))
+        world.step()
+    return world.summary()["metrics"]
+
+
+@pytest.mark.parametrize("with_traffic", [True, False])
+def test_going_through_a_yield_line_ahead_of_a_car_with_priority_is_a_right_of_way_violation(with_traffic):
+    # The stand-in reference driver does not yield: it crosses the line at 16.7 s, just ahead of car 1.
+    scenario = load_shipped_scenario("yield_at_junction")
+    metrics = drive_with_reference_driver(World(scenario if with_traffic else dataclasses.replace(scenario, agents=())))
+    if not with_traffic:
+        assert metrics["right_of_way_violations"] == 0 and metrics["right_of_way_violation_events"] == []
+        return
+    (event,) = metrics["right_of_way_violation_events"]
+    assert metrics["right_of_way_violations"] == 1
+    assert event["regulatory_element_id"] == 5001 and event["agent_id"] == 1
+    assert 0.0 <= event["agent_arrival_s"] < 2.0 and 15.0 < event["time"] < 18.0
