@@ -191,8 +191,8 @@ class _Member:
     adapter: Any
 
 
-class StartupFailed(RuntimeError):
-    """A node of the stack could not be built (the reason its process would print, exit status 2)."""
+#: The exit status of a node process that refuses to start (``planning_common.ros.runner``).
+STARTUP_FAILURE_STATUS = 2
 
 
 class InProcessStack:
@@ -200,6 +200,10 @@ class InProcessStack:
 
     ``can_channel`` is the in-process CAN channel of the run's simulator (``SimulatorParams.can_channel``
     with ``can_interface: virtual``).
+
+    A node that cannot be built (a missing model file, bad parameters) is what its process would be: it logs
+    ``<node>: cannot start: <reason>``, counts as exited with status 2 from the start (``dead``,
+    ``exited_participants``) and the others drive on, as on DDS, where the simulator stops waiting for it.
     """
 
     def __init__(self, stack: Stack, engine: InProcessEngine, *, scenario: Scenario | None = None,
@@ -208,6 +212,8 @@ class InProcessStack:
         self.engine = engine
         self.can_channel = can_channel or f"hplan-inprocess-{next(_CHANNELS)}"
         self.members: list[_Member] = []
+        self.refused: dict[str, str] = {}  # fully qualified name -> why the node could not start
+        self._refused_launches: list[NodeLaunch] = []
         try:
             for launch in stack.nodes:
                 extra = (("-p", "can_interface:=virtual", "-p", f"can_channel:={self.can_channel}") if launch.can_bus
@@ -218,15 +224,21 @@ class InProcessStack:
                 try:
                     adapter = adapter_class(node)
                 except StartupError as error:
-                    node.destroy_node()
-                    raise StartupFailed(f"{launch.name}: cannot start: {error}") from None
+                    self._refuse(launch, node, str(error))
+                    continue
                 except Exception as error:  # noqa: BLE001 -- as run_node: one line naming the node and the reason
-                    node.destroy_node()
-                    raise StartupFailed(f"{launch.name}: cannot start: {type(error).__name__}: {error}") from None
+                    self._refuse(launch, node, f"{type(error).__name__}: {error}")
+                    continue
                 self.members.append(_Member(launch, node, adapter))
         except BaseException:
             self.close()
             raise
+
+    def _refuse(self, launch: NodeLaunch, node: Any, reason: str) -> None:
+        node.destroy_node()
+        _LOG.error("%s: cannot start: %s", launch.name, reason)
+        self.refused[launch.fully_qualified_name] = reason
+        self._refused_launches.append(launch)
 
     def run_cycles(self, now_ns: int) -> None:
         """Run, in the stack's order, the cycle of every living node whose timer is due at ``now_ns``
@@ -244,11 +256,12 @@ class InProcessStack:
 
     def exited_participants(self) -> list[str]:
         """The lock-step names of the nodes that ended (for ``Simulator(exited=...)``)."""
-        return [m.launch.fully_qualified_name for m in self.members if m.node.ended is not None]
+        return [*self.refused, *(m.launch.fully_qualified_name for m in self.members if m.node.ended is not None)]
 
     def dead(self) -> dict[str, int]:
-        """Node name -> exit status of the nodes that ended (as ``StackProcesses.dead``)."""
-        return {m.launch.name: m.node.ended for m in self.members if m.node.ended is not None}
+        """Node name -> exit status of the nodes that ended or never started (as ``StackProcesses.dead``)."""
+        return {**{launch.name: STARTUP_FAILURE_STATUS for launch in self._refused_launches},
+                **{m.launch.name: m.node.ended for m in self.members if m.node.ended is not None}}
 
     def close(self) -> None:
         for member in reversed(self.members):
@@ -271,4 +284,4 @@ def check_engine(name: str) -> str:
     return name
 
 
-__all__ = ["ENGINES", "InProcessEngine", "InProcessNode", "InProcessStack", "StartupFailed", "check_engine"]
+__all__ = ["ENGINES", "InProcessEngine", "InProcessNode", "InProcessStack", "STARTUP_FAILURE_STATUS", "check_engine"]

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
+from pathlib import Path
 
 import pytest
 
@@ -42,3 +45,41 @@ def drive(report_figure):
         return summary
 
     return run
+
+
+def child_pids_running(module: str) -> list[int]:
+    """Processes of this test's children whose command line runs ``module`` (the stack's node processes)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command = (entry / "cmdline").read_bytes().split(b"\0")
+            status = (entry / "status").read_text()
+        except OSError:
+            continue
+        parent = int(next(line.split()[1] for line in status.splitlines() if line.startswith("PPid:")))
+        if module.encode() in command and parent == os.getpid():
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.fixture
+def kill_at():
+    """``kill_at(module, sim_time) -> (progress callback, killed)``: a ``run_scenario`` progress callback that
+    SIGKILLs the stack's process running ``module`` once the simulation reaches ``sim_time`` (s); ``killed``
+    lists the simulated times at which it did (empty: the process was never found)."""
+    def make(module: str, sim_time: float):
+        killed: list[float] = []
+
+        def progress(now: float, duration: float) -> None:
+            if now >= sim_time and not killed:
+                pids = child_pids_running(module)
+                for pid in pids:
+                    os.kill(pid, signal.SIGKILL)
+                if pids:
+                    killed.append(now)
+
+        return progress, killed
+
+    return make

@@ -101,40 +101,9 @@ def test_a_slow_node_misses_exactly_the_deadlines_it_sleeps_through(ros_process)
     assert summary["sim_time"] == pytest.approx(2.0)
 
 
-def _child_pids_running(module: str) -> list[int]:
-    """Processes of this test's children (and theirs) whose command line runs ``module``."""
-    import os
-    from pathlib import Path
-
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            command = (entry / "cmdline").read_bytes().split(b"\0")
-            status = (entry / "status").read_text()
-        except OSError:
-            continue
-        parent = int(next(line.split()[1] for line in status.splitlines() if line.startswith("PPid:")))
-        if module.encode() in command and parent == os.getpid():
-            found.append(int(entry.name))
-    return found
-
-
-def test_a_node_killed_mid_run_is_no_longer_waited_for_and_the_summary_names_it():
-    import os
-    import signal
-    import time
-
+def test_a_node_killed_mid_run_is_no_longer_waited_for_and_the_summary_names_it(kill_at):
     scenario = dataclasses.replace(load_shipped_scenario("test_track_demo"), duration=6.0)
-    killed: list[float] = []
-
-    def kill_the_fallback_at_2_s(sim_time: float, duration: float) -> None:
-        if sim_time >= 2.0 and not killed:
-            for pid in _child_pids_running("safety_fallback_node.node"):
-                os.kill(pid, signal.SIGKILL)
-            killed.append(time.monotonic())
-
+    kill_the_fallback_at_2_s, killed = kill_at("safety_fallback_node.node", 2.0)
     summary = run_scenario(scenario, stack=stack("fallback"), params=SimulatorParams(step_timeout=5.0),
                            progress=kill_the_fallback_at_2_s)
     assert killed, "the fallback was never found to kill"
