@@ -41,6 +41,7 @@ def one_worker() -> dict:
 
 
 @pytest.mark.long
+@pytest.mark.timeout(900)  # each worker imports the stack first; on a loaded machine that takes minutes
 def test_a_pool_of_two_workers_gives_the_rows_of_one(one_worker, report_figure):
     two = _suite(workers=2)
     assert _rows(two) == _rows(one_worker)
@@ -50,6 +51,7 @@ def test_a_pool_of_two_workers_gives_the_rows_of_one(one_worker, report_figure):
 
 
 @pytest.mark.long
+@pytest.mark.timeout(900)  # as the pool's, plus starting Ray's own processes
 def test_local_ray_gives_the_rows_of_the_pool(one_worker, report_figure):
     on_ray = _suite(workers=2, ray="local")
     assert _rows(on_ray) == _rows(one_worker)
