@@ -241,7 +241,12 @@ class Simulator:
             for kv in status.values:
                 # the planning nodes and the switch: one status per cycle; the controller: its period's mean
                 if kv.key in ("cycle_time_ms", "processing_time_mean_ms"):
-                    self.node_cycle_ms[status.name.lstrip("/")].append(float(kv.value))
+                    try:
+                        value = float(kv.value)
+                    except ValueError:  # another publisher's malformed figure: not a cycle time
+                        continue
+                    if math.isfinite(value):
+                        self.node_cycle_ms[status.name.lstrip("/")].append(value)
 
     def _on_decision(self, decision: Any) -> None:
         self.selected_sources[decision.selected_source] = self.selected_sources.get(decision.selected_source, 0) + 1

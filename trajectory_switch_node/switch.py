@@ -22,6 +22,7 @@ performs its own controlled stop): an old trajectory is never re-stamped.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field, replace
 from typing import Protocol, Sequence
 
@@ -180,7 +181,7 @@ class ProgressRule:
             return ""
         if self.latched:
             return f"since the stall the learned plan still falls short: {shortfall}"
-        if inputs.ego is None or abs(inputs.ego.velocity) > self.standstill_speed:
+        if inputs.ego is None or not abs(inputs.ego.velocity) <= self.standstill_speed:  # NaN: not known at rest
             self.holding_since = None
             return ""
         if self.holding_since is None:
@@ -196,6 +197,8 @@ class ProgressRule:
         is no fallback to compare with)."""
         if inputs.fallback is None or len(inputs.fallback) < 2 or len(trajectory) < 2:
             return None
+        if not (inputs.fallback.is_finite() and math.isfinite(inputs.fallback.stamp)):
+            return None  # a broken fallback is no yardstick (and is refused when it is needed)
         supervised, fallback = self._distance(trajectory, inputs.now), self._distance(inputs.fallback, inputs.now)
         if fallback - supervised < self.min_gain or supervised > self.max_share * fallback:
             return None
@@ -400,8 +403,10 @@ class TrajectorySwitch:
             return "fallback lost: no fallback trajectory received"
         age = inputs.now - inputs.fallback.stamp
         limit = self.validator.params.age.max_age
+        if not inputs.fallback.is_finite():
+            return "fallback lost: the latest fallback trajectory holds NaN or infinity"
         return f"fallback lost: the latest fallback trajectory is {age:.2f} s old (limit {limit:.2f} s)" \
-            if age > limit else ""
+            if not age <= limit else ""  # a NaN stamp is no fresh fallback either
 
     def _select_fallback(self, inputs: SwitchInputs, context: ValidationContext, reason_code: Reason, reason: str,
                          supervised_result: ValidationResult | None) -> Decision:

@@ -195,3 +195,24 @@ def test_without_lockstep_the_simulator_waits_until_its_participants_are_up_and_
         simulator.wait_for_participants()  # returns: everything it waits for is there
     finally:
         simulator.close()
+
+
+def test_supervision_failures_are_counted_by_kind_and_malformed_cycle_times_are_skipped(ros, channel):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from planning_msgs.msg import SupervisionStatus
+
+    simulator = _simulator(ros, dataclasses.replace(load_shipped_scenario("stopped_vehicle"), duration=1.0), channel)
+    try:
+        for reason, success in (("ends 0.31 m past the reference's standstill point", False),
+                                ("ends 1.2 m past the reference's standstill point; solver did not converge (x)", False),
+                                ("", True)):
+            simulator._on_supervision_status(SupervisionStatus(success=success, reason=reason))
+        for value in ("2.5", "4.5", "not a number", "nan"):
+            status = DiagnosticStatus(name="trajectory_switch", values=[KeyValue(key="cycle_time_ms", value=value)])
+            simulator._on_diagnostics(DiagnosticArray(status=[status]))
+        summary = simulator.summary(wall_time=0.0)
+    finally:
+        simulator.close()
+    assert summary["supervision_failures"] == {"ends # m past the reference's standstill point": 2,
+                                               "solver did not converge (x)": 1}
+    assert summary["node_cycle_ms"] == {"trajectory_switch": {"p50": 3.5, "p99": pytest.approx(4.48), "samples": 2}}

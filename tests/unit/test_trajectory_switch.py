@@ -160,7 +160,8 @@ def test_selected_trajectory_is_the_received_one_and_never_an_old_one_restamped(
 
 
 @pytest.mark.parametrize("fallback_kind, lost", [("good", ""), ("missing", "no fallback trajectory received"),
-                                                 ("stale", "the latest fallback trajectory is 0.50 s old")])
+                                                 ("stale", "the latest fallback trajectory is 0.50 s old"),
+                                                 ("nan", "the latest fallback trajectory holds NaN or infinity")])
 def test_driving_the_supervised_plan_without_a_fallback_behind_it_is_a_warning(fallback_kind, lost):
     switch = make_switch(hysteresis_cycles=1)
     decision = switch.step(good_inputs(10.0, fallback=fallback_kind))
@@ -324,6 +325,19 @@ def test_with_the_fallback_unusable_the_stalled_plan_is_driven_rather_than_nothi
     decision = switch.step(dataclasses.replace(moving, fallback=moving.fallback.with_points(
         curvature=np.full(len(moving.fallback), 1.0))))
     assert decision.trajectory is None and decision.reason_code == Reason.BOTH_INVALID
+
+
+def test_a_fallback_with_nan_is_no_yardstick_for_the_progress_rule():
+    # Found by the long fuzz run: a NaN in the fallback's points made the rule's distance raise, ending the node.
+    rule = progress_rule(stall_time=0.1)
+    for k in range(5):
+        inputs = stall_inputs(10.0 + k * PERIOD)
+        x = inputs.fallback.x.copy()
+        x[0] = math.nan
+        broken = dataclasses.replace(inputs, fallback=inputs.fallback.with_points(x=x))
+        assert rule.veto(broken.supervised, broken) == ""
+    nan_stamp = dataclasses.replace(inputs, fallback=dataclasses.replace(inputs.fallback, stamp=math.nan))
+    assert rule.veto(nan_stamp.supervised, nan_stamp) == ""
 
 
 def test_a_pause_in_the_evaluations_starts_the_stall_time_afresh():
