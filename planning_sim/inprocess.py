@@ -212,8 +212,7 @@ class InProcessStack:
         self.engine = engine
         self.can_channel = can_channel or f"hplan-inprocess-{next(_CHANNELS)}"
         self.members: list[_Member] = []
-        self.refused: dict[str, str] = {}  # fully qualified name -> why the node could not start
-        self._refused_launches: list[NodeLaunch] = []
+        self.refused: list[tuple[NodeLaunch, str]] = []  # the nodes that could not start, and why
         try:
             for launch in stack.nodes:
                 extra = (("-p", "can_interface:=virtual", "-p", f"can_channel:={self.can_channel}") if launch.can_bus
@@ -237,8 +236,7 @@ class InProcessStack:
     def _refuse(self, launch: NodeLaunch, node: Any, reason: str) -> None:
         node.destroy_node()
         _LOG.error("%s: cannot start: %s", launch.name, reason)
-        self.refused[launch.fully_qualified_name] = reason
-        self._refused_launches.append(launch)
+        self.refused.append((launch, reason))
 
     def run_cycles(self, now_ns: int) -> None:
         """Run, in the stack's order, the cycle of every living node whose timer is due at ``now_ns``
@@ -256,11 +254,12 @@ class InProcessStack:
 
     def exited_participants(self) -> list[str]:
         """The lock-step names of the nodes that ended (for ``Simulator(exited=...)``)."""
-        return [*self.refused, *(m.launch.fully_qualified_name for m in self.members if m.node.ended is not None)]
+        return [*(launch.fully_qualified_name for launch, _ in self.refused),
+                *(m.launch.fully_qualified_name for m in self.members if m.node.ended is not None)]
 
     def dead(self) -> dict[str, int]:
         """Node name -> exit status of the nodes that ended or never started (as ``StackProcesses.dead``)."""
-        return {**{launch.name: STARTUP_FAILURE_STATUS for launch in self._refused_launches},
+        return {**{launch.name: STARTUP_FAILURE_STATUS for launch, _ in self.refused},
                 **{m.launch.name: m.node.ended for m in self.members if m.node.ended is not None}}
 
     def close(self) -> None:

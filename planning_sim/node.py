@@ -89,6 +89,10 @@ class SimulatorParams:
         "the simulator waits, up to can_settle_timeout, for the frames of their cycles in the step before"))
     can_settle_timeout: float = parameter(0.5, unit="s", low=0.0, high=10.0,
                                           description="wall time to wait for the frames owed by can_senders")
+    node_statistics: bool = parameter(False, unit="-", description=(
+        "read every node's /diagnostics and the supervision's status for the summary's node_cycle_ms (p50, p99) "
+        "and supervision_failures (hplan suite); off by default: the extra callbacks in the stepping loop are "
+        "not needed by a drive, and with them on DDS CAN frames came late once in a determinism test"))
     can_interface: str = parameter("udp_multicast", unit="-", description="python-can interface: virtual, udp_multicast")
     can_channel: str = parameter("", unit="-", description="bus channel; empty = the interface's default")
 
@@ -171,9 +175,10 @@ class Simulator:
         create_topic_subscription(self.node, T.SUPERVISED, self._on_supervised)
         # Why the supervision failed, by kind of reason; each node's cycle times (wall clock) from its diagnostics.
         self.supervision_failures: Counter[str] = Counter()
-        create_topic_subscription(self.node, T.SUPERVISION_STATUS, self._on_supervision_status)
         self.node_cycle_ms: dict[str, list[float]] = defaultdict(list)
-        create_topic_subscription(self.node, T.DIAGNOSTICS, self._on_diagnostics, depth=100)
+        if params.node_statistics:
+            create_topic_subscription(self.node, T.SUPERVISION_STATUS, self._on_supervision_status)
+            create_topic_subscription(self.node, T.DIAGNOSTICS, self._on_diagnostics, depth=100)
         self.book = LockstepBook(params.participants) if params.lockstep else None
         if self.book is not None:
             create_topic_subscription(self.node, T.STEP_ACK, self._on_ack)

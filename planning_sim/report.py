@@ -28,7 +28,7 @@ MARGIN = 15.0  # m around the driven paths
 def _plain(cell: str) -> str:
     """A markdown table cell as HTML text: escaped pipes and bold markers undone."""
     text = html.escape(cell.replace("\\|", "|"))
-    return f"<b>{text[6:-6]}</b>" if text.startswith("**") and text.endswith("**") else text.replace("**", "")
+    return f"<b>{text[2:-2]}</b>" if text.startswith("**") and text.endswith("**") else text.replace("**", "")
 
 
 def html_table(run: dict) -> str:

@@ -90,12 +90,11 @@ def progress_ratio(progress: float | None, reference: dict | None) -> float | No
     return max(0.0, min(1.0, progress / reference["progress_m"]))
 
 
-def result_row(summary: dict, reference: dict | None = None) -> dict:
-    """The suite's per-scenario record: the issue's fixed keys, then the full summary. ``reference``: the
-    scenario's reference drive (``reference_drive``), for the progress ratio and the score (``with_reference``
-    adds it to a row made without)."""
+def result_row(summary: dict) -> dict:
+    """The suite's per-scenario record: the issue's fixed keys, then the full summary. The reference drive,
+    the progress ratio and the score are added once every drive is in (``with_reference``)."""
     metrics = summary["metrics"]
-    row = {
+    return {
         "scenario": summary["scenario"],
         "success": summary["success"],
         "collisions": metrics["collisions"],
@@ -107,8 +106,6 @@ def result_row(summary: dict, reference: dict | None = None) -> dict:
         "speed_limit_exceedance_s": metrics["speed_limit_exceedance_time"],
         "lane_departure_s": metrics["lane_departure_time"],
         "progress_m": metrics["progress"],
-        "progress_ratio": progress_ratio(metrics["progress"], reference),
-        "reference": reference,
         "time_to_goal_s": metrics["time_to_goal"],
         "max_abs_long_accel": metrics["max_abs_longitudinal_acceleration"],
         "max_abs_lat_accel": metrics["max_abs_lateral_acceleration"],
@@ -136,8 +133,6 @@ def result_row(summary: dict, reference: dict | None = None) -> dict:
         "node_deaths": summary.get("node_deaths", {}),
         "summary": summary,
     }
-    row["score"] = scenario_score(row)
-    return row
 
 
 def stopping_figures(rows: Iterable[dict]) -> dict:
@@ -254,8 +249,10 @@ def drive(item: Item) -> dict:
         return reference_drive(item)
     from planning_sim.run import run_scenario  # rclpy: only where a drive runs
 
+    from planning_sim.node import SimulatorParams
+
     return result_row(run_scenario(_load(item.scenario), stack=item.stack, log_dir=item.log_dir, engine=item.engine,
-                                   record=item.record))
+                                   record=item.record, params=SimulatorParams(node_statistics=True)))
 
 
 def error_line(error: BaseException) -> str:

@@ -236,9 +236,10 @@ class World:
         at_goal = math.hypot(ego.pose.x - goal.x, ego.pose.y - goal.y) <= self.scenario.ego.goal_tolerance
         agents = [AgentBox(b.id, b.object_class, b.box, b.velocity) for b in self.bodies()]
         self.passages.update(self.time, self.metrics.ego_box(ego), [(a.id, a.box) for a in agents])
+        corners = self._corner_lanelets(ego)  # once per step: lane departure, and a collision's fault
         self.metrics.update(ego, agents, progress=self._s, crossed_red_light=crossed_red_light, goal_reached=at_goal,
                             time=self.time, speed_limit=float(self.corridor.at(self._s).speed_limit[0]),
-                            in_lane=lambda: self.within_one_lane(ego), off_lanes=not self.on_drivable_lanes(ego))
+                            in_lane=lambda: self._within_one_lane(corners), off_lanes=not all(corners))
         front = self._s + self._dims.rear_axle_to_front_bumper
         nearest = min(self._route_lights, key=lambda light: abs(light.s - front), default=None)
         line = None if nearest is None or abs(nearest.s - front) > _STOP_LINE_RANGE else (
@@ -274,10 +275,13 @@ class World:
         """Whether the ego's box lies within one lane: every corner inside a drivable lanelet, and
         the corners' lanelets one after another (not side by side: a lane change; not none: off
         its lane). What a lateral collision's fault depends on (``metrics``)."""
-        layer, graph = self.hdmap.lanelet_map.laneletLayer, self.hdmap.routing_graph
-        under = self._corner_lanelets(ego)
+        return self._within_one_lane(self._corner_lanelets(ego))
+
+    def _within_one_lane(self, under: list[set[int]]) -> bool:
+        """``within_one_lane`` from the lanelets under each corner (``_corner_lanelets``)."""
         if not all(under):
             return False
+        layer, graph = self.hdmap.lanelet_map.laneletLayer, self.hdmap.routing_graph
 
         def in_line(a: int, b: int) -> bool:  # one after the other, no lane change between them
             return a == b or any(graph.shortestPath(layer[u], layer[v], 0, False) is not None

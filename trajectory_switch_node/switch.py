@@ -29,7 +29,7 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from planning_common.freshness import future_tolerance_parameter, stamp_problem
-from planning_common.geometry import points_in_polygon
+from planning_common.geometry import cumulative_arc_length, points_in_polygon
 from planning_common.params import parameter
 from planning_common.maps.stop_lines import RouteStopLines
 from planning_common.scene import EgoState, ObjectList, TrafficLightStates
@@ -175,15 +175,16 @@ class ProgressRule:
         if self.last_evaluation is not None and inputs.now - self.last_evaluation > self.max_gap:
             self.holding_since, self.latched = None, False
         self.last_evaluation = inputs.now
+        at_rest = inputs.ego is not None and abs(inputs.ego.velocity) <= self.standstill_speed  # NaN: not at rest
+        if not (self.latched or at_rest):  # driving, no stall to judge: the common cycle compares nothing
+            self.holding_since = None
+            return ""
         shortfall = self._shortfall(trajectory, inputs)
         if shortfall is None:
             self.holding_since, self.latched = None, False
             return ""
         if self.latched:
             return f"since the stall the learned plan still falls short: {shortfall}"
-        if inputs.ego is None or not abs(inputs.ego.velocity) <= self.standstill_speed:  # NaN: not known at rest
-            self.holding_since = None
-            return ""
         if self.holding_since is None:
             self.holding_since = inputs.now
         held = inputs.now - self.holding_since
@@ -206,8 +207,6 @@ class ProgressRule:
 
     def _distance(self, trajectory: Trajectory, now: float) -> float:
         """Path length (m) a plan covers from ``now`` to ``now + window`` (held at its ends)."""
-        from planning_common.geometry import cumulative_arc_length
-
         arc = cumulative_arc_length(np.column_stack((trajectory.x, trajectory.y)))
         start = now - trajectory.stamp
         covered = np.interp([start, start + self.window], trajectory.t, arc)

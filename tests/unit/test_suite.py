@@ -249,6 +249,13 @@ def test_a_report_whose_scenario_file_is_gone_is_drawn_without_the_map_and_says_
     assert page.count("<img ") == 1 and "map not drawn: ScenarioError" in page
 
 
+def test_the_report_table_shows_a_failed_scenario_in_bold():
+    from planning_sim.report import html_table
+
+    table = html_table(_report(("fallback", [_row("a"), _row("b", success=False)]))["runs"][0])
+    assert table.count("<td>yes</td>") == 1 and table.count("<td><b>no</b></td>") == 1
+
+
 def test_ray_without_the_package_is_refused_saying_how_to_install_it(monkeypatch, tmp_path, capsys):
     import sys
 
