@@ -244,7 +244,9 @@ def test_hplan_record_always_leaves_a_complete_bag(ros, tmp_path, stop):
     try:
         assert ros.spin_until(lambda: publisher.get_subscription_count() > 0 or process.poll() is not None,
                               20.0), "hplan record did not subscribe"
-        ros.spin_for(0.5)
+        # 1.5 s at 50 Hz: the first samples after the match can be lost while the recorder's reader comes up
+        # (0.5 s left 8 recorded once, on a loaded machine)
+        ros.spin_for(1.5)
         if stop is not None:
             process.send_signal(stop)
         assert ros.spin_until(lambda: process.poll() is not None, 20.0)
