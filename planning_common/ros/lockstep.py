@@ -19,11 +19,23 @@ other's output: whether the switch at t sees the fallback's plan of t or of t - 
 on the scheduler. A node therefore names its predecessors (``lockstep_after``, the nodes before it
 in the stack: fallback, then supervision, then switch, then controller). Its cycle at t runs only
 once every predecessor due at t has answered for t (its StepAck, published after its outputs, has
-arrived); one not due at t, or never announced, is not waited for. A predecessor's outputs reach
-the node before its answer does (written first, by one process, through one transport), and the
-executor takes a node's input callbacks before its answer subscription's, so the cycle sees them.
-The simulator answers for a predecessor whose process exited (next deadline: never), so nobody
-waits for a dead node.
+arrived); one not due at t is not waited for. A predecessor's outputs reach the node before its
+answer does (written first, by one process, through one transport), and the executor takes a node's
+input callbacks before its answer subscription's, so the cycle sees them. The simulator answers for
+a predecessor whose process exited (next deadline: never), so nobody waits for a dead node.
+
+**A predecessor not heard of yet is waited for.** The simulator starts once every participant has
+announced itself *to it*; each node discovers the others on its own schedule, and a slow starter
+(the behaviour planner loading its model) may be known to the simulator before the nodes after it
+know it. A node that ran its first cycles without waiting for such a predecessor -- or before its
+subscriptions had matched that predecessor's outputs -- drove differently from the run before
+(seen once in CI: the hybrid stack's DDS run against the in-process one). So a cycle waits until
+every predecessor has answered at least once. That answer also proves the wiring: a node creates
+its output publishers before its announcer, and discovery delivers one participant's endpoints in
+the order they were created, so a node that has the predecessor's answer has matched its outputs.
+Every predecessor answers in a lock-step run, or the simulator answers for it when its process
+exited; one that never does (a name in ``lockstep_after`` that is not part of the run) stalls the
+node, which says so in its log (``UNHEARD_WARNING_AFTER``).
 
 **Inputs first.** The simulator publishes a step's data before its ``/clock``, but the executor
 runs a due timer before the subscriptions of the same wait: when the clock's tick and the data
@@ -38,6 +50,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from planning_msgs.msg import StepAck
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -48,6 +61,9 @@ from planning_common.interfaces import T
 from planning_common.ros.conversions import time_to_nanoseconds
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 
+
+#: s of wall time a cycle waits for a predecessor never heard of before the node logs whom it waits for.
+UNHEARD_WARNING_AFTER = 5.0
 
 #: A deadline that never comes (the largest whole second a ROS time holds): the simulator's answer for a
 #: participant whose process exited.
@@ -85,20 +101,28 @@ class LockstepAnnouncer:
         self._pending = False
         self._cycle = timer.callback
         timer.callback = self._on_timer
+        self._unheard_timer: Timer | None = None
         if self._after:
             # Created after the node's input subscriptions: the executor takes those first.
             create_topic_subscription(node, T.STEP_ACK, self._on_ack, depth=50)
+            # On wall time: a node stalled for a predecessor sees no simulated time pass.
+            self._unheard_timer = node.create_timer(UNHEARD_WARNING_AFTER, self._warn_if_unheard,
+                                                    clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.cycle_done()  # announces the first deadline before any cycle ran
 
     def _now_ns(self) -> int:
         return self._node.get_clock().now().nanoseconds
 
+    def unheard(self) -> tuple[str, ...]:
+        """Predecessors that have not answered yet, not even with their first announcement."""
+        return tuple(name for name in self._after if name not in self._predecessors)
+
     def predecessors_done(self, now_ns: int) -> bool:
-        """Whether every predecessor due at ``now_ns`` has answered for it."""
+        """Whether every predecessor has been heard of and each one due at ``now_ns`` has answered for it."""
         for name in self._after:
             state = self._predecessors.get(name)
             if state is None:
-                continue  # never announced: not part of this run
+                return False  # not heard of yet: its outputs may not reach this node yet either
             completed, next_due = state
             if completed < now_ns and next_due <= now_ns:
                 return False
@@ -110,6 +134,20 @@ class LockstepAnnouncer:
             self._run_cycle()
         else:
             self._pending = True
+
+    def _warn_if_unheard(self) -> None:
+        """Once, UNHEARD_WARNING_AFTER s after start: whom the node still waits for, if anyone."""
+        self._cancel_unheard_timer()
+        if self.unheard():
+            self._node.get_logger().warn(
+                f"lock-step: waiting {UNHEARD_WARNING_AFTER:.0f} s for the first answer of "
+                f"{', '.join(self.unheard())}; no cycle runs before it (does lockstep_after name a node "
+                f"that is not part of this run?)")
+
+    def _cancel_unheard_timer(self) -> None:
+        if self._unheard_timer is not None:
+            self._unheard_timer.cancel()  # (not destroyed: this may run inside its own callback)
+            self._unheard_timer = None
 
     def _run_cycle(self) -> None:
         self.take_waiting_inputs()
@@ -139,6 +177,8 @@ class LockstepAnnouncer:
         if previous is not None and completed < previous[0]:
             return  # an older, reordered answer
         self._predecessors[message.node_name] = (completed, next_due)
+        if not self.unheard():
+            self._cancel_unheard_timer()
         if self._pending and self.predecessors_done(self._now_ns()):
             self._pending = False
             self._run_cycle()

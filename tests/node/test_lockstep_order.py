@@ -63,22 +63,46 @@ def test_a_node_runs_its_cycle_after_the_nodes_it_is_ordered_after(ros):
         assert [name for name, at, _ in log if at == t] == ["upstream", "downstream"], log
 
 
-def test_a_predecessor_never_announced_or_answered_for_as_dead_is_not_waited_for(ros):
+def test_a_predecessor_not_heard_of_yet_is_waited_for_and_one_answered_for_as_dead_is_not(ros):
+    """The simulator starts once every participant has announced itself to it; a node that has not yet heard
+    of its predecessor (discovery is per node, and the behaviour planner starts slowly) must not cycle
+    without it: its outputs may not reach the node yet either."""
     log: list = []
     downstream = Participant(ros, "downstream", log, after=("/upstream",))
     _, clock, acks = _simulator(ros)
     clock.publish(Clock(clock=seconds_to_time(PERIOD)))
-    assert ros.spin_until(lambda: log, timeout=5.0)  # never announced: not part of this run
-    # Announced and due, then dead: the simulator's answer for it ("next cycle never") releases the cycle.
-    acks.publish(StepAck(header=Header(stamp=seconds_to_time(PERIOD)), node_name="/upstream",
+    ros.spin_for(0.3)
+    assert log == [], "the cycle at 0.1 s ran before the node had heard of its predecessor"
+    assert downstream.lockstep.unheard() == ("/upstream",)
+    # Its first announcement (due at 0.2 s) releases the cycle at 0.1 s, which it is not due for.
+    acks.publish(StepAck(header=Header(stamp=seconds_to_time(0.0)), node_name="/upstream",
                          next_due=seconds_to_time(2 * PERIOD)))
-    assert ros.spin_until(lambda: "/upstream" in downstream.lockstep._predecessors, timeout=5.0)  # noqa: SLF001
+    assert ros.spin_until(lambda: len(log) == 1, timeout=5.0)
+    assert downstream.lockstep.unheard() == ()
+    # Due at 0.2 s, then dead: the simulator's answer for it ("next cycle never") releases the cycle.
     clock.publish(Clock(clock=seconds_to_time(2 * PERIOD)))
     ros.spin_for(0.3)
     assert len(log) == 1, "the cycle at 0.2 s ran before its due predecessor answered"
     acks.publish(StepAck(header=Header(stamp=seconds_to_time(2 * PERIOD)), node_name="/upstream",
                          next_due=Time(sec=NEVER_SECONDS)))
     assert ros.spin_until(lambda: len(log) == 2, timeout=5.0)
+    clock.publish(Clock(clock=seconds_to_time(3 * PERIOD)))
+    assert ros.spin_until(lambda: len(log) == 3, timeout=5.0), "a dead predecessor is waited for"
+
+
+def test_a_node_says_whom_it_still_waits_for(ros, monkeypatch):
+    """A name in ``lockstep_after`` that never answers stalls the node; its log says whom it waits for."""
+    import planning_common.ros.lockstep as lockstep
+
+    monkeypatch.setattr(lockstep, "UNHEARD_WARNING_AFTER", 0.2)
+    warnings: list[str] = []
+    downstream = Participant(ros, "downstream", [], after=("/nobody",))
+    monkeypatch.setattr(downstream.lockstep._node, "get_logger",  # noqa: SLF001
+                        lambda: type("Logger", (), {"warn": staticmethod(warnings.append)})())
+    assert ros.spin_until(lambda: warnings, timeout=5.0)
+    assert "/nobody" in warnings[0] and "lockstep_after" in warnings[0]
+    ros.spin_for(0.5)
+    assert len(warnings) == 1, "said once"
 
 
 def test_a_cycle_sees_the_input_that_arrived_with_its_clock_tick(ros):
