@@ -74,7 +74,7 @@ from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.params import load_parameters, parameter
 from planning_common.resampling import state_at
 from planning_common.scene import EgoState
-from planning_common.trajectory import Trajectory
+from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams
 
 #: An output cut by less than this (output units) does not count as limited;
@@ -289,6 +289,16 @@ class ControllerInputs:
 
 
 @dataclass(frozen=True)
+class FollowedPlan:
+    """The trajectory a command follows: its stamp (s, that of the EgoState it was planned from), producer
+    and sequence number (the trace from a command back to its plan)."""
+
+    stamp: float
+    source: TrajectorySource
+    sequence_number: int
+
+
+@dataclass(frozen=True)
 class ControllerOutput:
     steering_angle: float  # rad, single-track front wheel, positive to the left
     steering_rate: float  # rad/s
@@ -304,6 +314,7 @@ class ControllerOutput:
     limited: tuple[str, ...] = ()  # names of the limits that cut this command
     stop_distance: float | None = None  # m along the trajectory to its standstill point (< 0: passed); None: none
     holding: bool = False  # the brake is held at standstill
+    followed: FollowedPlan | None = None  # the trajectory this command follows; None in a controlled stop
 
     def is_finite(self) -> bool:
         return all(math.isfinite(v) for v in (self.steering_angle, self.steering_rate, self.acceleration, self.jerk,
@@ -484,7 +495,8 @@ class AckermannController:
             target_velocity=lon["velocity"], mode=ControlMode.ACTIVE, reason=StopReason.NONE,
             lateral_error=lateral_error, heading_error=heading_error, velocity_error=velocity_error,
             limited=lon_limited + lat_limited, stop_distance=None if stop is None else stop.distance,
-            holding=self._holding)
+            holding=self._holding,
+            followed=FollowedPlan(trajectory.stamp, trajectory.source, trajectory.sequence_number))
 
     # -------------------------------------------------------------- validation
 
@@ -719,7 +731,8 @@ class AckermannController:
 
 __all__ = [
     "AckermannController", "AntiWindupMode", "AntiWindupParams", "ControlMode", "ControlledStopParams",
-    "ControllerFile", "ControllerInputs", "ControllerOutput", "ControllerParams", "GainSchedule", "InputLimits",
+    "ControllerFile", "ControllerInputs", "ControllerOutput", "ControllerParams", "FollowedPlan", "GainSchedule",
+    "InputLimits",
     "LateralParams", "LongitudinalParams", "NodeParams", "Pid", "PidParams", "PlannedStop", "SpeedTable",
     "StopReason", "StoppingParams", "default_params_file", "load_controller_file", "planned_stop",
 ]

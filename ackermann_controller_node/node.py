@@ -41,7 +41,7 @@ from rclpy.node import Node
 from planning_common.ros.runner import StartupError, run_node
 from planning_common.interfaces import T
 from planning_common.params import ParameterError
-from planning_common.ros.conversions import ego_state_from_msg, trajectory_from_msg
+from planning_common.ros.conversions import ego_state_from_msg, seconds_to_time, trajectory_from_msg
 from planning_common.ros.lockstep import LockstepAnnouncer, declare_lockstep
 from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
@@ -146,6 +146,10 @@ class ControllerNode:
                               steering_rate=output.steering_rate, acceleration=output.acceleration,
                               jerk=output.jerk, target_velocity=output.target_velocity)
         msg.header.stamp = self.node.get_clock().now().to_msg()
+        if output.followed is not None:  # the trace back to the plan; a controlled stop follows none
+            msg.selected_stamp = seconds_to_time(output.followed.stamp)
+            msg.selected_source = int(output.followed.source)
+            msg.selected_sequence_number = int(output.followed.sequence_number)
         self._command_publisher.publish(msg)
 
     # -------------------------------------------------------------- CAN

@@ -401,4 +401,81 @@ def bench_sim(scenario_name: str, duration: float | None, stack_name: str | None
                f"simulation loop {summary['wall_time_s']:.2f} s, missed deadlines {len(summary['missed_deadlines'])})")
 
 
-COMMANDS = [sim, suite, bench]
+@bench.command("stack")
+@click.option("--scenario", "scenario_name", default="test_track_demo", show_default=True,
+              help="shipped scenario or file")
+@click.option("--duration", default=30.0, show_default=True, type=click.FloatRange(min=2.0), metavar="S",
+              help="seconds of the scenario, at real time")
+@click.option("--stack", "stack_name", default="hybrid", show_default=True, help="the stack to measure")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="also write the figures as JSON")
+def bench_stack(scenario_name: str, duration: float, stack_name: str, json_path: Path | None) -> None:
+    """The stack as on the car: every node its own process on the system clock, the simulator free-running at
+    real time with system-time stamps. Prints the end-to-end latency from the EgoState a plan was made from to
+    the first command (and CAN frames) following it, hop by hop, the planning nodes' punctuality and the
+    controller's rate and compute time. Exits non-zero only for a broken run (a node died), never for slow
+    figures."""
+    import dataclasses
+
+    from planning_bench.stack import report_lines, run_stack_benchmark
+    from planning_common.isolation import isolate_environment
+    from planning_sim.stacks import stack
+
+    try:
+        selected = stack(stack_name)
+    except KeyError as error:
+        raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
+    scenario = dataclasses.replace(_scenario(scenario_name), duration=duration)
+    isolate_environment()
+    try:
+        report, summary = run_stack_benchmark(scenario, selected)
+    except RuntimeError as error:
+        raise click.ClickException(str(error)) from None
+    for line in report_lines(report, summary):
+        click.echo(line)
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps({"report": report, "summary": summary}, indent=2, default=str) + "\n")
+    if summary.get("node_deaths"):
+        raise click.ClickException(f"not a clean run: node processes died: {summary['node_deaths']}")
+
+
+@click.command("replay-stack")
+@click.argument("bag", type=click.Path(exists=True, path_type=Path))
+@click.option("--stack", "stack_name", default="hybrid", show_default=True, help="the stack to replay through")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/replay-stack"),
+              show_default=True, help="the new recording (inputs and the stack's outputs) and report.json go here")
+@click.option("--engine", default="ros", show_default=True, type=click.Choice(["ros", "inprocess"]),
+              help="ros: one process per node over DDS; inprocess: the same nodes stepped in this process")
+def replay_stack_command(bag: Path, stack_name: str, out: Path, engine: str) -> None:
+    """Feed a recorded environment model (/env/* of BAG, a rosbag2 folder or .mcap/.db3 file: the simulator's
+    recordings, `hplan data to-bag` logs) through a stack in lock-step and record what it does; prints how
+    many of the recording's switch decisions the replay repeated, cycle by cycle. Open loop: the ego moves
+    as recorded. A bag that cannot be replayed is an error naming the file (exit 1), before any node starts."""
+    from planning_sim.replay_stack import ReplayError, replay_stack
+    from planning_sim.stacks import STACKS
+
+    if stack_name not in STACKS:
+        raise click.BadParameter(f"unknown stack {stack_name!r}; known: {', '.join(sorted(STACKS))}",
+                                 param_hint="--stack")
+    with click.progressbar(length=1000, label=f"replaying {bag.name} through {stack_name}",
+                           file=click.get_text_stream("stderr")) as bar:
+        def progress(now: float, duration: float) -> None:
+            bar.update(int(1000 * min(1.0, now / duration if duration > 0 else 1.0)) - bar.pos)
+
+        try:
+            report = replay_stack(bag, stack_name, out, engine=engine, progress=progress)
+        except (ReplayError, RuntimeError) as error:
+            raise click.ClickException(str(error)) from None
+    result = report.as_dict()
+    agreement = "-" if report.agreement is None else f"{100 * report.agreement:.1f} %"
+    click.echo(f"switch decisions: {result['compared']} of the recording's {result['recorded_decisions']} compared, "
+               f"{agreement} the same; replayed {result['replayed_sources']}")
+    for name, cycle in sorted(report.summary.get("node_cycle_ms", {}).items()):
+        click.echo(f"  {name}: cycle p50 {cycle['p50']:.2f} ms, p99 {cycle['p99']:.2f} ms ({cycle['samples']} cycles)")
+    click.echo(f"recording: {report.summary['recording']}; report: {out / 'report.json'}")
+    if report.summary.get("node_deaths"):
+        raise click.ClickException(f"node processes died during the replay: {report.summary['node_deaths']}")
+
+
+COMMANDS = [sim, suite, bench, replay_stack_command]

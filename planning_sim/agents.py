@@ -69,12 +69,12 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterable, Sequence
 
-import lanelet2
 import numpy as np
-from lanelet2.core import BasicPoint2d
 
-from planning_common.geometry import OrientedBox, cumulative_arc_length, polyline_heading, wrap_angle
-from planning_common.maps import AllWayStopRule, RightOfWayRule, StopKind, StopPoint
+from planning_common.geometry import OrientedBox, wrap_angle
+from planning_common.maps import StopKind, StopPoint
+from planning_common.maps.junctions import APPROACH_LOOKBACK, Junction, junction_at, lanelets_near
+from planning_common.maps.path_frame import PathFrame
 from planning_common.scene import LightState, ObjectClass, TrackedObject
 from planning_sim.lights import NS_PER_S, STOP_STATES, LightSchedule, seconds_to_ns
 from planning_sim.scenario import (AgentSpec, DriverParams, LaneFollowerBehaviour, PedestrianBehaviour, ProfileAxis,
@@ -95,9 +95,6 @@ LATERAL_MARGIN = 0.3
 #: Where a lane follower's front bumper comes to rest before a stop line (m).
 STOP_MARGIN = 0.5
 
-#: How far upstream of a right-of-way lanelet's end (m) approaching traffic is watched.
-APPROACH_LOOKBACK = 150.0
-
 #: Speed (m/s) at or below which a vehicle counts as standing (all-way-stop arrivals).
 STANDSTILL_SPEED = 0.1
 
@@ -109,11 +106,6 @@ HOLD_DISTANCE = 0.3
 
 #: How long (s) a lane follower waits at a clear all-way stop for a vehicle ahead in the order.
 ALL_WAY_PATIENCE = 5.0
-
-_TWO_PI = 2.0 * math.pi
-
-#: Slowest speed (m/s) used to turn a distance into a time (a standing vehicle is not infinitely far off).
-_MIN_TIME_SPEED = 0.1
 
 
 # --------------------------------------------------------------------------- bodies and paths
@@ -141,82 +133,6 @@ class Body:
         return TrackedObject(id=self.id, object_class=self.object_class, pose=self.box.pose, velocity=self.velocity,
                              acceleration=(self.acceleration * c, self.acceleration * s), length=self.box.length,
                              width=self.box.width, height=self.height, existence_probability=1.0)
-
-
-class PathFrame:
-    """A polyline (m, ``(K, 2)``) with arc lengths and headings precomputed for fast scalar
-    and windowed queries.
-
-    ``Corridor.at``/``frenet`` and ``geometry.project_point`` validate and scan the whole
-    line on every call (~0.1 ms); agents query their own path a few times per 20 ms
-    step, so this keeps per-step work to the few segments around the agent. Headings
-    are the vertex headings of ``geometry.polyline_heading``, unwrapped and interpolated
-    by arc length; queries beyond the ends clamp (poses) or extend the end segments
-    (projections), as ``project_point`` does.
-    """
-
-    def __init__(self, points) -> None:
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        keep = np.ones(len(pts), dtype=bool)
-        keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9  # a duplicate has no direction
-        self.points = pts[keep]
-        if len(self.points) < 2:
-            raise ValueError("a path needs at least two distinct points")
-        self.s = cumulative_arc_length(self.points)
-        self.headings = np.unwrap(polyline_heading(self.points))
-        self.length = float(self.s[-1])
-        d = np.diff(self.points, axis=0)
-        self._px, self._py = self.points[:-1, 0].copy(), self.points[:-1, 1].copy()
-        self._dx, self._dy = d[:, 0].copy(), d[:, 1].copy()
-        self._len = np.hypot(self._dx, self._dy)
-        self._inv_len2 = 1.0 / (self._len * self._len)
-        # Plain lists: scalar look-ups in Python are several times faster than on numpy arrays.
-        self._s_list = self.s.tolist()
-        self._xy_list = self.points.tolist()
-        self._heading_list = self.headings.tolist()
-
-    def _segment(self, s: float) -> int:
-        return min(max(bisect.bisect_right(self._s_list, s) - 1, 0), len(self._s_list) - 2)
-
-    def pose_at(self, s: float) -> tuple[float, float, float]:
-        """(x, y, heading) at arc length ``s`` (m), clamped to the path."""
-        s = min(max(s, 0.0), self.length)
-        i = self._segment(s)
-        u = (s - self._s_list[i]) / (self._s_list[i + 1] - self._s_list[i])
-        (x0, y0), (x1, y1) = self._xy_list[i], self._xy_list[i + 1]
-        h0, h1 = self._heading_list[i], self._heading_list[i + 1]
-        # wrap_angle's interval (-pi, pi] in float arithmetic: numpy costs more than the rest here.
-        return x0 + u * (x1 - x0), y0 + u * (y1 - y0), math.pi - (math.pi - (h0 + u * (h1 - h0))) % _TWO_PI
-
-    def heading_at(self, s) -> np.ndarray:
-        """Headings (rad, unwrapped) at arc lengths ``s`` (m, array)."""
-        return np.interp(s, self.s, self.headings)
-
-    def project(self, points, s_lo: float = -math.inf, s_hi: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length and signed lateral offset (m, positive left) of points (m, ``(M, 2)``),
-        searching only the segments that overlap ``[s_lo, s_hi]``."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        last = len(self._len) - 1
-        first = min(max(bisect.bisect_right(self._s_list, s_lo) - 1, 0), last)
-        end = min(max(bisect.bisect_left(self._s_list, s_hi), first), last) + 1
-        # Components kept separate: a handful of ufunc calls on (M, K) arrays, no axis
-        # reductions, which is what makes this several times cheaper than project_points.
-        dx, dy = self._dx[first:end], self._dy[first:end]
-        rx = pts[:, :1] - self._px[first:end]
-        ry = pts[:, 1:] - self._py[first:end]
-        u_raw = (rx * dx + ry * dy) * self._inv_len2[first:end]
-        u = np.clip(u_raw, 0.0, 1.0)
-        ex, ey = rx - u * dx, ry - u * dy
-        k = np.argmin(ex * ex + ey * ey, axis=1)
-        rows = np.arange(len(pts))
-        uk = u[rows, k]
-        raw = u_raw[rows, k]
-        beyond = ((k == 0) & (raw < 0.0)) | ((k == end - first - 1) & (raw > 1.0))
-        uk[beyond] = raw[beyond]
-        dxk, dyk = dx[k], dy[k]
-        ox, oy = rx[rows, k] - uk * dxk, ry[rows, k] - uk * dyk
-        lateral = np.copysign(np.sqrt(ox * ox + oy * oy), dxk * oy - dyk * ox)
-        return self.s[first:end][k] + uk * self._len[first:end][k], lateral
 
 
 def speed_envelope(s: np.ndarray, limit: np.ndarray, deceleration: float) -> np.ndarray:
@@ -334,9 +250,7 @@ class TrafficView:
         """Lanelets within half the body's width of its centre (so it is at least partly on them)."""
         found = self._lanelets.get(body.id)
         if found is None:
-            near = lanelet2.geometry.findWithin2d(self.hdmap.lanelet_map.laneletLayer,
-                                                  BasicPoint2d(body.box.x, body.box.y), body.box.width / 2.0)
-            found = self._lanelets[body.id] = frozenset(int(lanelet.id) for _, lanelet in near)
+            found = self._lanelets[body.id] = lanelets_near(self.hdmap, body.box.x, body.box.y, body.box.width / 2.0)
         return found
 
 
@@ -494,53 +408,22 @@ class PedestrianAgent(_PathAgent):
         self.s += self.v * dt_ns / NS_PER_S
 
 
-@dataclass(frozen=True)
-class Junction:
-    """What a driver watches before one yield or all-way-stop line of its route."""
-
-    stop: StopPoint
-    approaches: dict[int, tuple[PathFrame, float]]  # lanelet -> its centerline, distance from its end to the junction
-    conflicts: frozenset[int]  # lanelets crossing or merging with the movement behind the line
-
-    def priority_arrivals(self, view: TrafficView, own_id: int) -> list[tuple[int, float]]:
-        """``(body id, seconds)`` for every other body on a right-of-way approach (a lanelet given way to,
-        or one of its predecessors within ``APPROACH_LOOKBACK`` m): when it reaches the junction entry at
-        its speed (``distance / max(speed, 0.1 m/s)``); empty before an all-way stop."""
-        arrivals = []
-        for index, body in enumerate(view.bodies):
-            if body.id == own_id:
-                continue
-            for lanelet in view.lanelets_of(body) & self.approaches.keys():
-                frame, offset = self.approaches[lanelet]
-                s, _ = frame.project(view.centres[index])
-                to_entry = offset + frame.length - float(s[0]) - 0.5 * body.box.length
-                arrivals.append((body.id, to_entry / max(body.speed, _MIN_TIME_SPEED)))
-        return arrivals
-
-    def occupied(self, view: TrafficView, own_id: int) -> bool:
-        """Whether another body is on a lanelet that conflicts with the movement behind the line."""
-        return any(b.id != own_id and view.lanelets_of(b) & self.conflicts for b in view.bodies)
+def priority_arrivals(junction: Junction, view: TrafficView, own_id: int) -> list[tuple[int, float]]:
+    """``(body id, seconds)`` for every other body on one of ``junction``'s right-of-way approaches: when it
+    reaches the junction entry at its speed (``Junction.time_to_entry``); empty before an all-way stop."""
+    arrivals = []
+    for index, body in enumerate(view.bodies):
+        if body.id == own_id:
+            continue
+        seconds = junction.time_to_entry(view.lanelets_of(body), view.centres[index], body.box.length, body.speed)
+        if seconds is not None:
+            arrivals.append((body.id, seconds))
+    return arrivals
 
 
-def junction_at(hdmap: HDMap, route: Sequence[int], stop: StopPoint) -> Junction:
-    """The junction behind ``stop`` (a yield or all-way-stop line) of the route ``route`` (lanelet ids)."""
-    after = list(route).index(stop.lanelet_id) + 1
-    conflicts = frozenset(hdmap.conflicting(route[after])) if after < len(route) else frozenset()
-    rule = hdmap.regulatory_element(stop.regulatory_element_id)
-    approaches: dict[int, tuple[PathFrame, float]] = {}
-    if isinstance(rule, RightOfWayRule):
-        # Walk upstream from the right-of-way lanelets: traffic on their predecessors is approaching too.
-        frontier = [(lanelet, 0.0) for lanelet in rule.right_of_way_lanelet_ids]
-        while frontier:
-            lanelet, offset = frontier.pop()
-            if lanelet in approaches or offset > APPROACH_LOOKBACK:
-                continue
-            lane = hdmap.lane(lanelet)
-            approaches[lanelet] = (PathFrame(lane.centerline), offset)
-            frontier.extend((p, offset + hdmap.lane(p).length) for p in hdmap.predecessors(lanelet))
-    elif not isinstance(rule, AllWayStopRule):
-        raise TypeError(f"stop {stop} is neither a yield nor an all-way stop")
-    return Junction(stop, approaches, conflicts)
+def junction_occupied(junction: Junction, view: TrafficView, own_id: int) -> bool:
+    """Whether another body is on a lanelet that conflicts with the movement behind ``junction``'s line."""
+    return any(b.id != own_id and view.lanelets_of(b) & junction.conflicts for b in view.bodies)
 
 
 class LaneFollower(_PathAgent):
@@ -671,11 +554,11 @@ class LaneFollower(_PathAgent):
 
     def _must_yield(self, index: int, view: TrafficView) -> bool:
         junction = self._junctions[index]
-        if junction.occupied(view, self.id):
+        if junction_occupied(junction, view, self.id):
             return True
         distance = max(junction.stop.s - self.front_s, 0.0)
         own_arrival = distance / max(self.v, 1.0)
-        if any(arrival < own_arrival + self.driver.critical_gap for _, arrival in junction.priority_arrivals(view, self.id)):
+        if any(arrival < own_arrival + self.driver.critical_gap for _, arrival in priority_arrivals(junction, view, self.id)):
             return True
         if not self._can_stop(junction.stop, self.driver.b):
             self._committed.add(index)  # the gap is taken: no more braking for this line
@@ -685,7 +568,7 @@ class LaneFollower(_PathAgent):
         junction = self._junctions[index]
         rule_id = junction.stop.regulatory_element_id
         arrived = view.arrivals.arrival(rule_id, self.id)
-        if arrived is None or junction.occupied(view, self.id):
+        if arrived is None or junction_occupied(junction, view, self.id):
             return True
         waited = (view.time_ns - arrived) / NS_PER_S
         if view.arrivals.first(rule_id) != self.id and waited < ALL_WAY_PATIENCE:
@@ -719,5 +602,6 @@ def build_agent(spec: AgentSpec, hdmap: HDMap, *, lookahead: float = LOOKAHEAD) 
 __all__ = [
     "ALL_WAY_PATIENCE", "APPROACH_LOOKBACK", "ARRIVAL_DISTANCE", "Agent", "ArrivalBook", "Body", "EGO_ID", "Junction",
     "LATERAL_MARGIN", "LOOKAHEAD", "LaneFollower", "PathFrame", "PedestrianAgent", "ReplayAgent", "STOP_MARGIN",
-    "ScriptedAgent", "TrafficView", "build_agent", "junction_at", "speed_envelope",
+    "ScriptedAgent", "TrafficView", "build_agent", "junction_at", "junction_occupied", "priority_arrivals",
+    "speed_envelope",
 ]

@@ -25,6 +25,7 @@ running.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -36,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable
 
+import can
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -93,6 +95,10 @@ class SimulatorParams:
         "read every node's /diagnostics and the supervision's status for the summary's node_cycle_ms (p50, p99) "
         "and supervision_failures (hplan suite); off by default: the extra callbacks in the stepping loop are "
         "not needed by a drive, and with them on DDS CAN frames came late once in a determinism test"))
+    wall_stamps: bool = parameter(False, unit="-", description=(
+        "without lock-step at realtime_factor 1: stamp every published message with system time (the simulated "
+        "time plus the wall time at the start), for nodes on their own clocks (use_sim_time false), as on the car; "
+        "stamps received are taken back to simulated time"))
     can_interface: str = parameter("udp_multicast", unit="-", description="python-can interface: virtual, udp_multicast")
     can_channel: str = parameter("", unit="-", description="bus channel; empty = the interface's default")
 
@@ -152,6 +158,9 @@ class Simulator:
             raise ValueError("lock-step needs participants to wait for; pass them or set lockstep: false")
         if in_process is not None and (not params.lockstep or params.can_interface != "virtual"):
             raise ValueError("the in-process engine runs in lock-step, with CAN on the in-process 'virtual' bus")
+        if params.wall_stamps and (params.lockstep or params.realtime_factor != 1.0):
+            raise ValueError("wall_stamps needs free running at real time: lockstep false, realtime_factor 1")
+        self._stamp_offset = 0.0  # s, system time minus simulated time (wall_stamps; set at the start)
         self.world = world
         self.params = params
         self._exited = exited
@@ -194,6 +203,7 @@ class Simulator:
         self._route_sent: Route | None = None
         # Command frames that the CAN senders' completed cycles sent and that have not been read yet, per id.
         self._frames_owed: dict[int, int] = {frame_id: 0 for frame_id in COMMAND_IDS}
+        self._last_frames: dict[int, can.Message] = {}  # per id, the last command frame received uncorrupted
         self._can_cycle_ns: dict[str, int] = {}  # CAN sender -> the stamp of its last answer
         self.late_frames = 0  # owed frames that did not arrive within can_settle_timeout
         self._can_silent = False  # owed frames did not come: do not wait until a frame arrives again
@@ -218,7 +228,10 @@ class Simulator:
 
     def _on_selected(self, message: Any) -> None:
         try:
-            self.world.observe_selected(trajectory_from_msg(message))
+            trajectory = trajectory_from_msg(message)
+            if self._stamp_offset:  # back to simulated time
+                trajectory = dataclasses.replace(trajectory, stamp=trajectory.stamp - self._stamp_offset)
+            self.world.observe_selected(trajectory)
         except ValueError:
             pass  # an unusable plan promises no rest point; the controller rejects it too
 
@@ -328,21 +341,21 @@ class Simulator:
         faults = {fault.kind: fault for fault in active}
         out: list[tuple[T, Any]] = []
         if "stop_ego_state" not in faults:
-            out.append((T.EGO_STATE, ego_state_to_msg(world.ego_state())))
+            out.append((T.EGO_STATE, ego_state_to_msg(self._stamped(world.ego_state()))))
         period_ns = round(self.params.environment_period * NS)
         if now_ns % period_ns == 0:
             objects = world.objects()
             if "nan_objects" in faults:
                 objects = _poisoned(objects)
-            out.append((T.OBJECTS, object_list_to_msg(objects)))
+            out.append((T.OBJECTS, object_list_to_msg(self._stamped(objects))))
             if "stop_traffic_lights" not in faults:
-                out.append((T.TRAFFIC_LIGHTS, traffic_lights_to_msg(world.traffic_lights())))
+                out.append((T.TRAFFIC_LIGHTS, traffic_lights_to_msg(self._stamped(world.traffic_lights()))))
         route = world.route()
         if "empty_route" in faults:
             route = Route(stamp=now, map_id=route.map_id, lanelet_ids=(), goal=Pose2D(math.nan, math.nan, math.nan))
         if self._route_sent is None or route.lanelet_ids != self._route_sent.lanelet_ids:
             self._route_sent = route  # latched: sent once, and again only when it changes
-            out.append((T.ROUTE, route_to_msg(route)))
+            out.append((T.ROUTE, route_to_msg(self._stamped(route))))
         delays = {fault.topic: fault.delay for fault in active if fault.kind == "delay"}
         due: list[tuple[T, Any]] = []
         for key, message in out:
@@ -354,6 +367,10 @@ class Simulator:
             _, key, message = self._delayed.popleft()
             due.append((key, message))
         return due
+
+    def _stamped(self, item: Any) -> Any:
+        """A message's core object stamped for the nodes: simulated time, or with ``wall_stamps`` system time."""
+        return dataclasses.replace(item, stamp=item.stamp + self._stamp_offset) if self._stamp_offset else item
 
     def _publish_step(self, now_ns: int) -> None:
         messages = self._environment_messages(now_ns)
@@ -441,9 +458,26 @@ class Simulator:
             frame_id = received.message.arbitration_id
             if self._frames_owed.get(frame_id, 0) > 0:
                 self._frames_owed[frame_id] -= 1
-            result = self.checker.check(received.message)
+            result = self.checker.check(self._as_received(received.message, now_ns))
             if result:
                 self.actuators.accept(result.frame, now_ns / NS)
+
+    def _as_received(self, message: can.Message, now_ns: int) -> can.Message:
+        """A command frame as the vehicle receives it: under a CAN fault of the scenario corrupted -- one bit
+        flipped (``can_bad_crc``), or replaced by the last frame of its id before the fault
+        (``can_repeated_counter``: a stuck sender, whose counter repeats under a good CRC)."""
+        kinds = {fault.kind for fault in self.world.active_faults(now_ns / NS)}
+        frame_id = message.arbitration_id
+        if "can_repeated_counter" in kinds and frame_id in self._last_frames:
+            message = self._last_frames[frame_id]
+        else:
+            self._last_frames[frame_id] = message
+        if "can_bad_crc" in kinds:
+            data = bytearray(message.data)
+            data[-1] ^= 0x01
+            message = can.Message(arbitration_id=frame_id, data=bytes(data), is_extended_id=message.is_extended_id,
+                                  timestamp=message.timestamp)
+        return message
 
     def _send_status(self) -> None:
         ego = self.world.ego_state()
@@ -481,6 +515,8 @@ class Simulator:
         """Simulate until the world is finished; returns the summary."""
         self.wait_for_participants()
         started = time.monotonic()
+        if self.params.wall_stamps:
+            self._stamp_offset = time.time() - self.world.time_ns / NS
         while not self.world.finished():
             self.step()
             if progress is not None:
@@ -529,7 +565,7 @@ class Simulator:
         status.values = [KeyValue(key="rejected_frames", value=str(rejected)), KeyValue(key="missed_deadlines", value=str(missed)),
                          KeyValue(key="bus_errors", value=str(len(self.bus_errors)))]
         array = DiagnosticArray(status=[status])
-        array.header.stamp = seconds_to_time(now_ns / NS)
+        array.header.stamp = seconds_to_time(now_ns / NS + self._stamp_offset)
         self._publishers[T.DIAGNOSTICS].publish(array)
 
     def close(self) -> None:

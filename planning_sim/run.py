@@ -29,7 +29,8 @@ RECORDED_TOPICS: tuple[str, ...] = tuple(t.name for key, t in TOPICS.items() if 
 def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants: tuple[str, ...] = (),
                  params: SimulatorParams = SimulatorParams(), record: Path | None = None,
                  log_dir: Path | None = None, progress: Callable[[float, float], None] | None = None,
-                 settle_s: float = 0.5, engine: str = "ros", observer: Callable[[Node], Any] | None = None) -> dict:
+                 settle_s: float = 0.5, engine: str = "ros", observer: Callable[[Node], Any] | None = None,
+                 world: Any = None) -> dict:
     """Simulate ``scenario`` against ``stack`` and/or the already running ``participants``; returns the
     summary (see ``Simulator.summary``), plus ``node_deaths``, ``engine`` and, with ``record``, the bag's path.
 
@@ -39,6 +40,9 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
 
     ``observer(node)`` is given a node of the run (spun with the simulator's, or on the in-process
     engine) before the first step, to subscribe to what it wants to watch (``hplan bench sim``).
+
+    ``world`` replaces the simulated ``World(scenario)`` (a recording played through the stack:
+    ``planning_sim.replay_stack``); ``scenario`` then only names the map and the length.
     """
     check_engine(engine)
     if engine == "inprocess" and (stack is None or participants):
@@ -60,12 +64,12 @@ def run_scenario(scenario: Scenario, *, stack: Stack | None = None, participants
         if engine == "inprocess":
             in_process = InProcessStack(stack, InProcessEngine(context), scenario=scenario)
             params = dataclasses.replace(params, can_interface="virtual", can_channel=in_process.can_channel)
-            simulator = Simulator(World(scenario), params, context=context, exited=in_process.exited_participants,
-                                  in_process=in_process)
+            simulator = Simulator(world or World(scenario), params, context=context,
+                                  exited=in_process.exited_participants, in_process=in_process)
         else:
-            processes = (StackProcesses(stack, scenario=scenario, log_dir=log_dir, lockstep=params.lockstep)
-                         if stack is not None else None)
-            simulator = Simulator(World(scenario), params, context=context,
+            processes = (StackProcesses(stack, scenario=scenario, log_dir=log_dir, lockstep=params.lockstep,
+                                        sim_time=not params.wall_stamps) if stack is not None else None)
+            simulator = Simulator(world or World(scenario), params, context=context,
                                   exited=processes.exited_participants if processes is not None else None)
         if record is not None:
             from planning_common.recording import map_note

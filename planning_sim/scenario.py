@@ -103,7 +103,11 @@ Faults
     ``kind`` is one of ``FAULT_KINDS``; ``delay`` needs ``topic`` (one of
     ``DELAYABLE_TOPICS``) and ``delay`` (s > 0), the others take neither. A
     fault is active from ``at`` (inclusive) to ``until`` (exclusive; forever
-    when omitted).
+    when omitted). ``can_bad_crc`` and ``can_repeated_counter`` corrupt the
+    command frames on their way to the vehicle (at the simulator's end of the
+    bus, on either engine): one bit of each frame flipped, or each frame
+    replaced by the last one before the fault (a sender stuck on it: its
+    counter repeats, its CRC is good).
 """
 
 from __future__ import annotations
@@ -142,7 +146,8 @@ MAX_DURATION = 3600.0
 INITIAL_TOLERANCE = 2.0
 
 #: Fault kinds the simulator node applies.
-FAULT_KINDS: tuple[str, ...] = ("stop_ego_state", "nan_objects", "empty_route", "stop_traffic_lights", "delay")
+FAULT_KINDS: tuple[str, ...] = ("stop_ego_state", "nan_objects", "empty_route", "stop_traffic_lights", "delay",
+                                "can_bad_crc", "can_repeated_counter")
 
 #: Topics the simulator publishes and so can delay.
 DELAYABLE_TOPICS: tuple[str, ...] = (T.EGO_STATE.value, T.OBJECTS.value, T.TRAFFIC_LIGHTS.value, T.ROUTE.value)

@@ -54,21 +54,25 @@ class NodeLaunch:
         return f"/{self.name}"
 
     def command(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
-                after: tuple[str, ...] = (), lockstep: bool = True) -> list[str]:
+                after: tuple[str, ...] = (), lockstep: bool = True, sim_time: bool = True) -> list[str]:
         """The node's command line (see :meth:`ros_arguments`)."""
         return [sys.executable, "-m", self.module,
-                *self.ros_arguments(scenario=scenario, extra=extra, after=after, lockstep=lockstep)]
+                *self.ros_arguments(scenario=scenario, extra=extra, after=after, lockstep=lockstep, sim_time=sim_time)]
 
     def ros_arguments(self, *, scenario: Scenario | None = None, extra: tuple[str, ...] = (),
-                      after: tuple[str, ...] = (), lockstep: bool = True) -> list[str]:
+                      after: tuple[str, ...] = (), lockstep: bool = True, sim_time: bool = True) -> list[str]:
         """``--ros-args ...``: the interface table's remappings, simulated time and lock-step (or, with
-        ``lockstep=False``, cycles on their own timers against the simulator's ``/clock``, as on the car); nodes
+        ``lockstep=False``, cycles on their own timers against the simulator's ``/clock``; with ``sim_time=False``
+        as well, on the system clock, as on the car: the simulator's ``wall_stamps``); nodes
         declaring ``map`` or ``scenario`` parameters take them from the scenario (a node on the car is given its
         map the same way); ``after`` are the nodes whose cycle at the same time runs first (lock-step only)."""
         args = ["--ros-args"]
         for rule in self.remap_rules():
             args += ["-r", rule]
-        args += ["-r", f"__node:={self.name}", "-p", "use_sim_time:=true", "-p", f"lockstep:={str(lockstep).lower()}"]
+        if not sim_time and lockstep:
+            raise ValueError("lock-step runs on the simulator's clock: sim_time=False needs lockstep=False")
+        args += ["-r", f"__node:={self.name}", "-p", f"use_sim_time:={str(sim_time).lower()}",
+                 "-p", f"lockstep:={str(lockstep).lower()}"]
         if scenario is not None:
             if "scenario" in self.scenario_parameters:
                 args += ["-p", f"scenario:={scenario.source}"]
@@ -184,9 +188,9 @@ class StackProcesses:
     """The running processes of a stack; a context manager that always stops them."""
 
     def __init__(self, selected: Stack, *, scenario: Scenario | None = None, log_dir: Path | None = None,
-                 env: dict | None = None, lockstep: bool = True) -> None:
+                 env: dict | None = None, lockstep: bool = True, sim_time: bool = True) -> None:
         self.stack = selected
-        self._lockstep = lockstep
+        self._lockstep, self._sim_time = lockstep, sim_time
         self._scenario = scenario
         self._log_dir = log_dir
         self._env = dict(os.environ if env is None else env)
@@ -202,7 +206,7 @@ class StackProcesses:
                 log = subprocess.DEVNULL
             self._logs[node.name] = log
             command = node.command(scenario=self._scenario, after=self.stack.predecessors(node),
-                                   lockstep=self._lockstep)
+                                   lockstep=self._lockstep, sim_time=self._sim_time)
             self.processes[node.name] = subprocess.Popen(command, env=self._env,
                                                          stdout=log, stderr=subprocess.STDOUT)
         return self

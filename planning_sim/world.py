@@ -55,7 +55,7 @@ from planning_common.prediction import PredictionParams, predict_objects
 from planning_common.scene import EgoState, ObjectClass, ObjectList, PredictedPath, Route, TrafficLightStates
 from planning_common.vehicle import VehicleParams, load_vehicle
 from planning_sim.agents import (EGO_ID, ArrivalBook, Body, PathFrame, PedestrianAgent, TrafficView, build_agent,
-                                 junction_at)
+                                 junction_at, priority_arrivals)
 from planning_sim.conflicts import PassageLog, conflict_zones
 from planning_sim.lights import NS_PER_S, STOP_STATES, LightSchedule, seconds_to_ns
 from planning_sim.metrics import AgentBox, RunMetrics, StandstillLog, crossed_stop_line
@@ -209,7 +209,7 @@ class World:
                 self.metrics.add_right_of_way_violation(self.time, rule_id, first, None)
             return
         gap = self.metrics.params.right_of_way_gap
-        arrivals = [(t, agent) for agent, t in junction.priority_arrivals(view, EGO_ID) if t < gap]
+        arrivals = [(t, agent) for agent, t in priority_arrivals(junction, view, EGO_ID) if t < gap]
         if arrivals:
             seconds, agent = min(arrivals)
             self.metrics.add_right_of_way_violation(self.time, rule_id, agent, seconds)

@@ -48,6 +48,7 @@ class TrajectorySupervisionNode(PlannerNode):
     NODE_KEY = NODE_KEY
     HARDWARE_ID = "trajectory_supervision_node"
     INPUTS = (REFERENCE_INPUT, EGO_STATE_INPUT, OBJECTS_INPUT, ROUTE_INPUT)
+    TRIGGERS = ("reference",)  # on the car: supervise each reference as it comes, not on the next tick
 
     def build_planner(self, settings: PlannerNodeSettings) -> TrajectorySupervisor:
         params, vehicle, hdmap = self.load_files(settings, load_supervision_params)

@@ -30,6 +30,7 @@ from planning_common.interfaces import NODE_PORTS, TOPICS, T
 from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, route_from_msg,
                                              seconds_to_time, time_to_seconds, traffic_lights_from_msg,
                                              trajectory_from_msg)
+from planning_common.ros.chaining import CycleOnArrival, declare_chain_on_arrival
 from planning_common.ros.lockstep import LockstepAnnouncer, declare_lockstep
 from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
@@ -53,6 +54,10 @@ INPUTS = {
 }
 #: Ports the switch only records into its event bags (what the learned planner proposed and why),
 #: so that an event holds every /env/* topic, the reference and its explanation: training data.
+#: Inputs whose arrival runs a cycle at once outside lock-step (``planning_common.ros.chaining``): the
+#: supervision's status comes right after its trajectory and says whether there is one; the fallback's plan.
+TRIGGERS = ("supervision_status", "fallback")
+
 RECORDED = {
     "~/input/reference": "reference",
     "~/input/explanation": "explanation",
@@ -66,6 +71,7 @@ class TrajectorySwitchNode:
         self.node = node
         params_file = node.declare_parameter("params_file", "").value
         lockstep = declare_lockstep(node)
+        chain = declare_chain_on_arrival(node) and not lockstep.enabled
         map_name = node.declare_parameter("map", "").value
         if not map_name:
             raise StartupError("the parameter 'map' (a shipped map name or an .osm file) is required: "
@@ -112,6 +118,7 @@ class TrajectorySwitchNode:
         self.timer = node.create_timer(self.params.period, self.cycle)
         # Last: the announcement lists the subscriptions created above.
         self.lockstep = LockstepAnnouncer(node, self.timer, lockstep.after) if lockstep.enabled else None
+        self.chain = CycleOnArrival(node, self.timer, self.params.period) if chain else None
 
     def _now_ns(self) -> int:
         return self.node.get_clock().now().nanoseconds
@@ -119,6 +126,8 @@ class TrajectorySwitchNode:
     def _receive(self, key: str, msg: object) -> None:
         self.latest[key] = msg
         self._record(key, msg)
+        if self.chain is not None and key in TRIGGERS:
+            self.chain.arrived()
 
     def _record(self, key: str, msg: object) -> None:
         topic, msg_type = self._topics[key]

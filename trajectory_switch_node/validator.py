@@ -29,6 +29,7 @@ from planning_common.object_motion import object_extent, object_pose_hypotheses
 from planning_common.params import parameter
 from planning_common.resampling import state_at
 from planning_common.braking import stopping_distance
+from planning_common.maps.junctions import lanelets_near
 from planning_common.maps.stop_lines import RouteStopLines, StopLineRule, StopLineRuleParams
 from planning_common.scene import EgoState, ObjectList, Pose2D, TrafficLightStates
 from planning_common.trajectory import Trajectory, TrajectorySource
@@ -210,6 +211,28 @@ class StopLineCheck:
 
 
 @dataclass(frozen=True)
+class RightOfWayCheck:
+    """The yield lines of the route (``planning_common.maps.junctions``): a candidate may carry the front
+    bumper past such a line only if no vehicle with priority -- on a lanelet the line gives way to, or
+    upstream of one -- reaches the junction entry within ``gap`` s of that moment (its arrival at its
+    current speed, from the object list; one that will have entered more than ``clear_time`` s before is
+    through). The simulator's right-of-way metric counts the same thing with a 2 s gap. Exempt, as at
+    a stop line: an ego that can no longer stop before the line, braking as the stop-line rule allows."""
+
+    enable: bool = _enable()
+    is_critical: bool = _critical()
+    gap: float = parameter(2.5, unit="s", low=0.0, high=10.0,
+                           description="a priority vehicle this soon at the junction entry when the front bumper "
+                                       "crosses the yield line makes the candidate invalid")
+    clear_time: float = parameter(2.0, unit="s", low=0.0, high=10.0,
+                                  description="a priority vehicle that entered this long before the crossing is through")
+    max_overshoot: float = parameter(0.05, unit="m", low=0.0, high=5.0,
+                                     description="front bumper past the yield line at most this far without a gap")
+    min_probability: float = parameter(0.1, unit="-", low=0.0, high=1.0,
+                                       description="objects less likely than this are ignored")
+
+
+@dataclass(frozen=True)
 class ValidatorParams:
     finite: FlagsOnly = field(default_factory=FlagsOnly)
     min_points: MinPointsCheck = field(default_factory=MinPointsCheck)
@@ -228,6 +251,7 @@ class ValidatorParams:
     shift: ShiftCheck = field(default_factory=ShiftCheck)
     collision: CollisionCheck = field(default_factory=CollisionCheck)
     stop_line: StopLineCheck = field(default_factory=StopLineCheck)
+    right_of_way: RightOfWayCheck = field(default_factory=RightOfWayCheck)
 
 
 # --------------------------------------------------------------------------- results
@@ -276,7 +300,7 @@ class ValidationContext:
     objects: ObjectList | None = None
     previous: Trajectory | None = None  # the trajectory selected last cycle
     lights: TrafficLightStates | None = None
-    stop_lines: RouteStopLines | None = None  # the route's light stop lines; None: no route (nothing to check)
+    stop_lines: RouteStopLines | None = None  # the route's light stop and yield lines; None: no route (nothing to check)
 
 
 # --------------------------------------------------------------------------- checks
@@ -321,6 +345,19 @@ def _malformation(traj: Trajectory) -> str:
 _MAX_KNOTS = 10_000
 
 
+def _first_crossing(reach: np.ndarray, t: np.ndarray, line_s: float, overshoot: float) -> float | None:
+    """When (s, the trajectory's time) the front bumper at arc lengths ``reach`` first passes ``line_s`` by more
+    than ``overshoot``, interpolated at the line; None when it never does."""
+    past = np.flatnonzero(reach > line_s + overshoot)
+    if past.size == 0:
+        return None
+    i = int(past[0])
+    if i == 0 or reach[i] <= reach[i - 1]:
+        return float(t[i])
+    u = min(max((line_s - reach[i - 1]) / (reach[i] - reach[i - 1]), 0.0), 1.0)
+    return float(t[i - 1] + u * (t[i] - t[i - 1]))
+
+
 def _segments(traj: Trajectory, min_length: float) -> tuple[np.ndarray, np.ndarray]:
     """The segments between consecutive points at least ``min_length`` (m) long: the index of each one's
     first point and its direction (rad). Shorter ones (a vehicle at rest, creeping) have no direction worth
@@ -363,11 +400,14 @@ class TrajectoryValidator:
             ("shift", self._check_shift),
             ("collision", self._check_collision),
             ("stop_line", self._check_stop_line),
+            ("right_of_way", self._check_right_of_way),
         )
         # The validator's own memory of which non-green lines the ego committed to, fed once per
         # cycle (per context time) from the ego state and lights it is given.
         self._stop_lines = StopLineRule(params.stop_line.rule)
         self._observed: tuple[float, float, list] | None = None  # (context time, ego front s, observations)
+        # Per context time: which lanelets each object is on (both candidates of a cycle see the same objects).
+        self._object_lanelets: tuple[tuple[float, float], dict[int, frozenset[int]]] | None = None
 
     def validate(self, trajectory: Trajectory, context: ValidationContext) -> ValidationResult:
         results = [self._run(name, check, trajectory, context) for name, check in self._structural]
@@ -603,10 +643,58 @@ class TrajectoryValidator:
                         f"({line.state.name}), {past:.3g} m beyond the hardest stop, limit {p.max_overshoot:.3g}")
         return ""
 
+    def _check_right_of_way(self, traj: Trajectory, context: ValidationContext) -> str:
+        view, ego, objects = context.stop_lines, context.ego, context.objects
+        if view is None or not view.yields:
+            return ""  # no route, or no yield line on it
+        p = self.params.right_of_way
+        if ego is None or not ego.is_finite():
+            return "no valid ego state to locate the yield lines from"
+        front = float(view.front_s(np.array([ego.pose.x]), np.array([ego.pose.y]), np.array([ego.pose.heading]))[0])
+        braking = stopping_distance(ego.velocity, ego.acceleration, self.params.stop_line.rule.max_deceleration,
+                                    self.params.stop_line.rule.jerk)
+        # Lines still ahead that the ego can stop before: the ones it has not committed to.
+        lines = [j for j in view.yields if front + braking <= j.stop.s + p.max_overshoot]
+        if not lines:
+            return ""
+        reach = view.front_s(traj.x, traj.y, traj.heading)
+        crossings = [(j, crossing) for j in lines if (crossing := _first_crossing(reach, traj.t, j.stop.s,
+                                                                                  p.max_overshoot)) is not None]
+        if not crossings:
+            return ""  # the candidate stops before every such line
+        unusable = self._unusable_objects(objects, context.now)
+        if unusable:
+            return f"{unusable}: cannot check the right of way at the yield line ahead"
+        on_lanelets = self._lanelets_of_objects(objects, view, context.now)
+        for junction, t_cross in crossings:
+            delay = traj.stamp + t_cross - objects.stamp  # s from the object list to the crossing
+            for obj in objects.objects:
+                if obj.existence_probability < p.min_probability:
+                    continue
+                length, _ = object_extent(obj)
+                arrival = junction.time_to_entry(on_lanelets[obj.id], (obj.pose.x, obj.pose.y), length,
+                                                 math.hypot(*obj.velocity))
+                if arrival is None:
+                    continue
+                at_crossing = arrival - delay
+                if -p.clear_time < at_crossing < p.gap:
+                    return (f"front bumper crosses the yield line of element {junction.stop.regulatory_element_id} "
+                            f"at t = {t_cross:.2f} s with object {obj.id}, which has priority, "
+                            f"{at_crossing:.2f} s from the junction entry (gap at least {p.gap:.3g} s)")
+        return ""
+
+    def _lanelets_of_objects(self, objects: ObjectList, view: RouteStopLines, now: float) -> dict[int, frozenset[int]]:
+        key = (now, objects.stamp)
+        if self._object_lanelets is None or self._object_lanelets[0] != key:
+            self._object_lanelets = (key, {obj.id: lanelets_near(view.hdmap, obj.pose.x, obj.pose.y,
+                                                                 0.5 * object_extent(obj)[1])
+                                           for obj in objects.objects})
+        return self._object_lanelets[1]
+
 
 __all__ = [
     "AgeCheck", "CheckResult", "CollisionCheck", "EgoDeviationCheck", "FlagsOnly", "LateralCheck",
     "ForwardLengthCheck", "GeometryCheck", "MinPointsCheck", "MonotoneTimeCheck", "PointSpacingCheck",
-    "RelativeAngleCheck", "ShiftCheck", "StopLineCheck", "TrajectoryValidator", "ValidationContext", "ValidationResult",
+    "RelativeAngleCheck", "RightOfWayCheck", "ShiftCheck", "StopLineCheck", "TrajectoryValidator", "ValidationContext", "ValidationResult",
     "ValidatorParams", "VelocityDeviationCheck",
 ]

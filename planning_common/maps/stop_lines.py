@@ -32,6 +32,7 @@ import numpy as np
 
 from planning_common.braking import stopping_distance
 from planning_common.maps.corridor import StopKind
+from planning_common.maps.junctions import Junction, junction_at
 from planning_common.params import parameter
 from planning_common.scene import LightState, Route, TrafficLightStates
 
@@ -100,9 +101,10 @@ class StopLineRule:
 
 
 class RouteStopLines:
-    """The traffic-light stop lines of one route, located along its corridor (built once per route), for
-    a user that has no corridor of its own (the validator). ``front`` (m) is the rear axle to the front
-    bumper: every distance here is the front bumper's."""
+    """The traffic-light stop lines and the yield lines (with their junctions,
+    ``planning_common.maps.junctions``) of one route, located along its corridor (built once per route),
+    for a user that has no corridor of its own (the validator). ``front`` (m) is the rear axle to the
+    front bumper: every distance here is the front bumper's."""
 
     #: Lines farther behind the front bumper than this (m) are out of range: passed for good.
     BEHIND = 10.0
@@ -113,6 +115,9 @@ class RouteStopLines:
         self.route = route
         self.corridor = hdmap.corridor(route.lanelet_ids)
         self.lines = tuple(stop for stop in self.corridor.stops if stop.kind == StopKind.TRAFFIC_LIGHT)
+        self.hdmap = hdmap
+        self.yields: tuple[Junction, ...] = tuple(junction_at(hdmap, self.corridor.lanelet_ids, stop)
+                                                  for stop in self.corridor.stops if stop.kind == StopKind.YIELD)
         self._front = front
         self._s: float | None = None  # m, the front bumper's last arc length
 

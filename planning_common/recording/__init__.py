@@ -9,6 +9,8 @@
   ``hplan data import`` reads (simulator recordings, the switch's event bags, ``hplan data to-bag``).
 """
 
+import math
+
 from planning_common.recording.definitions import message_definition
 from planning_common.recording.errors import BagError, UnknownMessageType
 from planning_common.recording.offered_qos import OfferedQos
@@ -28,5 +30,21 @@ def map_note(map_ref: str, origin: tuple[float, float] | None = None) -> dict[st
     return note
 
 
+def read_map_note(custom_data: dict[str, str]) -> tuple[str | None, tuple[float, float] | None]:
+    """The map a bag names (None: none) and its origin (None: the nodes' default), from its custom_data;
+    ValueError for an origin that is not a "lat,lon" position."""
+    origin = None
+    if MAP_ORIGIN_KEY in custom_data:
+        text = custom_data[MAP_ORIGIN_KEY]
+        try:
+            lat, lon = (float(value) for value in text.split(","))
+        except ValueError:
+            raise ValueError(f"{MAP_ORIGIN_KEY} {text!r} is not 'lat,lon'") from None
+        if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
+            raise ValueError(f"{MAP_ORIGIN_KEY} {text!r} is no position")
+        origin = (lat, lon)
+    return custom_data.get(MAP_KEY) or None, origin
+
+
 __all__ = ["BagError", "BagMessage", "BagReader", "BagTopic", "BagWriter", "OfferedQos", "UnknownMessageType",
-           "MAP_KEY", "MAP_ORIGIN_KEY", "deserialize", "map_note", "message_definition", "write_bag"]
+           "MAP_KEY", "MAP_ORIGIN_KEY", "deserialize", "map_note", "message_definition", "read_map_note", "write_bag"]

@@ -15,7 +15,9 @@ every planner:
   on ``~/output/trajectory`` when there is one, then what the node publishes beside it,
   then a status on ``/diagnostics`` with the planner's values, its reason, any input
   problems and the timing (this cycle and the longest so far);
-* in lock-step, a ``StepAck`` after every cycle, also one that published nothing.
+* in lock-step, a ``StepAck`` after every cycle, also one that published nothing;
+* outside it, a cycle also on the arrival of each of ``TRIGGERS`` (``chain_on_arrival``, see
+  ``planning_common.ros.chaining``), the timer then being the watchdog.
 
 No message and no planner output stops the node.
 """
@@ -36,6 +38,7 @@ from planning_common.maps import HDMap
 from planning_common.planning import FailedCycle, Health, Planner, PlannerOutput, PlanningInput, timed_plan
 from planning_common.ros.conversions import (ego_state_from_msg, object_list_from_msg, route_from_msg,
                                              traffic_lights_from_msg, trajectory_from_msg, trajectory_to_msg)
+from planning_common.ros.chaining import CycleOnArrival
 from planning_common.ros.lockstep import LockstepAnnouncer
 from planning_common.ros.parameters import declare_core_parameters
 from planning_common.ros.qos import create_port_publisher, create_port_subscription, create_topic_publisher
@@ -80,6 +83,8 @@ class PlannerNode:
     NODE_KEY: str = ""
     HARDWARE_ID: str = ""
     INPUTS: Sequence[InputPort] = ()
+    #: Input keys whose arrival runs a cycle at once outside lock-step (``planning_common.ros.chaining``).
+    TRIGGERS: tuple[str, ...] = ()
 
     def __init__(self, node: Node) -> None:
         self.node = node
@@ -99,6 +104,8 @@ class PlannerNode:
         # Last: the announcement lists the subscriptions made above.
         self.lockstep = (LockstepAnnouncer(node, self.timer, self.settings.lockstep_after)
                          if self.settings.lockstep else None)
+        chain = self.settings.chain_on_arrival and self.TRIGGERS and not self.settings.lockstep
+        self.chain = CycleOnArrival(node, self.timer, self.settings.period) if chain else None
 
     # ------------------------------------------------------------------ what subclasses provide
 
@@ -138,6 +145,8 @@ class PlannerNode:
             self.latest[port.key] = port.convert(msg)
         except Exception as error:  # noqa: BLE001 -- e.g. an unknown enum value: kept as rejected
             self.latest[port.key] = Rejected(f"{type(error).__name__}: {error}")
+        if self.chain is not None and port.key in self.TRIGGERS:
+            self.chain.arrived()
 
     def planning_input(self, now: float) -> PlanningInput:
         values, problems = {}, []

@@ -20,6 +20,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from planning_common.ros.chaining import declare_chain_on_arrival
 from planning_common.ros.lockstep import declare_lockstep
 
 
@@ -41,11 +42,12 @@ class PlannerNodeSettings:
     period: float  # s, (0, 1]: the cycle, on the node clock
     lockstep: bool  # answer the simulator's lock-step protocol after every cycle
     lockstep_after: tuple[str, ...]  # nodes whose cycle at t runs before this one's (planning_common.ros.lockstep)
+    chain_on_arrival: bool = True  # outside lock-step, cycle when a trigger input arrives (planning_common.ros.chaining)
 
 
 def declare_planner_parameters(node: Node) -> PlannerNodeSettings:
-    """Declare and check ``map`` (required), ``params_file``, ``vehicle_file``, ``period``, ``lockstep`` and
-    ``lockstep_after``; StartupError names a bad one."""
+    """Declare and check ``map`` (required), ``params_file``, ``vehicle_file``, ``period``, ``lockstep``,
+    ``lockstep_after`` and ``chain_on_arrival``; StartupError names a bad one."""
 
     map_name = node.declare_parameter("map", "").value
     if not map_name:
@@ -56,7 +58,8 @@ def declare_planner_parameters(node: Node) -> PlannerNodeSettings:
     if not 0.0 < period <= 1.0:
         raise StartupError(f"period = {period} s is outside (0, 1]")
     lockstep = declare_lockstep(node)
-    return PlannerNodeSettings(map_name, params_file, vehicle_file, period, lockstep.enabled, lockstep.after)
+    return PlannerNodeSettings(map_name, params_file, vehicle_file, period, lockstep.enabled, lockstep.after,
+                               declare_chain_on_arrival(node))
 
 
 def run_node(name: str, build: Callable[[Node], Any], argv: list[str] | None = None, *,

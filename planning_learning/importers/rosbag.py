@@ -76,18 +76,16 @@ def _topic(topics: dict, msg_type: str, required: bool, path: Path) -> str | Non
 
 
 def _resolve_map(path: Path, custom: dict[str, str], map_ref: str | None, route_map_id: str | None) -> ExistingMap:
-    ref = map_ref or custom.get("hplan.map")
+    from planning_common.recording import read_map_note
+
+    try:
+        noted, noted_origin = read_map_note(custom)
+    except ValueError as error:
+        raise SourceError(f"{path}: {error}") from None
+    ref = map_ref or noted
     if not ref:
         raise SourceError(f"{path}: the bag names no map (no hplan.map in its custom_data); give it with --map")
-    origin = DEFAULT_ORIGIN
-    if map_ref is None and "hplan.map_origin" in custom:
-        try:
-            lat, lon = (float(v) for v in custom["hplan.map_origin"].split(","))
-        except ValueError:
-            raise SourceError(f"{path}: hplan.map_origin {custom['hplan.map_origin']!r} is not 'lat,lon'") from None
-        if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
-            raise SourceError(f"{path}: hplan.map_origin {custom['hplan.map_origin']!r} is no position")
-        origin = (lat, lon)
+    origin = noted_origin if map_ref is None and noted_origin is not None else DEFAULT_ORIGIN
     if ref in SHIPPED_MAPS:
         existing = ExistingMap(shipped_map_path(ref), DEFAULT_ORIGIN, ref)
     else:

@@ -12,3 +12,10 @@ float64 steering_rate     # rad/s
 float64 acceleration      # m/s^2
 float64 jerk              # m/s^3
 float64 target_velocity   # m/s
+
+# Which plan this command follows (the trace from a command back to the trajectory, and through its
+# stamp to the EgoState it was planned from): the selected trajectory's stamp, producer and sequence
+# number. A command that follows no plan (a controlled stop) has selected_stamp 0 and source UNKNOWN.
+builtin_interfaces/Time selected_stamp
+uint8 selected_source             # a Trajectory.SOURCE_* value
+uint64 selected_sequence_number

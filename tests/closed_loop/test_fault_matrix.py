@@ -202,6 +202,35 @@ def test_a_killed_switch_or_controller_brakes_the_car_to_a_standstill(module, na
     _assert_brakes_to_standstill(series, summary, reacted, measured=name == "ackermann_controller")
 
 
+# --------------------------------------------------------------------------- corrupted CAN frames
+
+#: The simulator's command timeout: with no valid frame for this long the vehicle takes its own brake.
+COMMAND_TIMEOUT = SimulatorParams().command_timeout
+
+
+@pytest.mark.parametrize("stack_name", ["fallback", pytest.param("hybrid", marks=pytest.mark.long)])
+@pytest.mark.parametrize("kind, reason", [("can_bad_crc", "crc_error"), ("can_repeated_counter", "repeated_counter")])
+def test_corrupted_command_frames_are_rejected_and_counted_and_the_vehicle_brakes(kind, reason, stack_name, tmp_path,
+                                                                                  report_figure):
+    """From FAULT_AT on every command frame reaches the vehicle corrupted: each is rejected for its reason and
+    counted, none acts, and the vehicle's own timeout brake stops the car within the command timeout."""
+    summary = run_scenario(_scenario(faults=(Fault(at=FAULT_AT, kind=kind),)), stack=stack(stack_name),
+                           record=tmp_path / "bag", engine="inprocess")
+    _assert_clean(summary)
+    series = _series(tmp_path / "bag")
+    _assert_driving_at_the_fault(series)
+    rejected = summary["can"]["rejected_frames"]
+    assert rejected[reason] > 0 and sum(rejected.values()) == rejected[reason], rejected
+    # Frames of every step after the fault, bar the one in flight: two command ids per controller cycle.
+    assert rejected[reason] >= 2 * (summary["sim_time"] - FAULT_AT - 0.1) / 0.02 - 2
+    reacted = _first_after([t for t, _, acceleration in series["egos"] if acceleration <= -0.5], FAULT_AT)
+    assert reacted is not None, "the vehicle did not brake"
+    report_figure(f"{stack_name}, {kind}: {rejected[reason]} frames rejected ({reason}), braking "
+                  f"{reacted - FAULT_AT:.2f} s after the fault, final speed {summary['final_speed']:.2f} m/s")
+    assert reacted - FAULT_AT <= COMMAND_TIMEOUT + BRAKING_WITHIN
+    _assert_brakes_to_standstill(series, summary, reacted, measured=True)
+
+
 # --------------------------------------------------------------------------- a model file missing at start
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import uuid
@@ -16,7 +17,7 @@ from rclpy.parameter import Parameter
 from ackermann_controller_node.node import NODE_KEY, ControllerNode
 from planning_common.interfaces import T, ros_remap_args
 from planning_common.resampling import straight_line_trajectory
-from planning_common.ros.conversions import ego_state_to_msg, trajectory_to_msg
+from planning_common.ros.conversions import ego_state_to_msg, time_to_seconds, trajectory_to_msg
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import EgoState, Pose2D
 from planning_common.trajectory import TrajectorySource
@@ -59,6 +60,7 @@ class Rig:
         self._trajectory = create_topic_publisher(peer, T.SELECTED)
         self._ego = create_topic_publisher(peer, T.EGO_STATE)
         self.trajectory_age = 0.0  # s, how old each published trajectory is
+        self.published: dict[int, float] = {}  # sequence number -> stamp of each published trajectory
         peer.create_timer(0.05, self.publish)
 
     def now(self) -> float:
@@ -68,6 +70,8 @@ class Rig:
         now = self.now()
         trajectory = straight_line_trajectory(0.0, 0.0, 0.0, 5.0, 0.1, 50, stamp=now - self.trajectory_age,
                                               source=TrajectorySource.FALLBACK)
+        trajectory = dataclasses.replace(trajectory, sequence_number=len(self.published) + 1)
+        self.published[trajectory.sequence_number] = trajectory.stamp
         self._trajectory.publish(trajectory_to_msg(trajectory))
         self._ego.publish(ego_state_to_msg(EgoState(now, Pose2D(0.0, 0.3, 0.0), 4.0, 0.0, 0.0, 0.0)))
 
@@ -95,6 +99,12 @@ def test_active_command_on_ros_and_can(rig):
     assert active.target_velocity == pytest.approx(5.0)
     assert active.steering_angle < 0.0  # 0.3 m left of the path: steer right
     assert rig.checker.accepted >= 2 and not any(rig.checker.rejections.values())  # CRC and alive counter good
+    # The trace back to the plan the command follows: one of the published trajectories, by its stamp.
+    assert active.selected_source == TrajectorySource.FALLBACK
+    assert active.selected_sequence_number in rig.published
+    # (1 us: a float of 1.8e9 s holds no finer; the published stamps lie 50 ms apart)
+    assert time_to_seconds(active.selected_stamp) == pytest.approx(rig.published[active.selected_sequence_number],
+                                                                   abs=1e-6)
 
 
 def test_stale_trajectory_gives_controlled_stop(rig):
@@ -103,6 +113,9 @@ def test_stale_trajectory_gives_controlled_stop(rig):
                           and len(rig.commands) >= 5)
     assert all(c.mode == ActuatorCommand.MODE_CONTROLLED_STOP for c in rig.commands)
     assert rig.commands[-1].target_velocity == 0.0
+    # A controlled stop follows no plan: no trace.
+    assert all(time_to_seconds(c.selected_stamp) == 0.0 and c.selected_source == 0 and c.selected_sequence_number == 0
+               for c in rig.commands)
     assert rig.controller.last_output.reason.value == "trajectory_stale"
     def stale_status():
         return [s for s in rig.diagnostics if s.level == DiagnosticStatus.WARN

@@ -224,10 +224,12 @@ def _planner_node(ros, module: str, name: str, *overrides: Parameter):
 
     cls = {"safety_fallback": "SafetyFallbackNode", "trajectory_supervision": "TrajectorySupervisionNode",
            "behavior_planner": "BehaviorPlannerNode"}[name]
+    # The test runs the cycles: none on the timer, none chained on an input's arrival.
     node = ros.node(name, cli_args=ros_remap_args(name),
-                    parameter_overrides=[Parameter("map", value="test_track"), *overrides])
+                    parameter_overrides=[Parameter("map", value="test_track"), Parameter("chain_on_arrival", value=False),
+                                         *overrides])
     adapter = getattr(importlib.import_module(module), cls)(node)
-    adapter.timer.cancel()  # the test runs the cycles
+    adapter.timer.cancel()
     return adapter
 
 
@@ -321,9 +323,9 @@ def _fuzz_switch(ros, track, examples: int, tmp_path) -> None:
     params = load_node_parameters()
     params = dataclasses.replace(params, events=dataclasses.replace(params.events, folder=str(tmp_path)))
     node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"),
-                    parameter_overrides=[Parameter("map", value="test_track")])
+                    parameter_overrides=[Parameter("map", value="test_track"), Parameter("chain_on_arrival", value=False)])
     adapter = TrajectorySwitchNode(node, params)
-    adapter.timer.cancel()
+    adapter.timer.cancel()  # the test runs the cycles
     keys = ("supervised", "status", "fallback", "ego", "objects", "lights", "route")
     to_key = {"status": "supervision_status", "ego": "ego_state", "lights": "traffic_lights"}
     assert set(to_key.get(k, k) for k in keys) == set(INPUTS.values())

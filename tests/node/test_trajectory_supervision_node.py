@@ -42,10 +42,11 @@ def _reference(stamp: float, sequence_number: int, *, nan: bool = False) -> Traj
 
 
 class Harness:
-    def __init__(self, ros) -> None:
+    def __init__(self, ros, *, chain: bool = True) -> None:
         self.ros = ros
         node = ros.node("trajectory_supervision", cli_args=ros_remap_args("trajectory_supervision"),
-                        parameter_overrides=[Parameter("map", value="test_track")])
+                        parameter_overrides=[Parameter("map", value="test_track"),
+                                             Parameter("chain_on_arrival", value=chain)])
         self.adapter = TrajectorySupervisionNode(node)
         self.peer = ros.node("peer")
         self.publishers = {key: create_topic_publisher(self.peer, key)
@@ -107,7 +108,7 @@ def test_supervises_a_feasible_reference_and_pairs_trajectory_and_status(ros):
 
 
 def test_missing_ego_and_nan_reference_fail_every_cycle_without_a_trajectory(ros):
-    h = Harness(ros)
+    h = Harness(ros, chain=False)  # the timer's cycles (with chaining a cycle per reference, see below)
     h.publish_route()
     # No ego state ever: a failed status on every cycle (10 Hz), no trajectory, the reason in the markers.
     # (The cycles before the first reference arrived say "no reference received" instead.)
@@ -195,3 +196,18 @@ def test_bad_node_parameters_stop_the_start_with_the_reason(ros, overrides, name
     node = ros.node("trajectory_supervision", parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
     with pytest.raises(StartupError, match=re.escape(named)):
         TrajectorySupervisionNode(node)
+
+
+def test_off_lockstep_each_reference_is_answered_as_it_arrives(ros):
+    """``chain_on_arrival`` (the default, on the car): a cycle per reference, as it comes, not on the next tick;
+    the timer's ticks run a cycle only when no reference came for a whole period."""
+    h = Harness(ros)
+    h.publish_route()
+    for _ in range(5):
+        answered = len(h.statuses)
+        h.publish(ego=False)  # each answered at once ("no ego state"), whatever the solve would take
+        assert h.ros.spin_until(lambda: len(h.statuses) > answered, timeout=3.0)
+    chain = h.adapter.chain
+    assert chain.chained_cycles == 5
+    answered = {s.reference_sequence_number for s in h.statuses}
+    assert set(range(1, 6)) <= answered, answered

@@ -189,3 +189,33 @@ def test_an_unknown_override_stops_the_start_with_its_name(ros, tmp_path):
                     parameter_overrides=[Parameter("map", value="test_track")])
     with pytest.raises(StartupError, match="validator.age.max_agee"):
         TrajectorySwitchNode(node)
+
+
+@pytest.mark.parametrize("chain", [True, False])
+def test_off_lockstep_a_new_status_or_fallback_runs_a_cycle_at_once(ros, tmp_path, chain):
+    """On the car (no lock-step) the switch decides when the supervision's status or the fallback's plan
+    arrives, not on its next tick; the tick (here every 1 s) stays as the watchdog. With
+    ``chain_on_arrival: false`` it waits for the tick."""
+    params = node_params(tmp_path)
+    params = dataclasses.replace(params, period=1.0, switch=dataclasses.replace(params.switch, hysteresis_cycles=1))
+    switch_node = ros.node("trajectory_switch", cli_args=ros_remap_args("trajectory_switch"),
+                           parameter_overrides=[Parameter("map", value="test_track"),
+                                                Parameter("chain_on_arrival", value=chain)])
+    switch = TrajectorySwitchNode(switch_node, params)
+    tester = ros.node("tester")
+    heard = listen(tester, T.SWITCH_DECISION)
+    inputs = Inputs(tester)
+    assert ros.spin_until(lambda: heard[T.SWITCH_DECISION], timeout=5.0)  # the first tick: nothing yet
+    ticks = len(heard[T.SWITCH_DECISION])
+    inputs.send = {T.EGO_STATE, T.OBJECTS}  # the ego state first, as the 50 Hz stream has it there on the car
+    inputs.publish()
+    ros.spin_for(0.1)
+    inputs.send = {T.SUPERVISED, T.SUPERVISION_STATUS, T.FALLBACK}
+    inputs.publish()
+    ros.spin_for(0.3)  # well before the next tick
+    if chain:
+        assert switch.chain.chained_cycles >= 2  # the status and the fallback
+        assert heard[T.SWITCH_DECISION][-1].reason_code == Reason.SUPERVISED_OK
+        assert heard[T.SWITCH_DECISION][-1].selected_source == TrajectorySource.SUPERVISED
+    else:
+        assert switch.chain is None and len(heard[T.SWITCH_DECISION]) == ticks

@@ -77,6 +77,13 @@
           jerk: 2.0               # m/s^3, [0.1, 50]: how fast that braking builds up
           overrun_allowance: 1.0  # m, [0, 5]: a stop ending at most this far past the line is still a stop
           committed_speed: 0.1    # m/s, [0, 5]: crossing a line on green above this commits to it
+      right_of_way:               # yield lines on the route (planning_common/maps/junctions.py); committed = stop_line.rule
+        enable: true
+        is_critical: true
+        gap: 2.5                  # s, [0, 10]: a priority vehicle this soon at the junction entry at the crossing invalidates
+        clear_time: 2.0           # s, [0, 10]: one that entered this long before the crossing is through
+        max_overshoot: 0.05       # m, [0, 5]: front bumper past the yield line at most this far without a gap
+        min_probability: 0.1      # -, [0, 1]: less likely objects are ignored
     rules:                        # vetoes on the supervised plan, evaluated in this order
       geofence:
         enable: false
