@@ -101,3 +101,27 @@ def test_a_bag_without_a_drive_or_a_map_is_refused_with_the_reason(recorded_driv
     with pytest.raises(replay_module.ReplayError, match=f"{unnamed}.*names no map"):
         replay_module.read_recording(unnamed)
     assert replay_module.read_recording(recorded_drive).map.name == "urban"
+
+
+@pytest.mark.long
+def test_a_real_drive_written_by_data_to_bag_replays_through_the_stack(shared_data, tmp_path):
+    """A nuScenes scene: imported (``hplan data import``), written as an environment-model bag (``hplan data
+    to-bag``), replayed through the fallback stack in process. Such a log has no switch decisions of its own:
+    the replay's are reported, and every node cycled through the drive."""
+    import shutil
+
+    from planning_learning.real_import import import_all
+    from planning_learning.to_bag import write_env_bag
+
+    scene = sorted((shared_data / "real" / "nuscenes_mini").glob("*.pkl"))[0]
+    (tmp_path / "src" / "nuscenes_mini").mkdir(parents=True)
+    shutil.copy(scene, tmp_path / "src" / "nuscenes_mini" / scene.name)
+    imported = import_all(tmp_path / "src", tmp_path / "imported", echo=lambda _: None)
+    assert imported["imported"] == 1, imported
+    log_folder = next(p.parent for p in (tmp_path / "imported").rglob("scenario.yaml"))
+    bag = write_env_bag(log_folder, tmp_path / "bag")
+    report = replay_module.replay_stack(bag, "fallback", tmp_path / "replay", engine="inprocess")
+    result = report.as_dict()
+    assert result["recorded_decisions"] == 0 and report.agreement is None
+    assert sum(result["replayed_sources"].values()) >= 0.9 * report.summary["sim_time"] * 10  # a decision per cycle
+    assert report.summary["node_deaths"] == {} and report.summary["missed_deadlines"] == []
