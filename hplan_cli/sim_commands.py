@@ -452,20 +452,25 @@ def replay_stack_command(bag: Path, stack_name: str, out: Path, engine: str) -> 
     recordings, `hplan data to-bag` logs) through a stack in lock-step and record what it does; prints how
     many of the recording's switch decisions the replay repeated, cycle by cycle. Open loop: the ego moves
     as recorded. A bag that cannot be replayed is an error naming the file (exit 1), before any node starts."""
-    from planning_sim.replay_stack import ReplayError, replay_stack
-    from planning_sim.stacks import STACKS
+    from planning_sim.replay_stack import ReplayError, read_recording, replay_stack
+    from planning_sim.stacks import stack
 
-    if stack_name not in STACKS:
-        raise click.BadParameter(f"unknown stack {stack_name!r}; known: {', '.join(sorted(STACKS))}",
-                                 param_hint="--stack")
+    try:
+        selected = stack(stack_name)
+    except KeyError as error:
+        raise click.BadParameter(str(error.args[0]), param_hint="--stack") from None
+    try:
+        inputs = read_recording(bag)  # before anything starts or is printed
+    except ReplayError as error:
+        raise click.ClickException(str(error)) from None
     with click.progressbar(length=1000, label=f"replaying {bag.name} through {stack_name}",
                            file=click.get_text_stream("stderr")) as bar:
         def progress(now: float, duration: float) -> None:
             bar.update(int(1000 * min(1.0, now / duration if duration > 0 else 1.0)) - bar.pos)
 
         try:
-            report = replay_stack(bag, stack_name, out, engine=engine, progress=progress)
-        except (ReplayError, RuntimeError) as error:
+            report = replay_stack(inputs, selected, out, engine=engine, progress=progress)
+        except RuntimeError as error:
             raise click.ClickException(str(error)) from None
     result = report.as_dict()
     agreement = "-" if report.agreement is None else f"{100 * report.agreement:.1f} %"

@@ -440,6 +440,7 @@ class Simulator:
         -- on UDP a frame can reach the simulator after the sender's lock-step answer.
         """
         deadline = time.monotonic() + self.params.can_settle_timeout
+        faults = {fault.kind for fault in self.world.active_faults(now_ns / NS)}
         while True:
             # After owed frames failed to come once, wait again only when frames come again (a bus fault
             # must not slow every later step by the settle time).
@@ -458,15 +459,14 @@ class Simulator:
             frame_id = received.message.arbitration_id
             if self._frames_owed.get(frame_id, 0) > 0:
                 self._frames_owed[frame_id] -= 1
-            result = self.checker.check(self._as_received(received.message, now_ns))
+            result = self.checker.check(self._as_received(received.message, faults))
             if result:
                 self.actuators.accept(result.frame, now_ns / NS)
 
-    def _as_received(self, message: can.Message, now_ns: int) -> can.Message:
-        """A command frame as the vehicle receives it: under a CAN fault of the scenario corrupted -- one bit
-        flipped (``can_bad_crc``), or replaced by the last frame of its id before the fault
-        (``can_repeated_counter``: a stuck sender, whose counter repeats under a good CRC)."""
-        kinds = {fault.kind for fault in self.world.active_faults(now_ns / NS)}
+    def _as_received(self, message: can.Message, kinds: set[str]) -> can.Message:
+        """A command frame as the vehicle receives it: under a CAN fault of the scenario (``kinds``: the active
+        ones) corrupted -- one bit flipped (``can_bad_crc``), or replaced by the last frame of its id before the
+        fault (``can_repeated_counter``: a stuck sender, whose counter repeats under a good CRC)."""
         frame_id = message.arbitration_id
         if "can_repeated_counter" in kinds and frame_id in self._last_frames:
             message = self._last_frames[frame_id]

@@ -30,6 +30,7 @@ from planning_common.ros.conversions import (ego_state_from_msg, object_list_fro
                                              time_to_nanoseconds, traffic_lights_from_msg)
 from planning_common.scene import EgoState, ObjectList, Route, TrafficLightStates
 from planning_sim.scenario import MapSpec
+from planning_sim.stacks import Stack
 
 NS = 1_000_000_000
 #: The simulator's step (ns): recorded inputs are published on this grid.
@@ -223,16 +224,18 @@ def replayed_decisions(bag: Path) -> dict[int, int]:
                 for m in (deserialize(record) for record in reader.messages([T.SWITCH_DECISION.value]))}
 
 
-def replay_stack(bag: str | Path, stack_name: str, out: str | Path, *, engine: str = "ros",
+def replay_stack(bag: str | Path | RecordedInputs, selected: str | Stack, out: str | Path, *, engine: str = "ros",
                  progress: Any = None) -> ReplayReport:
-    """Replay the recording ``bag`` through ``stack_name``'s nodes; the new recording and ``report.json`` go to
-    ``out``. ReplayError (naming the file) before anything starts when the bag cannot be replayed."""
+    """Replay the recording ``bag`` (a path, or what :func:`read_recording` read from one) through the stack
+    ``selected`` (or the stack of that name); the new recording and ``report.json`` go to ``out``. ReplayError
+    (naming the file) before anything starts when the bag cannot be replayed."""
     from planning_sim.node import SimulatorParams
     from planning_sim.run import run_scenario
     from planning_sim.stacks import stack
 
-    selected = stack(stack_name)  # an unknown name fails before the bag is read
-    inputs = read_recording(bag)
+    if isinstance(selected, str):
+        selected = stack(selected)  # an unknown name fails before the bag is read
+    inputs = bag if isinstance(bag, RecordedInputs) else read_recording(bag)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     world = ReplayWorld(inputs)

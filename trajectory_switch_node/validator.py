@@ -650,7 +650,9 @@ class TrajectoryValidator:
         p = self.params.right_of_way
         if ego is None or not ego.is_finite():
             return "no valid ego state to locate the yield lines from"
-        front = float(view.front_s(np.array([ego.pose.x]), np.array([ego.pose.y]), np.array([ego.pose.heading]))[0])
+        # Also narrows the search of the candidate's points to near the ego (a route without lights is
+        # located nowhere else).
+        front = view.locate(ego.pose.x, ego.pose.y, ego.pose.heading)
         braking = stopping_distance(ego.velocity, ego.acceleration, self.params.stop_line.rule.max_deceleration,
                                     self.params.stop_line.rule.jerk)
         # Lines still ahead that the ego can stop before: the ones it has not committed to.

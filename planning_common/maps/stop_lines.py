@@ -127,12 +127,16 @@ class RouteStopLines:
         window = None if self._s is None else (self._s - self.BEHIND, self._s + self.SEARCH_AHEAD)
         return self.corridor.frenet(points, s_range=window).s
 
+    def locate(self, x: float, y: float, heading: float) -> float:
+        """The front bumper's arc length (m) for a rear-axle pose, remembered as the next search's start."""
+        self._s = float(self.front_s(np.array([x]), np.array([y]), np.array([heading]))[0])
+        return self._s
+
     def observe(self, x: float, y: float, heading: float, speed: float, acceleration: float,
                 lights: TrafficLightStates) -> tuple[float, list[LineObservation]]:
         """Locate the vehicle (its front bumper's arc length, remembered for the next search) and observe
         every line in range."""
-        front = float(self.front_s(np.array([x]), np.array([y]), np.array([heading]))[0])
-        self._s = front
+        front = self.locate(x, y, heading)
         return front, [LineObservation((line.regulatory_element_id, line.lanelet_id), line.s - front, speed,
                                        lights.state_of(line.regulatory_element_id), acceleration)
                        for line in self.lines if line.s >= front - self.BEHIND]
