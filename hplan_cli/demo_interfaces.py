@@ -36,15 +36,17 @@ def run_interfaces_demo(*, timeout: float, echo: Callable[[str], None]) -> bool:
         executor = rclpy.executors.SingleThreadedExecutor(context=context)
         executor.add_node(node)
         received: dict[str, list[bytes]] = {name: [] for name in classes}
-        publishers = {}
+        publishers, subscriptions = {}, {}
         for name, cls in classes.items():
             publishers[name] = node.create_publisher(cls, topics[name], ECHO_QOS)
-            node.create_subscription(cls, ECHO_PREFIX + topics[name], received[name].append, ECHO_QOS, raw=True)
+            subscriptions[name] = node.create_subscription(cls, ECHO_PREFIX + topics[name], received[name].append,
+                                                           ECHO_QOS, raw=True)
         echo(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, localhost-only discovery; "
              f"echo peer is process {peer.pid}")
         deadline = time.monotonic() + timeout
+        # Matched both ways, not only discovered: the echo's publisher merely in the graph can drop the first echo.
         while time.monotonic() < deadline and not all(
-                p.get_subscription_count() and node.count_publishers(ECHO_PREFIX + topics[n]) for n, p in publishers.items()):
+                publishers[n].get_subscription_count() and subscriptions[n].get_publisher_count() for n in classes):
             executor.spin_once(timeout_sec=0.05)
         sent = {name: [populated(cls), populated(cls, extreme=True)] for name, cls in classes.items()}
         started = time.monotonic()

@@ -385,6 +385,9 @@ def _box_corners(poses: np.ndarray, length: float, width: float) -> np.ndarray:
 
 # --------------------------------------------------------------------------- the planner
 
+#: Blend lengths tried, as multiples of the shortest, where the shortest turns tighter than the vehicle can.
+BLEND_STRETCH = (1.25, 1.5, 2.0, 2.5, 3.0)
+
 
 class FallbackPlanner:
     """The fallback's state across cycles: route corridor, last path, object hold, all-way stops."""
@@ -398,6 +401,7 @@ class FallbackPlanner:
         self._rear = dims.rear_axle_to_rear_bumper
         self._half_width = dims.width / 2.0
         self._wheelbase = dims.wheelbase
+        self._max_curvature = min(abs(v) for v in self.vehicle.limits.ocp.curvature)  # 1/m: what it plans in
         self.route_tracker = RouteTracker(hdmap, self.vehicle, self.params.lane_change_time)
         self._last_path: np.ndarray | None = None  # (K, 2), the last planned path, for a safe stop
         self._sequence = 0
@@ -545,10 +549,33 @@ class FallbackPlanner:
         slope0 = math.tan(float(wrap_angle(ego.pose.heading - heading[0]))) * (1.0 - float(profile.curvature[0]) * d0)
         if abs(d0) < 1e-9 and abs(slope0) < 1e-9:
             return _Path(along, profile.x, profile.y, heading, profile.curvature)
-        length = max(p.rejoin_length, p.rejoin_time * v0)
-        # Longer until the curvature it adds (largest at the start) is within rejoin_curvature.
-        length = max(length, 3.0 * abs(slope0) / p.rejoin_curvature
-                     + math.sqrt(9.0 * slope0 ** 2 / p.rejoin_curvature ** 2 + 12.0 * abs(d0) / p.rejoin_curvature))
+        length = self._blend_length(max(p.rejoin_length, p.rejoin_time * v0), d0, slope0, p.rejoin_curvature)
+        path = self._blend(profile, heading, along, d0, slope0, length)
+        # Where the line itself turns tightly (a roundabout), the line plus the blend can turn tighter than
+        # the vehicle steers (seen: 0.2135 1/m from an ego parked 0.29 m inside a 0.18 1/m turn, heading 9
+        # degrees out of it, which the validator refuses: the fallback was unusable there). A longer blend
+        # adds less curvature at the start but carries the offset into what follows (the next turn the
+        # other way), so a few longer ones are tried and the gentlest is kept, the first within the limit.
+        worst = float(np.max(np.abs(path.curvature)))
+        for factor in BLEND_STRETCH if worst > self._max_curvature else ():
+            longer = self._blend(profile, heading, along, d0, slope0, factor * length)
+            tightest = float(np.max(np.abs(longer.curvature)))
+            if tightest < worst:
+                path, worst = longer, tightest
+            if worst <= self._max_curvature:
+                break
+        return path
+
+    @staticmethod
+    def _blend_length(shortest: float, d0: float, slope0: float, added_curvature: float) -> float:
+        """The blend's length (m): at least ``shortest``, longer until the curvature it adds (largest at
+        the start) is within ``added_curvature`` (1/m)."""
+        return max(shortest, 3.0 * abs(slope0) / added_curvature
+                   + math.sqrt(9.0 * slope0 ** 2 / added_curvature ** 2 + 12.0 * abs(d0) / added_curvature))
+
+    @staticmethod
+    def _blend(profile, heading: np.ndarray, along: np.ndarray, d0: float, slope0: float, length: float) -> _Path:
+        """The reference line offset by the quartic d(s) of ``_rejoin`` over ``length`` m."""
         a1 = slope0 * length
         a2, a3, a4 = -3.0 * a1 - 6.0 * d0, 3.0 * a1 + 8.0 * d0, -3.0 * d0 - a1
         u = np.minimum(along / length, 1.0)

@@ -138,12 +138,15 @@ class CompetenceRule:
 
 
 class ProgressRule:
-    """A learned planner that freezes: the ego has stood for ``stall_time`` s on supervised plans that keep it
-    (nearly) there, while the fallback plan would drive on. The fallback is the deterministic planner that
-    yields and stops by rule, so its wish to go says the way is free; the learned plan then makes no
-    progress for no reason it could state. Seen on the shipped model at the real-map T-junction and
-    roundabout: each cycle's plan waits 1.6 s and then sets off, so it never comes to rest in its horizon,
-    and the ego stood for the rest of the run.
+    """A learned planner that holds the ego back: for ``stall_time`` s the ego has been no faster than
+    ``crawl_speed`` on supervised plans that fall short of the fallback's, while the fallback plan would
+    drive on. The fallback is the deterministic planner that yields and stops by rule, so its wish to go
+    says the way is free; the learned plan then makes less progress than the planner it exists to beat,
+    for no reason it could state. Seen on the shipped model: at the real-map T-junction and roundabout each
+    cycle's plan waited 1.6 s and then set off, so it never came to rest in its horizon and the ego stood
+    for the rest of the run; after a red light turned green, and behind a slower lead, the supervised plans
+    crawled at 1-2 m/s (the learned reference leaves the route's corridor there, and the supervision slows
+    down to keep inside it) before the reference itself stopped, where the fallback would set off at 1 m/s^2.
 
     "Falls short": over the next ``window`` s the supervised plan travels at least ``min_gain`` m less
     than the fallback's, and at most ``max_share`` of its distance. Once the veto fires it holds, whatever
@@ -151,32 +154,33 @@ class ProgressRule:
     rolls would hand the plan back to the planner that just stopped it, and the ego would stop and go. It
     releases when the supervised plan keeps up (a plan a little slower than the fallback's does); the
     switch's hysteresis then returns to it. Stateful: one instance per switch. A pause in the evaluations
-    (the supervised plan missing, or one from the fallback's reference, which no rule judges) starts it
-    afresh. Advisory: a plan that keeps the ego standing is safe, so with the fallback unusable (its plan
-    from where the ego stands may fail validation, e.g. too tight a turn) the supervised plan is driven
-    rather than nothing."""
+    (the supervised plan missing or refused, or one from the fallback's reference, which no rule judges)
+    restarts the count towards ``stall_time``; a veto that has fired survives it, since the fallback drove
+    meanwhile and the learned plan has not shown that it keeps up. Advisory: a plan that keeps the ego slow
+    is safe, so with the fallback unusable (its plan from where the ego stands may fail validation) the
+    supervised plan is driven rather than nothing."""
 
     name = "progress"
     advisory = True
 
     def __init__(self, stall_time: float, window: float, min_gain: float, max_share: float,
-                 standstill_speed: float, max_gap: float = 0.5) -> None:
+                 crawl_speed: float, max_gap: float = 0.5) -> None:
         self.stall_time = stall_time  # s
         self.window = window  # s
         self.min_gain = min_gain  # m
         self.max_share = max_share  # -
-        self.standstill_speed = standstill_speed  # m/s
+        self.crawl_speed = crawl_speed  # m/s
         self.max_gap = max_gap  # s: evaluations further apart than this do not continue one another
-        self.holding_since: float | None = None  # s: since when the ego has stood on plans that fall short
+        self.holding_since: float | None = None  # s: since when the ego is held back on plans that fall short
         self.latched = False
         self.last_evaluation: float | None = None
 
     def veto(self, trajectory: Trajectory, inputs: SwitchInputs) -> str:
         if self.last_evaluation is not None and inputs.now - self.last_evaluation > self.max_gap:
-            self.holding_since, self.latched = None, False
+            self.holding_since = None
         self.last_evaluation = inputs.now
-        at_rest = inputs.ego is not None and abs(inputs.ego.velocity) <= self.standstill_speed  # NaN: not at rest
-        if not (self.latched or at_rest):  # driving, no stall to judge: the common cycle compares nothing
+        held = inputs.ego is not None and abs(inputs.ego.velocity) <= self.crawl_speed  # NaN: not held
+        if not (self.latched or held):  # driving, no stall to judge: the common cycle compares nothing
             self.holding_since = None
             return ""
         shortfall = self._shortfall(trajectory, inputs)
@@ -184,14 +188,15 @@ class ProgressRule:
             self.holding_since, self.latched = None, False
             return ""
         if self.latched:
-            return f"since the stall the learned plan still falls short: {shortfall}"
+            return f"since the learned plans held the ego back, they still fall short: {shortfall}"
         if self.holding_since is None:
             self.holding_since = inputs.now
-        held = inputs.now - self.holding_since
-        if held < self.stall_time:
+        duration = inputs.now - self.holding_since
+        if duration < self.stall_time:
             return ""
         self.latched = True
-        return f"the learned plans have held the ego at rest for {held:.1f} s: {shortfall}"
+        return (f"the learned plans have held the ego at or below {self.crawl_speed:.1f} m/s for "
+                f"{duration:.1f} s: {shortfall}")
 
     def _shortfall(self, trajectory: Trajectory, inputs: SwitchInputs) -> str | None:
         """How the supervised plan falls short of the fallback's, in words; None when it does not (or there
@@ -252,19 +257,20 @@ class CompetenceParams:
 
 @dataclass(frozen=True)
 class ProgressParams:
-    enable: bool = parameter(True, unit="-", description="apply the progress rule (a learned plan that freezes)")
+    enable: bool = parameter(True, unit="-",
+                             description="apply the progress rule (a learned plan that holds the ego back)")
     stall_time: float = parameter(3.0, unit="s", low=0.1, high=60.0,
-                                  description="the ego at rest this long on supervised plans that fall short of "
+                                  description="the ego held back this long on supervised plans that fall short of "
                                               "the fallback's vetoes them")
     window: float = parameter(3.0, unit="s", low=0.5, high=10.0,
                               description="the plans' distances are compared over this much of their future")
     min_gain: float = parameter(3.0, unit="m", low=0.1, high=100.0,
                                 description="a supervised plan falls short when it travels at least this much less "
                                             "than the fallback's over the window ...")
-    max_share: float = parameter(0.5, unit="-", low=0.0, high=1.0,
+    max_share: float = parameter(0.75, unit="-", low=0.0, high=1.0,
                                  description="... and at most this share of the fallback's distance")
-    standstill_speed: float = parameter(0.1, unit="m/s", low=0.0, high=2.0,
-                                        description="the ego this slow is at rest")
+    crawl_speed: float = parameter(3.0, unit="m/s", low=0.0, high=10.0,
+                                   description="the ego at most this fast is held back (a stall or a crawl)")
 
 
 @dataclass(frozen=True)
@@ -288,7 +294,7 @@ def build_rules(params: RuleParams) -> list[SwitchRule]:
     if params.progress.enable:
         progress = params.progress
         rules.append(ProgressRule(progress.stall_time, progress.window, progress.min_gain, progress.max_share,
-                                  progress.standstill_speed))
+                                  progress.crawl_speed))
     return rules
 
 

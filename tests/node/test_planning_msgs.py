@@ -57,12 +57,16 @@ def test_every_type_crosses_to_another_process_intact(ros, ros_process):
     peer = ros_process("planning_common.ros.echo_peer", *(f"{topics[n]}=planning_msgs/msg/{n}" for n in topics))
     node = ros.node("sender")
     received = {name: [] for name in topics}
-    publishers = {}
+    publishers, subscriptions = {}, {}
     for name, topic in topics.items():
         publishers[name] = node.create_publisher(CLASSES[name], topic, ECHO_QOS)
-        node.create_subscription(CLASSES[name], ECHO_PREFIX + topic, received[name].append, ECHO_QOS)
-    assert ros.spin_until(lambda: all(p.get_subscription_count() == 1 and node.count_publishers(ECHO_PREFIX + topics[n]) == 1
-                                      for n, p in publishers.items()), timeout=30.0), "peer never matched"
+        subscriptions[name] = node.create_subscription(CLASSES[name], ECHO_PREFIX + topic, received[name].append,
+                                                       ECHO_QOS)
+    # Matched both ways, not only discovered: a publisher in the graph whose match with our subscription was
+    # not yet complete dropped the first echo of every type once (volatile durability).
+    assert ros.spin_until(lambda: all(publishers[n].get_subscription_count() == 1
+                                      and subscriptions[n].get_publisher_count() == 1 for n in topics),
+                          timeout=30.0), "peer never matched"
     sent = {name: [populated(CLASSES[name]), populated(CLASSES[name], extreme=True)] for name in topics}
     for name, messages in sent.items():
         for message in messages:

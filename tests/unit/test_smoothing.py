@@ -19,6 +19,7 @@ from planning_common.vehicle import load_vehicle
 from planning_sim.scenario import MissingDataError, load_map, load_shipped_scenario
 from planning_sim.world import World
 from safety_fallback_node.core import FallbackPlanner, FallbackState, load_fallback_params
+from trajectory_switch_node.validator import TrajectoryValidator, ValidationContext, ValidatorParams
 
 LIMITS = LineLimits(max_curvature=0.19, passable_curvature=0.2, max_curvature_rate=0.05, clearance=1.0)
 KARLSRUHE_SCENARIOS = ("karlsruhe_roundabout", "karlsruhe_signalised_junction", "karlsruhe_t_junction")
@@ -173,3 +174,22 @@ def test_the_fallback_stops_before_a_stretch_it_cannot_turn_through():
     front = planner.vehicle.dimensions.rear_axle_to_front_bumper
     assert out.profile.standstill_s is not None
     assert out.profile.standstill_s + front <= 120.0 - planner.params.stop_line_margin + 1e-6
+
+
+def test_the_fallback_plans_within_the_steering_limit_from_an_ego_parked_inside_a_roundabout_turn():
+    """Where the shipped learned planner parked the ego in the Karlsruhe roundabout (recorded: 0.29 m inside
+    a 0.18 1/m turn, heading 9 degrees out of it, wheels turned), the fallback's blend back onto the line
+    turned at 0.2135 1/m, which the validator refuses: the stack had nothing to hand over to. The blend now
+    stretches until the line plus the blend is within what the vehicle steers."""
+    planner, route, _ = _fallback_on("karlsruhe_roundabout")
+    ego = EgoState(stamp=0.0, pose=Pose2D(1721.447, 1051.043, -0.05497), velocity=0.0, acceleration=0.0,
+                   yaw_rate=0.0, steering_angle=-0.302)
+    out = _plan(planner, route, ego)
+    assert out.state == FallbackState.FOLLOW_ROUTE
+    trajectory = out.trajectory
+    assert (trajectory.x[0], trajectory.y[0]) == pytest.approx((ego.pose.x, ego.pose.y), abs=0.01)  # from the ego
+    vehicle = load_vehicle()
+    assert np.max(np.abs(trajectory.curvature)) <= vehicle.limits.validator.curvature[1]
+    validator = TrajectoryValidator(ValidatorParams(), vehicle.limits.validator, vehicle.dimensions)
+    result = validator.validate(trajectory, ValidationContext(now=0.0, ego=ego, objects=ObjectList(0.0, ())))
+    assert result.valid, result.summary()

@@ -248,7 +248,14 @@ def stall_inputs(now: float, *, ego_speed: float = 0.0, supervised_accel=0.0,
 
 
 def progress_rule(stall_time: float) -> ProgressRule:
-    return ProgressRule(stall_time=stall_time, window=3.0, min_gain=3.0, max_share=0.5, standstill_speed=0.1)
+    """The rule judging stalls at rest only (crawl_speed 0.1 m/s), at half the fallback's distance."""
+    return ProgressRule(stall_time=stall_time, window=3.0, min_gain=3.0, max_share=0.5, crawl_speed=0.1)
+
+
+def shipped_progress_rule() -> ProgressRule:
+    (rule,) = build_rules(RuleParams())
+    assert isinstance(rule, ProgressRule)
+    return rule
 
 
 def stall_switch(stall_time: float = 1.0) -> TrajectorySwitch:
@@ -269,7 +276,7 @@ def test_a_learned_plan_that_holds_the_ego_at_rest_while_the_fallback_would_driv
     assert reasons[:2] == [Reason.HYSTERESIS] * 2 and reasons[2:10] == [Reason.SUPERVISED_OK] * 8, reasons
     assert reasons[10:] == [Reason.RULE] * 5, reasons
     assert decisions[10].trajectory.source == TrajectorySource.FALLBACK
-    assert ("held the ego at rest for 1.0 s: it travels 0.0 m in the next 3.0 s, the fallback 4.6 m"
+    assert ("held the ego at or below 0.1 m/s for 1.0 s: it travels 0.0 m in the next 3.0 s, the fallback 4.6 m"
             in decisions[10].reason)
     assert decisions[10].left_supervised  # the stall is a fallback event: its bag becomes training data
 
@@ -280,7 +287,7 @@ def test_the_veto_holds_while_the_ego_rolls_on_the_fallback_and_the_learned_plan
     # Rolling on the fallback at 0.5 m/s, the learned plan still brakes to rest 0.5 m ahead: still vetoed.
     rolling = run_cycles(switch, 11.2, 10, ego_speed=0.5, supervised_accel=-0.25, fallback_accel=0.5)
     assert {d.reason_code for d in rolling} == {Reason.RULE}, [d.reason for d in rolling]
-    assert "still falls short: it travels 0.5 m in the next 3.0 s, the fallback 3.8 m" in rolling[0].reason
+    assert "still fall short: it travels 0.5 m in the next 3.0 s, the fallback 3.8 m" in rolling[0].reason
     # The learned plan drives on: released, and the hysteresis brings it back.
     back = run_cycles(switch, 12.2, 4, ego_speed=0.5, supervised_accel=0.5, fallback_accel=0.5)
     assert [d.reason_code for d in back] == [Reason.HYSTERESIS] * 2 + [Reason.SUPERVISED_OK] * 2
@@ -346,6 +353,38 @@ def test_a_pause_in_the_evaluations_starts_the_stall_time_afresh():
     assert all(rule.veto(i.supervised, i) == "" for i in inputs)  # held 0.7 s
     later = [stall_inputs(11.5 + k * PERIOD) for k in range(11)]  # after 0.8 s without an evaluation
     assert [bool(rule.veto(i.supervised, i)) for i in later] == [False] * 10 + [True]  # 1.0 s after the pause
+
+
+def test_a_veto_that_has_fired_survives_a_pause_in_the_evaluations():
+    # Red light turned green, recorded: one cycle after the veto the supervised plan failed validation for
+    # 0.6 s; the veto was forgotten, the hysteresis handed the ego back, and the learned plan stopped it again.
+    rule = progress_rule(stall_time=0.5)
+    fired = [bool(rule.veto(i.supervised, i)) for i in (stall_inputs(10.0 + k * PERIOD) for k in range(7))]
+    assert fired[-1]
+    rolling = stall_inputs(11.4, ego_speed=1.0, supervised_accel=-0.3)  # 0.8 s later, rolling on the fallback
+    assert "still fall short" in rule.veto(rolling.supervised, rolling)
+    keeping_up = stall_inputs(11.5, ego_speed=1.0, supervised_accel=1.0)
+    assert rule.veto(keeping_up.supervised, keeping_up) == ""  # released once it keeps up
+
+
+def test_the_shipped_rule_vetoes_a_learned_plan_that_keeps_the_ego_crawling():
+    # After the red light turned green (recorded on the shipped model): the ego at 1.5 m/s, the supervised
+    # plans holding about that speed, the fallback's setting off at 1 m/s^2.
+    rule = shipped_progress_rule()
+    crawl = [stall_inputs(10.0 + k * PERIOD, ego_speed=1.5, supervised_accel=0.1) for k in range(40)]
+    vetoes = [rule.veto(i.supervised, i) for i in crawl]
+    assert not any(vetoes[:30]) and all(vetoes[30:]), vetoes  # after 3.0 s
+    assert ("held the ego at or below 3.0 m/s for 3.0 s: it travels 5.0 m in the next 3.0 s, the fallback 9.1 m"
+            in vetoes[30])
+
+
+@pytest.mark.parametrize("case", ["faster_than_a_crawl", "three_quarters_of_the_fallback"])
+def test_the_shipped_rule_leaves_a_plan_alone_that_drives_or_nearly_keeps_up(case):
+    rule = shipped_progress_rule()
+    inputs = ({"ego_speed": 5.0, "supervised_accel": 0.0} if case == "faster_than_a_crawl"
+              else {"ego_speed": 1.5, "supervised_accel": 0.7})  # about 0.85 of the fallback's distance
+    assert all(rule.veto(i.supervised, i) == "" for i in (stall_inputs(10.0 + k * PERIOD, **inputs)
+                                                            for k in range(60)))
 
 
 def test_points_in_polygon():

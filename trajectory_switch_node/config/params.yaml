@@ -91,13 +91,13 @@
       competence:
         enable: false
         max_speed: 20.0           # m/s, [0, 100]
-      progress:                   # a learned plan that freezes: the ego at rest on it while the fallback would go
+      progress:                   # a learned plan that holds the ego back (stands or crawls) while the fallback would go
         enable: true
-        stall_time: 3.0           # s, [0.1, 60]: this long at rest before the veto (then held until it keeps up)
+        stall_time: 3.0           # s, [0.1, 60]: this long held back before the veto (then held until it keeps up)
         window: 3.0               # s, [0.5, 10]: the plans' distances are compared over this much of their future
         min_gain: 3.0             # m, [0.1, 100]: it falls short travelling at least this much less than the fallback
-        max_share: 0.5            # -, [0, 1]: ... and at most this share of the fallback's distance
-        standstill_speed: 0.1     # m/s, [0, 2]: the ego this slow is at rest
+        max_share: 0.75           # -, [0, 1]: ... and at most this share of the fallback's distance
+        crawl_speed: 3.0          # m/s, [0, 10]: the ego at most this fast is held back (a stall or a crawl)
     events:                       # data-collection bags around each switch to the fallback
       enable: true
       folder: out/switch_events   # on a vehicle an absolute path; a relative one is relative to the working directory
