@@ -21,7 +21,7 @@ def run_interfaces_demo(*, timeout: float, echo: Callable[[str], None]) -> bool:
     import rclpy
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from planning_common.ros.echo_peer import ECHO_PREFIX, ECHO_QOS
+    from planning_common.ros.echo_peer import ECHO_PREFIX, ECHO_QOS, echo_matched
     from planning_common.ros.samples import planning_message_classes, populated, same_message
 
     classes = planning_message_classes()
@@ -44,9 +44,7 @@ def run_interfaces_demo(*, timeout: float, echo: Callable[[str], None]) -> bool:
         echo(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, localhost-only discovery; "
              f"echo peer is process {peer.pid}")
         deadline = time.monotonic() + timeout
-        # Matched both ways, not only discovered: the echo's publisher merely in the graph can drop the first echo.
-        while time.monotonic() < deadline and not all(
-                publishers[n].get_subscription_count() and subscriptions[n].get_publisher_count() for n in classes):
+        while time.monotonic() < deadline and not echo_matched(publishers.values(), subscriptions.values()):
             executor.spin_once(timeout_sec=0.05)
         sent = {name: [populated(cls), populated(cls, extreme=True)] for name, cls in classes.items()}
         started = time.monotonic()

@@ -145,8 +145,9 @@ class ProgressRule:
     for no reason it could state. Seen on the shipped model: at the real-map T-junction and roundabout each
     cycle's plan waited 1.6 s and then set off, so it never came to rest in its horizon and the ego stood
     for the rest of the run; after a red light turned green, and behind a slower lead, the supervised plans
-    crawled at 1-2 m/s (the learned reference leaves the route's corridor there, and the supervision slows
-    down to keep inside it) before the reference itself stopped, where the fallback would set off at 1 m/s^2.
+    crawled at 1-2 m/s (after the red light the learned reference leaves the route's corridor, and the
+    supervision slows down to keep inside it) before the reference itself stopped, where the fallback would
+    set off at 1 m/s^2.
 
     "Falls short": over the next ``window`` s the supervised plan travels at least ``min_gain`` m less
     than the fallback's, and at most ``max_share`` of its distance. Once the veto fires it holds, whatever

@@ -18,7 +18,17 @@ from planning_common.ros.qos import message_class
 from planning_common.ros.runner import run_node
 
 ECHO_PREFIX = "/hplan/echo"
-ECHO_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Transient-local on both ends: a writer that matches a reader only after it wrote (each side of a match is
+#: made by its own participant, so neither end can see that the other is ready) still delivers what it wrote.
+#: Volatile, the first echo of every type was lost once.
+ECHO_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def echo_matched(publishers, subscriptions) -> bool:
+    """Whether each sender publisher has matched the peer's subscription and each echo subscription the
+    peer's publisher (matched, not merely seen in the graph)."""
+    return all(p.get_subscription_count() >= 1 for p in publishers) and \
+        all(s.get_publisher_count() >= 1 for s in subscriptions)
 
 
 def parse_pairs(arguments: list[str]) -> list[tuple[str, str]]:

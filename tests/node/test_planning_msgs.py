@@ -7,7 +7,7 @@ import math
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from planning_common.ros.echo_peer import ECHO_PREFIX, ECHO_QOS
+from planning_common.ros.echo_peer import ECHO_PREFIX, ECHO_QOS, echo_matched
 from planning_common.ros.samples import PLANNING_MSG_TYPES, planning_message_classes, populated, same_message
 
 CLASSES = planning_message_classes()
@@ -62,11 +62,8 @@ def test_every_type_crosses_to_another_process_intact(ros, ros_process):
         publishers[name] = node.create_publisher(CLASSES[name], topic, ECHO_QOS)
         subscriptions[name] = node.create_subscription(CLASSES[name], ECHO_PREFIX + topic, received[name].append,
                                                        ECHO_QOS)
-    # Matched both ways, not only discovered: a publisher in the graph whose match with our subscription was
-    # not yet complete dropped the first echo of every type once (volatile durability).
-    assert ros.spin_until(lambda: all(publishers[n].get_subscription_count() == 1
-                                      and subscriptions[n].get_publisher_count() == 1 for n in topics),
-                          timeout=30.0), "peer never matched"
+    assert ros.spin_until(lambda: echo_matched(publishers.values(), subscriptions.values()), timeout=30.0), \
+        "peer never matched"
     sent = {name: [populated(CLASSES[name]), populated(CLASSES[name], extreme=True)] for name in topics}
     for name, messages in sent.items():
         for message in messages:
