@@ -103,7 +103,7 @@ def test(image_names: tuple[str, ...], supervision_jit: bool, pytest_args: str, 
     containers against the simulator, from a fresh daemon state to everything stopped again."""
     import shlex
 
-    from planning_deploy.images import ROOT, DockerDaemon, ImageError
+    from planning_deploy.images import ROOT, DockerDaemon, ImageError, ensure_host_tools
 
     started = time.monotonic()
     daemon = DockerDaemon()
@@ -115,6 +115,9 @@ def test(image_names: tuple[str, ...], supervision_jit: bool, pytest_args: str, 
         click.echo(f"[images] SKIPPED, no Docker daemon here: {error}")
         return
     try:
+        # The container tests bring the stack up with docker-compose: installed before the build, so that a
+        # machine without it fails in seconds, not after the images are built.
+        ensure_host_tools(("docker-compose",))
         _report(_build(_names(image_names), "latest", supervision_jit, daemon))
         click.echo(f"[images] images built in {time.monotonic() - started:.0f} s; running the container tests")
         env = dict(os.environ, DOCKER_HOST=daemon.host, HPLAN_CONTAINER_TESTS="required",

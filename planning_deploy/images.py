@@ -106,6 +106,10 @@ def run(cmd: Sequence[str | Path], *, env: dict | None = None, capture: bool = F
         log: Path | None = None, check: bool = True) -> subprocess.CompletedProcess:
     """Run a command; ImageError with its tail when it fails (``log``: its output goes there)."""
     args = [str(c) for c in cmd]
+    if shutil.which(args[0], path=(env if env is not None else os.environ).get("PATH")) is None:
+        package = HOST_TOOLS.get(args[0])
+        hint = f": apt-get install {package}" if package else ""
+        raise ImageError(f"{args[0]} is not installed here{hint}")
     if log is not None:
         log.parent.mkdir(parents=True, exist_ok=True)
         with open(log, "w") as out:

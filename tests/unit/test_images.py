@@ -14,7 +14,7 @@ import pytest
 import yaml
 from packaging.requirements import Requirement
 
-from planning_deploy.images import COMPOSE_FILE, DOCKERFILE, ROOT, load_spec
+from planning_deploy.images import COMPOSE_FILE, DOCKERFILE, ROOT, ImageError, load_spec, run
 from planning_sim.stacks import STACKS
 
 SPEC = load_spec()
@@ -196,3 +196,14 @@ def test_the_bench_lockstep_order_is_the_hybrid_stacks():
     command = COMPOSE["services"]["simulator"]["command"]
     waited = tuple(command[i + 1] for i, flag in enumerate(command) if flag == "--participant")
     assert waited == stack.participants
+
+
+def test_a_host_tool_that_is_not_installed_is_named_with_its_package(tmp_path):
+    # CI once met a machine without docker-compose: the compose call died in subprocess with a bare
+    # FileNotFoundError after the images had been built.
+    empty_path = {"PATH": str(tmp_path)}
+    with pytest.raises(ImageError, match="docker-compose is not installed here: apt-get install docker-compose"):
+        run(["docker-compose", "version"], env=empty_path, capture=True)
+    with pytest.raises(ImageError, match="no-such-tool-here is not installed here$"):
+        run(["no-such-tool-here"], capture=True)
+    assert run([sys.executable, "-c", "print(7)"], capture=True).stdout.strip() == "7"
