@@ -13,7 +13,7 @@ See ``planning_common.ros.lockstep`` for the node side.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Iterable, Mapping
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,19 @@ class _Participant:
     next_due_ns: int | None = None  # its announced next deadline
     given_up_on_ns: int | None = None  # a deadline already recorded as missed
     input_topics: tuple[str, ...] = ()  # what it subscribes to, from its announcement
+    input_matched: tuple[int, ...] = ()  # per input topic, the publishers its subscription has matched
+    output_topics: tuple[str, ...] = ()  # what it publishes
+    output_matched: tuple[int, ...] = ()  # per output topic, the subscriptions its publisher has matched
+
+
+@dataclass(frozen=True)
+class Wiring:
+    """What one participant's announcement says of its endpoints (``StepAck``'s topic fields)."""
+
+    input_topics: tuple[str, ...] = ()
+    input_matched: tuple[int, ...] = ()
+    output_topics: tuple[str, ...] = ()
+    output_matched: tuple[int, ...] = ()
 
 
 class LockstepBook:
@@ -51,20 +64,49 @@ class LockstepBook:
     def names(self) -> tuple[str, ...]:
         return tuple(self._participants)
 
-    def on_ack(self, name: str, completed_ns: int, next_due_ns: int, input_topics: Iterable[str] = ()) -> None:
+    def on_ack(self, name: str, completed_ns: int, next_due_ns: int, wiring: Wiring = Wiring()) -> None:
         participant = self._participants.get(name)
         if participant is None:
             self.unexpected.add(name)
             return
-        participant.input_topics = tuple(input_topics)
         if participant.completed_ns is not None and completed_ns < participant.completed_ns:
-            return  # an older, reordered announcement must not move the deadline back
+            return  # an older, reordered announcement must not move the deadline back (nor its match counts)
+        participant.input_topics, participant.input_matched = wiring.input_topics, wiring.input_matched
+        participant.output_topics, participant.output_matched = wiring.output_topics, wiring.output_matched
         participant.completed_ns = completed_ns
         participant.next_due_ns = next_due_ns
 
     def subscribers_expected(self, topic: str) -> int:
         """How many living participants announced that they subscribe to ``topic``."""
         return sum(topic in p.input_topics for n, p in self._participants.items() if n not in self.retired)
+
+    def publishers_expected(self, topic: str) -> int:
+        """How many living participants announced that they publish ``topic``."""
+        return sum(topic in p.output_topics for n, p in self._participants.items() if n not in self.retired)
+
+    def unmatched(self, local_subscriptions: Mapping[str, int] | None = None,
+                  local_publishers: Mapping[str, int] | None = None) -> list[str]:
+        """The participants' endpoints that have not matched everyone they will talk to, as the participants
+        announce them: each output by every living participant subscribing to it plus ``local_subscriptions``
+        (topic -> count: the simulator's process, recorder included), each input by every living participant
+        publishing it plus ``local_publishers``. Empty when the wiring is complete.
+
+        Only the participant knows what its own endpoints matched -- DDS makes each side of a match on its
+        own, from the other's discovery data -- so this is what it says, re-announced while it changes."""
+        local_subscriptions, local_publishers = local_subscriptions or {}, local_publishers or {}
+        short = []
+        for name, p in self._participants.items():
+            if name in self.retired:
+                continue
+            for topic, matched in zip(p.output_topics, p.output_matched):
+                wanted = self.subscribers_expected(topic) + local_subscriptions.get(topic, 0)
+                if matched < wanted:
+                    short.append(f"{name} publishes {topic} to {matched} of {wanted} subscriptions")
+            for topic, matched in zip(p.input_topics, p.input_matched):
+                wanted = self.publishers_expected(topic) + local_publishers.get(topic, 0)
+                if matched < wanted:
+                    short.append(f"{name} subscribes to {topic} from {matched} of {wanted} publishers")
+        return short
 
     def unannounced(self) -> tuple[str, ...]:
         """Participants that never announced a deadline (not yet started, or not lock-step enabled)."""

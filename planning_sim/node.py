@@ -56,7 +56,7 @@ from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
 from planning_common.trajectory import TrajectorySource
 from planning_common.vehicle_interface import (COMMAND_IDS, AccelerationCommand, FrameChecker, FrameEncoder,
                                                SteeringCommand, VehicleMode, open_bus, receive_frame, send_frame)
-from planning_sim.lockstep import LockstepBook
+from planning_sim.lockstep import LockstepBook, Wiring
 from planning_sim.metrics import lateral_deviation
 from planning_sim.world import World
 
@@ -224,7 +224,9 @@ class Simulator:
                 for frame_id in COMMAND_IDS:
                     self._frames_owed[frame_id] += 1
             self._can_cycle_ns[message.node_name] = completed
-        self.book.on_ack(message.node_name, completed, time_to_nanoseconds(message.next_due), message.input_topics)
+        self.book.on_ack(message.node_name, completed, time_to_nanoseconds(message.next_due),
+                         Wiring(tuple(message.input_topics), tuple(message.input_matched),
+                                tuple(message.output_topics), tuple(message.output_matched)))
 
     def _on_selected(self, message: Any) -> None:
         try:
@@ -291,18 +293,37 @@ class Simulator:
         if self.book.unannounced():
             raise RuntimeError(f"lock-step participants never announced themselves within "
                                f"{self.params.startup_timeout} s: {', '.join(self.book.unannounced())}")
-        # Discovery is asynchronous: start only when every announced input has matched our publisher,
-        # or the first messages would reach some runs' nodes and not others'.
-        def unmatched() -> list[str]:
-            return [f"{p.topic_name} ({p.get_subscription_count()} of {self.book.subscribers_expected(p.topic_name)})"
-                    for p in self._publishers.values()
-                    if p.get_subscription_count() < self.book.subscribers_expected(p.topic_name)]
-
-        while unmatched() and time.monotonic() < deadline:
+        # Discovery is asynchronous: start only when every endpoint of the run has matched every endpoint it
+        # talks to, or the first messages would reach some runs' nodes and not others' (a reliable, volatile
+        # sample written before its writer matched a reader is never delivered to it). Each side of a match
+        # is made on its own: this process sees its own endpoints' matches, the participants announce
+        # theirs (StepAck's match counts, re-announced while they change before the start).
+        while (unmatched := self._unmatched()) and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.05)
-        if unmatched():
-            raise RuntimeError(f"lock-step participants' subscriptions never matched within "
-                               f"{self.params.startup_timeout} s: {', '.join(unmatched())}")
+        if unmatched:
+            raise RuntimeError(f"lock-step endpoints never matched within {self.params.startup_timeout} s: "
+                               f"{'; '.join(unmatched)}")
+
+    def _local_endpoints(self) -> tuple[list[Any], list[Any]]:
+        """The publishers and subscriptions of this process's nodes (the simulator's, the recorder's, an
+        observer's) that talk to the participants: the lock-step answers and ROS's own topics left out."""
+        skipped = {T.STEP_ACK.value, "/parameter_events", "/rosout"}
+        nodes = self.executor.get_nodes()
+        return ([p for node in nodes for p in node.publishers if p.topic_name not in skipped],
+                [s for node in nodes for s in node.subscriptions if s.topic_name not in skipped])
+
+    def _unmatched(self) -> list[str]:
+        """What is not wired yet before a lock-step start (empty: every match is made), each with its counts."""
+        publishers, subscriptions = self._local_endpoints()
+        local_publishers = Counter(p.topic_name for p in publishers)
+        local_subscriptions = Counter(s.topic_name for s in subscriptions)
+        short = [f"the simulator's process publishes {p.topic_name} to {p.get_subscription_count()} of "
+                 f"{self.book.subscribers_expected(p.topic_name)} subscriptions"
+                 for p in publishers if p.get_subscription_count() < self.book.subscribers_expected(p.topic_name)]
+        short += [f"the simulator's process subscribes to {s.topic_name} from {s.get_publisher_count()} of "
+                  f"{self.book.publishers_expected(s.topic_name)} publishers"
+                  for s in subscriptions if s.get_publisher_count() < self.book.publishers_expected(s.topic_name)]
+        return short + self.book.unmatched(local_subscriptions, local_publishers)
 
     def _wait_for_free_running_participants(self) -> None:
         """Without lock-step, nodes that run on their own (containers on the vehicle PC, against ``/clock``)

@@ -30,12 +30,18 @@ announced itself *to it*; each node discovers the others on its own schedule, an
 know it. A node that ran its first cycles without waiting for such a predecessor -- or before its
 subscriptions had matched that predecessor's outputs -- drove differently from the run before
 (seen once in CI: the hybrid stack's DDS run against the in-process one). So a cycle waits until
-every predecessor has answered at least once. That answer also proves the wiring: a node creates
-its output publishers before its announcer, and discovery delivers one participant's endpoints in
-the order they were created, so a node that has the predecessor's answer has matched its outputs.
-Every predecessor answers in a lock-step run, or the simulator answers for it when its process
+every predecessor has answered at least once. Every predecessor answers in a lock-step run, or the simulator answers for it when its process
 exited; one that never does (a name in ``lockstep_after`` that is not part of the run) stalls the
 node, which says so in its log (``UNHEARD_WARNING_AFTER``).
+
+**Wired before the start.** Hearing a predecessor proves only that this node discovered it, not
+that the predecessor's publishers matched this node's subscriptions: DDS makes each side of a match
+on its own, and a reliable, volatile sample written before its writer matched a reader never reaches
+that reader (seen in CI: the switch's first cycle had no fallback plan). So the announcement carries
+the node's wiring -- its input and output topics with the publishers and subscriptions each has
+matched -- and until its first cycle the node announces itself again whenever a count changes
+(``REWIRING_CHECK_PERIOD``). The simulator, which knows every participant's topics, starts only once
+every endpoint has matched everyone it talks to (``planning_sim.lockstep.LockstepBook.unmatched``).
 
 **Inputs first.** The simulator publishes a step's data before its ``/clock``, but the executor
 runs a due timer before the subscriptions of the same wait: when the clock's tick and the data
@@ -65,6 +71,12 @@ from planning_common.ros.qos import create_topic_publisher, create_topic_subscri
 #: s of wall time a cycle waits for a predecessor never heard of before the node logs whom it waits for.
 UNHEARD_WARNING_AFTER = 5.0
 
+#: s of wall time between two looks at the node's match counts before its first cycle.
+REWIRING_CHECK_PERIOD = 0.02
+
+#: Topics that are not the node's inputs or outputs: the lock-step answers themselves and ROS's own.
+_NOT_WIRING = frozenset({T.STEP_ACK.value, "/parameter_events", "/rosout"})
+
 #: A deadline that never comes (the largest whole second a ROS time holds): the simulator's answer for a
 #: participant whose process exited.
 NEVER_SECONDS = 2**31 - 1
@@ -91,7 +103,11 @@ class LockstepAnnouncer:
         self._node = node
         self._timer = timer
         self._publisher = create_topic_publisher(node, T.STEP_ACK)
-        self._input_topics = sorted({subscription.topic_name for subscription in node.subscriptions})
+        self._input_endpoints = [s for s in node.subscriptions if s.topic_name not in _NOT_WIRING]
+        self._input_topics = sorted({subscription.topic_name for subscription in self._input_endpoints})
+        # Its outputs: the publishers it created before its announcer (the node adapters create them first).
+        self._output_endpoints = [p for p in node.publishers if p.topic_name not in _NOT_WIRING]
+        self._output_topics = sorted({publisher.topic_name for publisher in self._output_endpoints})
         # The node's own inputs (not the time source's /clock: the simulator does not advance it before every
         # answer is in, and the clock is the time source's business).
         self._inputs = [s for s in node.subscriptions if s.topic_name != T.CLOCK.value]
@@ -108,7 +124,12 @@ class LockstepAnnouncer:
             # On wall time: a node stalled for a predecessor sees no simulated time pass.
             self._unheard_timer = node.create_timer(UNHEARD_WARNING_AFTER, self._warn_if_unheard,
                                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._before_start = True  # no cycle has run yet
+        self._announced: StepAck | None = None  # the latest announcement, until the first cycle runs
+        self._rewiring_timer: Timer | None = None
         self.cycle_done()  # announces the first deadline before any cycle ran
+        self._rewiring_timer = node.create_timer(
+            REWIRING_CHECK_PERIOD, self._announce_if_rewired, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _now_ns(self) -> int:
         return self._node.get_clock().now().nanoseconds
@@ -150,8 +171,31 @@ class LockstepAnnouncer:
             self._unheard_timer = None
 
     def _run_cycle(self) -> None:
+        if self._before_start:  # the run has started: the wiring was complete
+            self._before_start = False
+            self._announced = None
+            if self._rewiring_timer is not None:
+                self._rewiring_timer.cancel()  # (not destroyed, as the unheard timer)
         self.take_waiting_inputs()
         self._cycle()
+
+    def matched_counts(self) -> tuple[list[int], list[int]]:
+        """Per input topic the publishers, per output topic the subscriptions, its endpoints have matched
+        (the fewest where the node has two endpoints on one topic)."""
+        inputs = [min(s.get_publisher_count() for s in self._input_endpoints if s.topic_name == topic)
+                  for topic in self._input_topics]
+        outputs = [min(p.get_subscription_count() for p in self._output_endpoints if p.topic_name == topic)
+                   for topic in self._output_topics]
+        return inputs, outputs
+
+    def _announce_if_rewired(self) -> None:
+        """Before the first cycle: the announcement again, with the same deadline, when a match count moved."""
+        if self._announced is None:
+            return
+        inputs, outputs = self.matched_counts()
+        if inputs != list(self._announced.input_matched) or outputs != list(self._announced.output_matched):
+            self._announced.input_matched, self._announced.output_matched = inputs, outputs
+            self._publisher.publish(self._announced)
 
     def take_waiting_inputs(self) -> int:
         """Hand every message waiting in the node's input subscriptions to their callbacks; how many."""
@@ -194,4 +238,8 @@ class LockstepAnnouncer:
         message.node_name = self._node.get_fully_qualified_name()
         message.next_due = (now + Duration(nanoseconds=max(int(until_next), 0))).to_msg()
         message.input_topics = self._input_topics
+        message.output_topics = self._output_topics
+        message.input_matched, message.output_matched = self.matched_counts()
+        if self._before_start:
+            self._announced = message
         self._publisher.publish(message)

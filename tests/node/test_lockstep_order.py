@@ -119,3 +119,41 @@ def test_a_cycle_sees_the_input_that_arrived_with_its_clock_tick(ros):
         clock.publish(Clock(clock=seconds_to_time(t)))
         assert ros.spin_until(lambda: len(log) == k, timeout=5.0)
     assert [(at, seen) for _, at, seen in log] == [(round(k * PERIOD, 3), round(k * PERIOD, 3)) for k in range(1, 6)]
+
+
+def test_before_its_first_cycle_a_node_announces_itself_again_whenever_its_matches_change(ros):
+    """The simulator starts only when every endpoint has matched everyone it talks to, and only the node
+    sees its own side of a match: so its announcement carries its match counts, again while they change,
+    with the same deadline, until its first cycle (CI: a fallback plan written before its publisher had
+    matched the switch never reached the switch)."""
+    node = ros.node("announcing", parameter_overrides=[Parameter("use_sim_time", value=True)])
+    create_topic_publisher(node, T.FALLBACK)
+    create_topic_subscription(node, T.EGO_STATE, lambda _: None)
+    announcer = LockstepAnnouncer(node, node.create_timer(PERIOD, lambda: announcer.cycle_done()))
+    listener = ros.node("listener")
+    acks: list = []
+    create_topic_subscription(listener, T.STEP_ACK, acks.append)
+    assert ros.spin_until(lambda: acks, timeout=5.0)
+    first = acks[0]
+    # (simulated time: the time source's /clock is an input too)
+    assert list(first.input_topics) == [T.CLOCK.value, T.EGO_STATE.value]
+    assert list(first.output_topics) == [T.FALLBACK.value]
+    assert (list(first.input_matched), list(first.output_matched)) == ([0, 0], [0])
+
+    reader = ros.node("reader")
+    create_topic_subscription(reader, T.FALLBACK, lambda _: None)
+    clock = create_topic_publisher(reader, T.CLOCK)
+    create_topic_publisher(reader, T.EGO_STATE)
+    assert ros.spin_until(lambda: list(acks[-1].input_matched) == [1, 1] and list(acks[-1].output_matched) == [1],
+                          timeout=5.0), [(list(a.input_matched), list(a.output_matched)) for a in acks]
+    assert {(a.header.stamp.sec, a.header.stamp.nanosec, a.next_due.sec, a.next_due.nanosec) for a in acks} == \
+        {(first.header.stamp.sec, first.header.stamp.nanosec, first.next_due.sec, first.next_due.nanosec)}
+
+    clock.publish(Clock(clock=seconds_to_time(PERIOD)))
+    assert ros.spin_until(lambda: acks[-1].header.stamp == seconds_to_time(PERIOD), timeout=5.0)
+    announced = len(acks)
+    second_reader = ros.node("second_reader")
+    create_topic_subscription(second_reader, T.FALLBACK, lambda _: None)
+    ros.spin_for(0.5)
+    assert len(acks) == announced, "announced again after the first cycle"
+    assert announcer.matched_counts() == ([1, 1], [2])  # the counts did move: only the announcing stopped

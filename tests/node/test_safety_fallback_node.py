@@ -121,8 +121,11 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
                           timeout=10.0, step=0.05)
     plan = next(t for t in trajectories if t.source == TrajectorySource.FALLBACK)
     assert 1000.0 <= plan.stamp <= sim_time  # on the simulated clock (inputs stamped a step behind it)
-    assert ros.spin_until(lambda: step() or len(acks) >= 2, timeout=5.0, step=0.02)  # an answer per cycle
-    assert acks[-1].next_due.sec >= 1000  # on the simulated clock
+    # An answer per cycle, stamped and due on the simulated clock (the announcements before the first cycle,
+    # again while the node's match counts moved, are stamped before the clock came).
+    assert ros.spin_until(lambda: step() or len([a for a in acks if a.header.stamp.sec >= 1000]) >= 2,
+                          timeout=5.0, step=0.02)
+    assert acks[-1].header.stamp.sec >= 1000 and acks[-1].next_due.sec >= 1000
 
 
 def test_a_params_file_overrides_a_core_parameter_that_ros_then_shows(ros, tmp_path):

@@ -182,7 +182,9 @@ def test_runs_on_simulated_time_and_answers_lock_step(ros):
         sim_time += 0.05
         clock.publish(Clock(clock=seconds_to_time(sim_time)))
 
-    assert ros.spin_until(lambda: step() or (len(acks) >= 3 and bool(statuses)), timeout=5.0, step=0.02)
+    # Answers for cycles on the simulated clock (not the announcements before the first cycle).
+    assert ros.spin_until(lambda: step() or (len([a for a in acks if a.header.stamp.sec >= 1000]) >= 2
+                                             and bool(statuses)), timeout=5.0, step=0.02)
     assert acks[-1].next_due.sec >= 1000 and statuses[-1].header.stamp.sec >= 1000  # on the simulated clock
     assert not statuses[-1].success and "no reference" in statuses[-1].reason
 

@@ -161,7 +161,7 @@ def test_runs_on_sim_time_in_lockstep(ros, tmp_path):
                           timeout=1.0)
     stamps = [time_to_seconds(d.header.stamp) for d in heard[T.SWITCH_DECISION]]
     assert stamps and all(50.0 < s <= now + 1e-6 for s in stamps)  # the simulated clock, not the wall clock
-    assert len(acks) >= 3  # one per cycle after the announcement
+    assert len([a for a in acks if time_to_seconds(a.header.stamp) > 50.0]) >= 3  # one per cycle, on its clock
 
 
 def test_a_params_file_overrides_a_core_parameter_that_ros_then_shows(ros, tmp_path):

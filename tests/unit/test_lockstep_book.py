@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from planning_sim.lockstep import LockstepBook, MissedDeadline
+from planning_sim.lockstep import LockstepBook, MissedDeadline, Wiring
 
 MS = 1_000_000
 
@@ -65,3 +65,39 @@ def test_a_retired_participant_is_never_waited_for_again():
     assert book.retire("/planner", 200) and book.waiting_for(10_000) == ()
     assert book.retired == {"/controller": 50, "/planner": 200}
     assert not book.retire("/nobody", 0)
+
+
+def _wiring(inputs: dict[str, int], outputs: dict[str, int]) -> Wiring:
+    return Wiring(tuple(inputs), tuple(inputs.values()), tuple(outputs), tuple(outputs.values()))
+
+
+def test_the_start_waits_until_every_endpoint_says_it_matched_everyone_it_talks_to():
+    """The fallback's plan goes to the supervision, the switch and the simulator's process (its recorder):
+    the fallback must have matched all three, and each reader the fallback (CI's start-up race)."""
+    book = LockstepBook(["/fallback", "/supervision", "/switch"])
+    local_subscriptions, local_publishers = {"/planning/fallback": 1}, {"/env/ego_state": 1}
+    book.on_ack("/fallback", 0, 100 * MS, _wiring({"/env/ego_state": 1}, {"/planning/fallback": 2}))
+    book.on_ack("/supervision", 0, 100 * MS, _wiring({"/env/ego_state": 1, "/planning/fallback": 1},
+                                                     {"/planning/supervised": 1}))
+    book.on_ack("/switch", 0, 100 * MS, _wiring({"/planning/fallback": 0, "/planning/supervised": 1}, {}))
+    assert book.publishers_expected("/planning/fallback") == 1
+    assert book.unmatched(local_subscriptions, local_publishers) == [
+        "/fallback publishes /planning/fallback to 2 of 3 subscriptions",
+        "/switch subscribes to /planning/fallback from 0 of 1 publishers"]
+    # The same announcements again once the counts moved (the same stamp: the deadlines do not change).
+    book.on_ack("/fallback", 0, 100 * MS, _wiring({"/env/ego_state": 1}, {"/planning/fallback": 3}))
+    book.on_ack("/switch", 0, 100 * MS, _wiring({"/planning/fallback": 1, "/planning/supervised": 1}, {}))
+    assert book.unmatched(local_subscriptions, local_publishers) == []
+    assert book.waiting_for(0) == ()
+
+
+def test_a_retired_participant_is_not_wired_for_and_an_older_announcement_does_not_undo_a_match():
+    book = LockstepBook(["/fallback", "/switch"])
+    book.on_ack("/switch", 0, 100 * MS, _wiring({"/planning/fallback": 1}, {}))
+    book.on_ack("/fallback", 100 * MS, 200 * MS, _wiring({}, {"/planning/fallback": 1}))
+    book.on_ack("/fallback", 0, 100 * MS, _wiring({}, {"/planning/fallback": 0}))  # reordered, older
+    assert book.unmatched() == []
+    book.on_ack("/fallback", 200 * MS, 300 * MS, _wiring({}, {"/planning/fallback": 0}))  # the switch went
+    assert book.unmatched() == ["/fallback publishes /planning/fallback to 0 of 1 subscriptions"]
+    book.retire("/switch", 200 * MS)
+    assert book.unmatched() == []  # nobody left to talk to
