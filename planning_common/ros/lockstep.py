@@ -30,9 +30,9 @@ announced itself *to it*; each node discovers the others on its own schedule, an
 know it. A node that ran its first cycles without waiting for such a predecessor -- or before its
 subscriptions had matched that predecessor's outputs -- drove differently from the run before
 (seen once in CI: the hybrid stack's DDS run against the in-process one). So a cycle waits until
-every predecessor has answered at least once. Every predecessor answers in a lock-step run, or the simulator answers for it when its process
-exited; one that never does (a name in ``lockstep_after`` that is not part of the run) stalls the
-node, which says so in its log (``UNHEARD_WARNING_AFTER``).
+every predecessor has answered at least once. Every predecessor answers in a lock-step run, or the
+simulator answers for it when its process exited; one that never does (a name in ``lockstep_after``
+that is not part of the run) stalls the node, which says so in its log (``UNHEARD_WARNING_AFTER``).
 
 **Wired before the start.** Hearing a predecessor proves only that this node discovered it, not
 that the predecessor's publishers matched this node's subscriptions: DDS makes each side of a match
