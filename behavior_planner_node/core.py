@@ -37,7 +37,7 @@ from planning_common.freshness import future_tolerance_parameter, stamp_problem
 from planning_common.maps import HDMap
 from planning_common.params import ParameterError, load_parameters, parameter
 from planning_common.planning import Health, PlanningInput
-from planning_common.scene import ObjectList, PredictedPath
+from planning_common.scene import PredictedPath
 from planning_common.scene_encoder import EncodedScene, SceneEncoderParams, encoder_for
 from planning_common.scene_history import SceneHistory
 from planning_common.trajectory import Trajectory, TrajectorySource
@@ -222,17 +222,20 @@ class BehaviorPlanner:
         x0, y0, h0 = pose.x, pose.y, pose.heading
         c, s = math.cos(h0), math.sin(h0)
         step = self.backend.info.step
-        predictions = []
-        for row in others:
-            local = np.vstack((scene.agents[row, -1, 0:2], outputs["agent_prediction"][0, row])).astype(np.float64)
-            xy = np.column_stack((x0 + c * local[:, 0] - s * local[:, 1], y0 + s * local[:, 0] + c * local[:, 1]))
-            heading = np.empty(len(xy))
-            heading[0] = h0 + math.atan2(float(scene.agents[row, -1, 3]), float(scene.agents[row, -1, 2]))
-            for k in range(1, len(xy)):
-                dx, dy = xy[k] - xy[k - 1]
-                heading[k] = math.atan2(dy, dx) if math.hypot(dx, dy) > _STILL else heading[k - 1]
-            predictions.append(ObjectPrediction(int(scene.agent_ids[row]),
-                                                (PredictedPath(1.0, step, np.column_stack((xy, heading))),)))
+        # Every agent at once (the node's cycle budget): its last position, then the predicted ones, in the map.
+        last = scene.agents[others, -1].astype(np.float64)  # (agents, features)
+        local = np.concatenate((last[:, None, 0:2], outputs["agent_prediction"][0, others].astype(np.float64)),
+                               axis=1)  # (agents, 1 + steps, 2)
+        x = x0 + c * local[..., 0] - s * local[..., 1]
+        y = y0 + s * local[..., 0] + c * local[..., 1]
+        dx, dy = np.diff(x, axis=1), np.diff(y, axis=1)
+        # The heading: the last observed one, then the direction of each step; a still step keeps the one before.
+        headings = np.concatenate(((h0 + np.arctan2(last[:, 3], last[:, 2]))[:, None], np.arctan2(dy, dx)), axis=1)
+        moved = np.concatenate((np.ones((len(others), 1), bool), np.hypot(dx, dy) > _STILL), axis=1)
+        held = np.maximum.accumulate(np.where(moved, np.arange(moved.shape[1]), 0), axis=1)
+        poses = np.stack((x, y, np.take_along_axis(headings, held, axis=1)), axis=-1)
+        predictions = [ObjectPrediction(int(agent_id), (PredictedPath(1.0, step, agent_poses),))
+                       for agent_id, agent_poses in zip(scene.agent_ids[others], poses)]
         return PlannerExplanation(
             stamp=stamp, reference_sequence_number=self.sequence_number,
             agent_ids=scene.agent_ids[others], agent_attention=attention[others],

@@ -6,7 +6,9 @@ Each cycle is what ``behavior_planner_node`` does per timer tick: the latest ego
 list (59 agents), lights and route messages become core types (``planning_common.ros.conversions``),
 the core extends its history and builds the scene, the network runs, and the reference and its
 explanation become messages. The inputs move on by 0.1 s per cycle (the agents at their speeds),
-so the history is a live one. The model is the shipped one (``models/transfer-3-all-sim``), another
+so the history is a live one, and their motion starts over every ``MOTION_WINDOW``: left to drive on,
+the agents leave the encoder's radius (after 10 s, 8 of the 31 whose motion the network predicts
+remained: measured), and most cycles would time a sparse scene. The model is the shipped one (``models/transfer-3-all-sim``), another
 folder, or -- where none is given or shipped -- a freshly initialised network of the shipped
 configuration (the time depends on the shape, not on the weights). Reports; asserts nothing.
 """
@@ -24,6 +26,8 @@ import numpy as np
 
 #: ms, the issue's target for the node cycle's p99 on one thread with the shipped backend
 TARGET_P99_MS = 15.0
+#: s of motion after which the scene's agents and ego start over from their first poses (stamps go on)
+MOTION_WINDOW = 2.0
 
 
 def _inputs(cycles: int):
@@ -39,10 +43,11 @@ def _inputs(cycles: int):
     messages = []
     for k in range(cycles):
         t = 100.0 + 0.1 * k
+        moved = (0.1 * k) % MOTION_WINDOW  # s of motion since the scene last started over
 
-        def pose(history, t=t):
+        def pose(history, moved=moved):
             x, y, heading, vx, vy = history.states[-1]
-            return Pose2D(x + vx * (t - 100.0), y + vy * (t - 100.0), heading), (vx, vy)
+            return Pose2D(x + vx * moved, y + vy * moved, heading), (vx, vy)
 
         ego_pose, (vx, vy) = pose(scene.ego)
         ego = EgoState(t, ego_pose, float(np.hypot(vx, vy)), 0.0, 0.0, 0.0)

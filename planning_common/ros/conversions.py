@@ -125,8 +125,22 @@ def ego_state_from_msg(msg: pm.EgoState) -> EgoState:
 def predicted_path_to_msg(path: PredictedPath) -> pm.PredictedPath:
     msg = pm.PredictedPath()
     msg.probability, msg.time_step = float(path.probability), float(path.time_step)
-    msg.poses = [pose_to_msg(Pose2D(*row)) for row in path.poses]
+    msg.poses = poses_to_msgs(path.poses)
     return msg
+
+
+def poses_to_msgs(poses: np.ndarray) -> list[Pose]:
+    """``Pose`` messages of an ``(n, 3)`` array of x, y and heading, as :func:`pose_to_msg` makes them one by
+    one, with the quaternions computed at once (a predicted path: the planner's cycle budget)."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    _, _, qz, qw = yaw_to_quaternion(poses[:, 2])
+    messages = []
+    for x, y, z, w in zip(poses[:, 0].tolist(), poses[:, 1].tolist(), qz.tolist(), qw.tolist()):
+        msg = Pose()  # position.z, orientation.x and .y: 0.0
+        msg.position.x, msg.position.y = x, y
+        msg.orientation.z, msg.orientation.w = z, w
+        messages.append(msg)
+    return messages
 
 
 def predicted_path_from_msg(msg: pm.PredictedPath) -> PredictedPath:

@@ -94,6 +94,27 @@ def test_a_live_scene_gives_an_8_s_reference_from_the_ego_state_and_its_explanat
     assert _drive(planner, track, seconds=0.0).trajectory.sequence_number == reference.sequence_number + 1
 
 
+def test_a_predicted_path_heads_along_its_steps_and_keeps_its_heading_through_a_still_one(models, track):
+    """The explanation's predictions in the map frame: the first pose is the agent now, with its heading; each
+    later one heads from the pose before, and one that did not move keeps the heading before it."""
+    planner = _planner(track, models["good"])
+    output = _drive(planner, track)
+    scene = planner.encoder.encode(planner.history.scene_input())
+    outputs = planner.backend.run({name: value[None] for name, value in scene.arrays().items()})
+    (row,) = np.flatnonzero(scene.agent_mask & ~scene.agent_is_ego)
+    now = scene.agents[row, -1, 0:2].astype(np.float64)  # the car, in the ego's frame (heading east, as the map)
+    steps = [(1.0, 0.0), (1.0, 0.0), (1.0, 1.0), (1.0, 1.0), (0.0, 1.0), (0.0, 1.0)]  # two still steps
+    prediction = np.zeros_like(outputs["agent_prediction"])
+    prediction[0, row] = now + np.array(steps)
+    explanation = planner._explanation(scene, {**outputs, "agent_prediction": prediction},  # noqa: SLF001
+                                       output.trajectory.stamp)
+    poses = explanation.object_predictions[0].predicted_paths[0].poses
+    ego = planner.history.ego.pose
+    np.testing.assert_allclose(poses[1:, 0:2], np.array(steps) + now + (ego.x, ego.y), atol=1e-4)
+    np.testing.assert_allclose(poses[:, 2], [EAST, EAST, EAST, math.pi / 2, math.pi / 2, math.pi, math.pi],
+                               atol=1e-4)
+
+
 def test_both_backends_give_the_same_reference(models, track):
     torch_output = _drive(_planner(track, models["good"], "torch"), track)
     onnx_output = _drive(_planner(track, models["good"], "onnxruntime"), track)
