@@ -239,7 +239,7 @@ class LockstepAnnouncer:
         message.next_due = (now + Duration(nanoseconds=max(int(until_next), 0))).to_msg()
         message.input_topics = self._input_topics
         message.output_topics = self._output_topics
-        message.input_matched, message.output_matched = self.matched_counts()
-        if self._before_start:
+        if self._before_start:  # the counts matter before the start only: not asked for in every cycle after it
+            message.input_matched, message.output_matched = self.matched_counts()
             self._announced = message
         self._publisher.publish(message)

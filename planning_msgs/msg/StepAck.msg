@@ -16,5 +16,7 @@ string node_name                    # fully qualified node name
 builtin_interfaces/Time next_due    # simulated time of the node's next cycle
 string[] input_topics               # resolved names of the topics the node subscribes to
 uint32[] input_matched              # per input topic: the publishers its subscription has matched
+                                    # (in the announcements before the first cycle; empty after it)
 string[] output_topics              # resolved names of the topics it publishes (these answers left out)
 uint32[] output_matched             # per output topic: the subscriptions its publisher has matched
+                                    # (as input_matched: before the first cycle only)
