@@ -133,6 +133,17 @@ class Distributed:
     def main(self) -> bool:
         return self.rank == 0
 
+    def close(self) -> None:
+        """Leave the process group once every rank is done: a rank that tore its connections down while
+        another still wrote its results aborted once (gloo: 'terminate called without an active exception')."""
+        if self.world <= 1:
+            return
+        import torch.distributed as dist
+
+        if dist.is_initialized():
+            dist.barrier()
+            dist.destroy_process_group()
+
     def sum(self, value: torch.Tensor) -> torch.Tensor:
         if self.world == 1:
             return value
@@ -474,10 +485,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if distributed.main:
         print(json.dumps(state))
-    if distributed.world > 1:
-        import torch.distributed as dist
-
-        dist.destroy_process_group()
+    distributed.close()
     return 0
 
 

@@ -50,7 +50,7 @@ from planning_common.interfaces import NODE_PORTS, T
 from planning_common.params import parameter
 from planning_common.ros.conversions import (ego_state_to_msg, object_list_to_msg, route_to_msg, seconds_to_time,
                                              time_to_nanoseconds, traffic_lights_to_msg, trajectory_from_msg)
-from planning_common.ros.lockstep import NEVER_SECONDS
+from planning_common.ros.lockstep import NEVER_SECONDS, NOT_WIRING
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import ObjectList, Pose2D, Route, TrackedObject
 from planning_common.trajectory import TrajectorySource
@@ -307,10 +307,9 @@ class Simulator:
     def _local_endpoints(self) -> tuple[list[Any], list[Any]]:
         """The publishers and subscriptions of this process's nodes (the simulator's, the recorder's, an
         observer's) that talk to the participants: the lock-step answers and ROS's own topics left out."""
-        skipped = {T.STEP_ACK.value, "/parameter_events", "/rosout"}
         nodes = self.executor.get_nodes()
-        return ([p for node in nodes for p in node.publishers if p.topic_name not in skipped],
-                [s for node in nodes for s in node.subscriptions if s.topic_name not in skipped])
+        return ([p for node in nodes for p in node.publishers if p.topic_name not in NOT_WIRING],
+                [s for node in nodes for s in node.subscriptions if s.topic_name not in NOT_WIRING])
 
     def _unmatched(self) -> list[str]:
         """What is not wired yet before a lock-step start (empty: every match is made), each with its counts."""

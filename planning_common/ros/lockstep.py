@@ -75,7 +75,7 @@ UNHEARD_WARNING_AFTER = 5.0
 REWIRING_CHECK_PERIOD = 0.02
 
 #: Topics that are not the node's inputs or outputs: the lock-step answers themselves and ROS's own.
-_NOT_WIRING = frozenset({T.STEP_ACK.value, "/parameter_events", "/rosout"})
+NOT_WIRING = frozenset({T.STEP_ACK.value, "/parameter_events", "/rosout"})
 
 #: A deadline that never comes (the largest whole second a ROS time holds): the simulator's answer for a
 #: participant whose process exited.
@@ -103,10 +103,10 @@ class LockstepAnnouncer:
         self._node = node
         self._timer = timer
         self._publisher = create_topic_publisher(node, T.STEP_ACK)
-        self._input_endpoints = [s for s in node.subscriptions if s.topic_name not in _NOT_WIRING]
+        self._input_endpoints = [s for s in node.subscriptions if s.topic_name not in NOT_WIRING]
         self._input_topics = sorted({subscription.topic_name for subscription in self._input_endpoints})
         # Its outputs: the publishers it created before its announcer (the node adapters create them first).
-        self._output_endpoints = [p for p in node.publishers if p.topic_name not in _NOT_WIRING]
+        self._output_endpoints = [p for p in node.publishers if p.topic_name not in NOT_WIRING]
         self._output_topics = sorted({publisher.topic_name for publisher in self._output_endpoints})
         # The node's own inputs (not the time source's /clock: the simulator does not advance it before every
         # answer is in, and the clock is the time source's business).

@@ -206,9 +206,11 @@ def test_off_lockstep_each_reference_is_answered_as_it_arrives(ros):
     h = Harness(ros)
     h.publish_route()
     for _ in range(5):
-        answered = len(h.statuses)
         h.publish(ego=False)  # each answered at once ("no ego state"), whatever the solve would take
-        assert h.ros.spin_until(lambda: len(h.statuses) > answered, timeout=3.0)
+        # Its own answer (a tick's cycle may answer the reference before in between: waiting for any new
+        # status once let the last reference's answer arrive after the check).
+        assert h.ros.spin_until(lambda: any(s.reference_sequence_number == h.sequence for s in h.statuses),
+                                timeout=3.0)
     chain = h.adapter.chain
     assert chain.chained_cycles == 5
     answered = {s.reference_sequence_number for s in h.statuses}
