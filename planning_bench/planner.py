@@ -8,9 +8,10 @@ the core extends its history and builds the scene, the network runs, and the ref
 explanation become messages. The inputs move on by 0.1 s per cycle (the agents at their speeds),
 so the history is a live one, and their motion starts over every ``MOTION_WINDOW``: left to drive on,
 the agents leave the encoder's radius (after 10 s, 8 of the 31 whose motion the network predicts
-remained: measured), and most cycles would time a sparse scene. The model is the shipped one (``models/transfer-3-all-sim``), another
-folder, or -- where none is given or shipped -- a freshly initialised network of the shipped
-configuration (the time depends on the shape, not on the weights). Reports; asserts nothing.
+remained: measured), and most cycles would time a sparse scene. The model is the shipped one
+(``models/transfer-3-all-sim``), another folder, or -- where none is given or shipped -- a freshly
+initialised network of the shipped configuration (the time depends on the shape, not on the weights).
+Reports; asserts nothing.
 """
 
 from __future__ import annotations
