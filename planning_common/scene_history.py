@@ -45,27 +45,59 @@ def history_at(t: np.ndarray, columns: np.ndarray, times: np.ndarray) -> tuple[n
 
 
 def histories_at(tracks: list[np.ndarray], times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``history_at`` for many tracks at once (each ``(S_i, 6)``: t, then the five columns), with
-    the same linear interpolation to within rounding: ``(n, len(times), 5)`` states and
-    ``(n, len(times))`` validity. A 10 Hz node cycle builds 60 agents' histories in one pass."""
-    n, width = len(tracks), max((len(track) for track in tracks), default=1)
-    data = np.full((n, width, 6), np.inf)
-    lengths = np.array([len(track) for track in tracks], dtype=np.int64)
-    for k, track in enumerate(tracks):
-        data[k, :len(track)] = track
-    t = data[:, :, 0]
-    first, last = t[:, 0], t[np.arange(n), lengths - 1]
-    valid = (times[None, :] >= first[:, None] - TIME_TOLERANCE) & (times[None, :] <= last[:, None] + TIME_TOLERANCE)
-    below = (t[:, :, None] <= times[None, None, :]).sum(axis=1) - 1  # (n, H): the sample at or before each time
-    low = np.clip(below, 0, np.maximum(lengths - 2, 0)[:, None])
-    high = np.minimum(low + 1, (lengths - 1)[:, None])
-    rows = np.arange(n)[:, None]
-    t0, t1 = t[rows, low], t[rows, high]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        weight = np.where(t1 > t0, np.clip((times[None, :] - t0) / (t1 - t0), 0.0, 1.0), 0.0)
-    lower, upper = data[rows, low, 1:], data[rows, high, 1:]
-    states = np.where(valid[..., None], lower + weight[..., None] * (upper - lower), 0.0)
-    return states, valid
+    """``history_at`` for many tracks at once (each ``(S_i, 6)``: t, then the five columns), bit for
+    bit: ``(n, len(times), 5)`` states and ``(n, len(times))`` validity. A 10 Hz node cycle builds
+    60 agents' histories in one pass."""
+    return TrackTable(tracks).at(times)
+
+
+class TrackTable:
+    """Many tracks (each ``(S_i, 6)``: t increasing, then x, y, heading unwrapped, vx, vy) in one
+    array, interpolated at the same times for any subset of them in one numpy pass.
+
+    The result equals ``history_at`` (``np.interp``) bit for bit: the sample at or before each
+    time is found by one binary search over all tracks at once, keyed by (track, time) as complex
+    numbers, which numpy orders lexicographically and compares exactly; then ``np.interp``'s own
+    formula, ``slope * (time - t[j]) + f[j]``, with its ends (at or after the last sample its last
+    value, before the first its first). So a dataset built through it, or a live scene, is the one
+    the one-track path gives.
+    """
+
+    def __init__(self, tracks: list[np.ndarray]) -> None:
+        self.lengths = np.array([len(track) for track in tracks], dtype=np.int64)
+        if np.any(self.lengths == 0):
+            raise ValueError("a track without samples cannot be interpolated")
+        self.offsets = np.cumsum(self.lengths) - self.lengths
+        self.data = np.concatenate(tracks, axis=0).astype(np.float64) if tracks else np.zeros((0, 6))
+        self._keys = np.empty(len(self.data), dtype=np.complex128)
+        self._keys.real = np.repeat(np.arange(len(tracks)), self.lengths)
+        self._keys.imag = self.data[:, 0]
+        last = self.offsets + self.lengths - 1
+        self.first, self.last = self.data[self.offsets, 0], self.data[last, 0]
+
+    def __len__(self) -> int:
+        return len(self.lengths)
+
+    def at(self, times: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The tracks ``rows`` (default all) at ``times`` (s): ``(len(rows), len(times), 5)`` states,
+        zero where a time lies outside a track's span (beyond ``TIME_TOLERANCE``), and which do not."""
+        times = np.asarray(times, dtype=np.float64)
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows, dtype=np.int64)
+        query = np.empty((len(rows), len(times)), dtype=np.complex128)
+        query.real, query.imag = rows[:, None], times[None, :]
+        at_or_before = np.searchsorted(self._keys, query.ravel(), side="right").reshape(query.shape) - 1
+        start, end = self.offsets[rows][:, None], (self.offsets + self.lengths - 1)[rows][:, None]
+        low = np.clip(at_or_before, start, np.maximum(end - 1, start))
+        high = np.minimum(low + 1, end)
+        t0, t1 = self.data[low, 0], self.data[high, 0]
+        f0, f1 = self.data[low, 1:], self.data[high, 1:]
+        with np.errstate(invalid="ignore", divide="ignore"):  # a one-sample track: replaced below
+            states = (f1 - f0) / (t1 - t0)[..., None] * (times[None, :] - t0)[..., None] + f0
+        first, last = self.first[rows][:, None], self.last[rows][:, None]
+        states = np.where((times[None, :] >= last)[..., None], self.data[end, 1:], states)
+        states = np.where((times[None, :] < first)[..., None], self.data[start, 1:], states)
+        valid = (times[None, :] >= first - TIME_TOLERANCE) & (times[None, :] <= last + TIME_TOLERANCE)
+        return np.where(valid[..., None], states, 0.0), valid
 
 
 class _Track:
@@ -181,4 +213,4 @@ class SceneHistory:
                           route.goal if route is not None else None)
 
 
-__all__ = ["SceneHistory", "histories_at", "history_at"]
+__all__ = ["SceneHistory", "TrackTable", "histories_at", "history_at"]

@@ -42,7 +42,7 @@ import yaml
 
 from planning_common.scene import ObjectClass, Pose2D
 from planning_common.scene_encoder import AgentHistory, SceneInput, encoder_for, load_encoder_params
-from planning_common.scene_history import history_at
+from planning_common.scene_history import TrackTable
 from planning_learning.driving_log import DrivingLog, Track, load_log
 from planning_learning.lanes import end_heading, start_heading
 
@@ -84,9 +84,9 @@ def find_logs(roots) -> list[Path]:
 
 
 def _columns(track: Track) -> np.ndarray:
-    """``track``'s samples as history_at takes them: (len, 5) x, y, heading unwrapped (so that it
-    turns the short way across +-pi), vx, vy."""
-    return np.column_stack((track.x, track.y, np.unwrap(track.heading), track.vx, track.vy))
+    """``track``'s samples as ``TrackTable`` takes them: (len, 6) t, x, y, heading unwrapped (so that
+    it turns the short way across +-pi), vx, vy."""
+    return np.column_stack((track.t, track.x, track.y, np.unwrap(track.heading), track.vx, track.vy))
 
 
 @dataclass
@@ -122,7 +122,9 @@ class LogSampler:
         self.pseudo_ego = pseudo_ego
         self.simulated = self.log.source_format == "expert"
         self._lanelet_cache: dict[int, tuple[np.ndarray, tuple[int, ...]]] = {}
-        self._column_cache: dict[int, np.ndarray] = {}
+        #: every track, the ego's first, interpolated together: a sample reads dozens of them
+        self.tracks = (self.log.ego, *self.log.agents)
+        self._table = TrackTable([_columns(track) for track in self.tracks])
         # A generated episode's cycles where the fallback drove (expert_data): not the expert's driving.
         self._fallback_times = np.zeros(0)
         #: what the log's split is drawn from: its uid, or the recording it was cut from (a DAgger re-drive
@@ -174,17 +176,12 @@ class LogSampler:
                 route.append(int(lanelet_id))
         return tuple(route) + tuple(e for e in extension if e not in route) if route else ()
 
-    def _interp(self, track: Track, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``track`` at ``times``: (len, 5) x, y, heading, vx, vy and which exist (inside its span)."""
-        columns = self._column_cache.get(id(track))
-        if columns is None:
-            columns = self._column_cache[id(track)] = _columns(track)
-        return history_at(track.t, columns, times)
-
-    def _history(self, track: Track, t: float, as_id: int) -> AgentHistory:
+    def _histories(self, indices: list[int], as_ids: list[int], t: float) -> list[AgentHistory]:
+        """The encoder's histories at ``t`` of the tracks ``indices``, named ``as_ids``."""
         times = t + (np.arange(self.params.history_steps) - (self.params.history_steps - 1)) * self.params.history_step
-        states, valid = self._interp(track, times)
-        return AgentHistory(as_id, track.object_class, track.length, track.width, states, valid)
+        states, valid = self._table.at(times, np.array(indices, dtype=np.int64))
+        return [AgentHistory(as_id, self.tracks[k].object_class, self.tracks[k].length, self.tracks[k].width,
+                             states[row], valid[row]) for row, (k, as_id) in enumerate(zip(indices, as_ids))]
 
     def samples(self, report: FilterReport) -> Iterator[dict]:
         for _, sample in self.windows(report):
@@ -193,7 +190,7 @@ class LogSampler:
     def windows(self, report: FilterReport) -> Iterator[tuple[int, dict]]:
         """Each sample with the index of the track it is the ego of (0: the log's ego, else the
         pseudo-ego's index in ``(log.ego, *log.agents)``)."""
-        tracks = (self.log.ego, *self.log.agents)
+        tracks = self.tracks
         egos = [0]
         if self.pseudo_ego:
             egos += [k for k, tr in enumerate(tracks) if k > 0 and tr.object_class in VEHICLES
@@ -236,8 +233,12 @@ class LogSampler:
                 (self._fallback_times >= t - 1e-6) & (self._fallback_times <= t + FUTURE_STEPS * FUTURE_STEP + 1e-6)):
             report.remove("fallback_in_future")  # its label would teach the fallback's driving
             return None
-        now, _ = self._interp(ego, np.array([t]))
-        x0, y0, h0 = now[0, :3]
+        # Every track there now (the ego among them) at t, in one pass: the ego's pose, and the others'
+        # distances from it.
+        table = self._table
+        there = np.flatnonzero((table.first <= t + 1e-6) & (t + 1e-6 <= table.last + 2e-6))
+        now = table.at(np.array([t]), there)[0][:, 0]
+        x0, y0, h0 = now[there == ego_index][0, :3]
         if not self.hdmap.match(Pose2D(x0, y0, h0), max_distance=2.0, max_heading_error=math.pi):
             report.remove("off_map")
             return None
@@ -247,20 +248,23 @@ class LogSampler:
             route, goal = self._recorded_route(ego, t), None
         # The agents the encoder will keep -- there now, within its radius, the nearest first (ties by id)
         # -- chosen before their histories are built: a busy real scene has over a hundred tracks.
+        # a coarse cut in numpy, then the exact distance of what is left
+        positions = now[:, :2]
+        close = (there != ego_index) & (np.hypot(positions[:, 0] - x0, positions[:, 1] - y0)
+                                        <= self.params.radius + 2e-3)
         nearby = []
-        for k, tr in enumerate(tracks):
-            if k == ego_index or not tr.t[0] <= t + 1e-6 <= tr.t[-1] + 2e-6:  # there now
-                continue
-            distance = math.hypot(float(np.interp(t, tr.t, tr.x)) - x0, float(np.interp(t, tr.t, tr.y)) - y0)
+        for k, (x, y) in zip(there[close].tolist(), positions[close].tolist()):
+            distance = math.hypot(x - x0, y - y0)
             if distance <= self.params.radius + 1e-3:
                 # an agent keeps its object id where the log has one (as the node's live scene does)
-                nearby.append((distance, int(tr.id) if tr.id.isdigit() else k, tr))
+                nearby.append((distance, int(tracks[k].id) if tracks[k].id.isdigit() else k, k))
         nearby.sort(key=lambda entry: entry[:2])
         kept = nearby[: self.params.max_agents - 1]
-        agents = [self._history(tr, t, as_id) for _, as_id, tr in kept]
-        scene = self.encoder.encode(SceneInput(self._history(ego, t, -1 if ego_index else 0), agents,
-                                               self.log.lights_at(t), route, goal))
-        future, _ = self._interp(ego, t + future_times)
+        indices = [ego_index] + [k for _, _, k in kept]  # the ego first, then the agents kept
+        ego_history, *agents = self._histories(indices, [-1 if ego_index else 0] + [as_id for _, as_id, _ in kept], t)
+        scene = self.encoder.encode(SceneInput(ego_history, agents, self.log.lights_at(t), route, goal))
+        futures, futures_valid = table.at(t + future_times, np.array(indices, dtype=np.int64))
+        future = futures[0]
         c, s = math.cos(h0), math.sin(h0)
 
         def to_frame(xy: np.ndarray) -> np.ndarray:
@@ -272,11 +276,12 @@ class LogSampler:
                                   np.hypot(future[:, 3], future[:, 4])))
         agent_future = np.zeros((self.params.max_agents, AGENT_FUTURE_STEPS, 2), dtype=np.float32)
         agent_future_valid = np.zeros((self.params.max_agents, AGENT_FUTURE_STEPS), dtype=bool)
-        by_id = {as_id: tr for _, as_id, tr in kept}
-        for row in np.flatnonzero(scene.agent_mask & ~scene.agent_is_ego):
-            states, valid = self._interp(by_id[int(scene.agent_ids[row])], t + future_times[:AGENT_FUTURE_STEPS])
-            agent_future[row] = np.where(valid[:, None], to_frame(states[:, :2]), 0.0)
-            agent_future_valid[row] = valid
+        position_of = {as_id: 1 + n for n, (_, as_id, _) in enumerate(kept)}  # in ``indices``
+        rows = np.flatnonzero(scene.agent_mask & ~scene.agent_is_ego)
+        of_rows = np.array([position_of[int(scene.agent_ids[row])] for row in rows], dtype=np.int64)
+        states, valid = futures[of_rows, :AGENT_FUTURE_STEPS], futures_valid[of_rows, :AGENT_FUTURE_STEPS]
+        agent_future[rows] = np.where(valid[..., None], to_frame(states[..., :2]), 0.0)
+        agent_future_valid[rows] = valid
         return {**scene.arrays(), "future": target.astype(np.float32), "agent_future": agent_future,
                 "agent_future_valid": agent_future_valid, "time": np.float64(t),
                 "pseudo_ego": np.bool_(ego_index != 0)}

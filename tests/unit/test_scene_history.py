@@ -135,8 +135,8 @@ def test_an_object_list_newer_than_the_ego_state_keeps_its_objects_at_the_ego_ti
     assert history.scene_input().agents == []
 
 
-def test_many_histories_at_once_equal_one_at_a_time():
-    from planning_common.scene_history import histories_at, history_at
+def test_many_histories_at_once_equal_one_at_a_time_bit_for_bit():
+    from planning_common.scene_history import TrackTable, histories_at, history_at
 
     rng = np.random.default_rng(3)
     tracks = []
@@ -144,10 +144,16 @@ def test_many_histories_at_once_equal_one_at_a_time():
         t = np.sort(rng.uniform(0.0, 3.0, length)) if length > 1 else np.array([2.0])
         tracks.append(np.column_stack((np.unique(t) if length > 1 else t,
                                        rng.normal(size=(len(np.unique(t)) if length > 1 else 1, 5)))))
-    times = np.array([0.5, 1.0, 1.5, 2.0, 2.5])
+    # the times between samples, before and after each track, and at its own samples and ends
+    times = np.concatenate(([0.5, 1.0, 1.5, 2.0, 2.5], tracks[3][[0, 5, -1], 0], [tracks[3][-1, 0] + 5e-7]))
     states, valid = histories_at(tracks, times)
     for k, track in enumerate(tracks):
         one_states, one_valid = history_at(track[:, 0], track[:, 1:], times)
         np.testing.assert_array_equal(valid[k], one_valid)
-        np.testing.assert_allclose(states[k], one_states, rtol=0, atol=1e-12)
-    assert histories_at([], times)[0].shape == (0, 5, 5)
+        np.testing.assert_array_equal(states[k], one_states)  # the dataset and the live scene agree exactly
+    some_states, some_valid = TrackTable(tracks).at(times, np.array([3, 0]))
+    np.testing.assert_array_equal(some_states, states[[3, 0]])
+    np.testing.assert_array_equal(some_valid, valid[[3, 0]])
+    assert histories_at([], times)[0].shape == (0, len(times), 5)
+    with pytest.raises(ValueError, match="without samples"):
+        TrackTable([tracks[0], np.zeros((0, 6))])
