@@ -12,7 +12,13 @@ rebuilds boundaries and topology). ``write_lanelet2`` turns it into an OSM file:
   that the routing graph sees them as adjacent; a lane change needs that line to be crossable;
 * lane marks become Lanelet2 line types (``MARK_TYPES``), speed limits come from the source or
   ``DEFAULT_SPEED_LIMITS`` by lane type (no real format here carries them);
-* crosswalks become crosswalk lanelets; traffic-light stop lines where the source has lights.
+* crosswalks become crosswalk lanelets;
+* a source's traffic light (``LaneLight``: the lane it governs and the point where that lane
+  stops for it) becomes a Lanelet2 traffic-light regulatory element on that lanelet: its stop
+  line runs across the lane, from the left to the right boundary, at the stop point's place
+  along the lane, and its signal head is a short line over the lane there. ``write_lanelet2``
+  returns the regulatory element's id of each light, so that the log's light states can be
+  keyed by it (``driving_log.DrivingLog.lights_at``).
 
 Written through a UTM projector at ``DEFAULT_ORIGIN``, so that ``HDMap.load(path)`` (the nodes'
 ``map`` parameter) reads back exactly the local coordinates written.
@@ -22,16 +28,18 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import NamedTuple
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import lanelet2
 import numpy as np
-from lanelet2.core import AttributeMap, Lanelet, LaneletMap, LineString3d, Point3d
+from lanelet2.core import AttributeMap, Lanelet, LaneletMap, LineString3d, Point3d, TrafficLight
 from lanelet2.io import Origin
 from lanelet2.projection import UtmProjector
 
-from planning_common.maps._polyline import at_fractions
+from planning_common.geometry import cumulative_arc_length
+from planning_common.maps._polyline import at_fractions, project_points
 from planning_common.maps.hdmap import DEFAULT_ORIGIN
 
 #: m: boundary end points closer than this are one point.
@@ -91,16 +99,36 @@ class Crosswalk:
 
 
 @dataclass
+class LaneLight:
+    """A traffic light of the source: the lane it governs and where that lane stops for it."""
+
+    id: str  # the source's id (the log's ``LightSeries.id`` until the map is written)
+    lane_id: str
+    stop_point: np.ndarray  # m, (2,)
+
+
+class MapIds(NamedTuple):
+    """What ``write_lanelet2`` gave each element of the graph: lane id -> lanelet id, and light id
+    -> the id of its traffic-light regulatory element."""
+
+    lanelets: dict[str, int]
+    lights: dict[str, int]
+
+
+@dataclass
 class LaneGraph:
     lanes: dict[str, LaneSegment] = field(default_factory=dict)
     crosswalks: list[Crosswalk] = field(default_factory=list)
+    lights: list[LaneLight] = field(default_factory=list)
 
     def shifted(self, offset) -> LaneGraph:
         """The graph moved by ``-offset`` (m): into a log's local frame."""
         o = np.asarray(offset, dtype=float)
         lanes = {k: LaneSegment(**{**lane.__dict__, "left": lane.left - o, "right": lane.right - o})
                  for k, lane in self.lanes.items()}
-        return LaneGraph(lanes, [Crosswalk(c.id, c.edge1 - o, c.edge2 - o) for c in self.crosswalks])
+        return LaneGraph(lanes, [Crosswalk(c.id, c.edge1 - o, c.edge2 - o) for c in self.crosswalks],
+                         [LaneLight(light.id, light.lane_id, np.asarray(light.stop_point, dtype=float) - o)
+                          for light in self.lights])
 
 
 def resample(polyline: np.ndarray, count: int) -> np.ndarray:
@@ -156,8 +184,8 @@ def _join_topology(graph: LaneGraph) -> dict[str, dict[str, np.ndarray]]:
     return bounds
 
 
-def build_lanelet_map(graph: LaneGraph, *, location: str = "urban") -> tuple[LaneletMap, dict[str, int]]:
-    """The Lanelet2 map of ``graph``, and the lanelet id of each lane id."""
+def build_lanelet_map(graph: LaneGraph, *, location: str = "urban") -> tuple[LaneletMap, MapIds]:
+    """The Lanelet2 map of ``graph``, and the ids its lanes and lights got."""
     ids = itertools.count(1)
     points = _PointPool(ids)
     bounds = _join_topology(graph)
@@ -172,7 +200,7 @@ def build_lanelet_map(graph: LaneGraph, *, location: str = "urban") -> tuple[Lan
         lines[id(xy)] = LineString3d(next(ids), pts, AttributeMap(attributes))
         return lines[id(xy)]
 
-    lanelet_map, lanelet_ids = LaneletMap(), {}
+    lanelet_map, lanelet_ids, lanelets = LaneletMap(), {}, {}
     for key, lane in graph.lanes.items():
         left, right = bounds[key]["left"], bounds[key]["right"]
         if len(left) < 2 or len(right) < 2:
@@ -183,8 +211,8 @@ def build_lanelet_map(graph: LaneGraph, *, location: str = "urban") -> tuple[Lan
                       "one_way": "yes", "region": "de", "speed_limit": f"{speed:g} km/h", "source_id": key}
         lanelet = Lanelet(next(ids), line(left, lane.left_mark), line(right, lane.right_mark),
                           AttributeMap(attributes))
-        lanelet_map.add(lanelet)
         lanelet_ids[key] = lanelet.id
+        lanelets[key] = lanelet
     for crosswalk in graph.crosswalks:
         if len(crosswalk.edge1) < 2 or len(crosswalk.edge2) < 2:
             continue
@@ -192,12 +220,40 @@ def build_lanelet_map(graph: LaneGraph, *, location: str = "urban") -> tuple[Lan
         attributes = {"type": "lanelet", "subtype": "crosswalk", "location": location, "one_way": "no",
                       "region": "de", "source_id": crosswalk.id}
         lanelet_map.add(Lanelet(next(ids), edge(crosswalk.edge1), edge(crosswalk.edge2), AttributeMap(attributes)))
-    return lanelet_map, lanelet_ids
+    light_ids = {}
+    for light in graph.lights:
+        lanelet = lanelets.get(light.lane_id)
+        if lanelet is None or light.id in light_ids:
+            continue  # the importer reports lights on no written lane (``importers.scenarionet``)
+        left, right = bounds[light.lane_id]["left"], bounds[light.lane_id]["right"]
+        stop_line = _across(left, right, light.stop_point)
+        across = stop_line[1] - stop_line[0]
+        middle = stop_line.mean(axis=0)
+        stop = LineString3d(next(ids), [points.inner(p) for p in stop_line], AttributeMap({"type": "stop_line"}))
+        head = LineString3d(next(ids), [Point3d(next(ids), *(middle + k * 0.25 * across), 5.0) for k in (-1, 1)],
+                            AttributeMap({"type": "traffic_light", "subtype": "red_yellow_green"}))
+        rule = TrafficLight(next(ids), AttributeMap({"type": "regulatory_element", "subtype": "traffic_light",
+                                                     "source_id": light.id}), [head], stop)
+        lanelet.addRegulatoryElement(rule)
+        light_ids[light.id] = int(rule.id)
+    for lanelet in lanelets.values():  # added last: the map takes in the regulatory elements they carry then
+        lanelet_map.add(lanelet)
+    return lanelet_map, MapIds(lanelet_ids, light_ids)
 
 
-def write_lanelet2(graph: LaneGraph, path: str | Path, *, location: str = "urban") -> dict[str, int]:
-    """Write ``graph`` as a Lanelet2 OSM file at ``path``; returns the lanelet id of each lane id."""
-    lanelet_map, lanelet_ids = build_lanelet_map(graph, location=location)
+def _across(left: np.ndarray, right: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """The line across a lane from its left to its right boundary where ``point`` (m) lies along it:
+    at the fraction of the lane's length of its foot point on the midline."""
+    count = max(len(left), len(right), 2)
+    midline = 0.5 * (resample(left, count) + resample(right, count))
+    foot = project_points([point], midline).s[0]
+    fraction = float(np.clip(foot / cumulative_arc_length(midline)[-1], 0.0, 1.0))
+    return np.vstack((at_fractions(left, np.array([fraction])), at_fractions(right, np.array([fraction]))))
+
+
+def write_lanelet2(graph: LaneGraph, path: str | Path, *, location: str = "urban") -> MapIds:
+    """Write ``graph`` as a Lanelet2 OSM file at ``path``; returns the ids its lanes and lights got."""
+    lanelet_map, written = build_lanelet_map(graph, location=location)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     lanelet2.io.write(str(path), lanelet_map, UtmProjector(Origin(*DEFAULT_ORIGIN)))
-    return lanelet_ids
+    return written

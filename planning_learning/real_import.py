@@ -21,6 +21,7 @@ read is skipped with the file and the reason; it never stops the run.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import shutil
@@ -33,9 +34,9 @@ import yaml
 
 from planning_common.maps.hdmap import DEFAULT_ORIGIN, HDMap, MAP_ID_SUFFIX
 from planning_common.maps.routing import OffMapError, UnreachableGoalError
-from planning_common.scene import Pose2D
+from planning_common.scene import LightState, Pose2D
 from planning_learning.coverage import route_coverage
-from planning_learning.driving_log import DrivingLog, Track, save_log
+from planning_learning.driving_log import DrivingLog, LightSeries, Track, save_log
 from planning_learning.importers import SourceError
 from planning_learning.lane_graph import LaneGraph, write_lanelet2
 from planning_learning.lanes import end_heading, pose_at, start_heading
@@ -165,6 +166,46 @@ def replay_agent(tracks: Path, number: int, agent: Track, times, columns) -> dic
             "behaviour": {"kind": "replay", "track": f"tracks/{name}"}}
 
 
+def keyed_lights(log: DrivingLog, element_ids: dict[str, int]) -> DrivingLog:
+    """``log`` with each light series keyed by the traffic-light regulatory element the written map
+    gave it (``lane_graph.MapIds.lights``), as every node and the encoder key lights; a series
+    whose light has no element (its lane is not in the map) is left out."""
+    return dataclasses.replace(log, lights=tuple(
+        LightSeries(str(element_ids[series.id]), series.lane_ids, series.t, series.state)
+        for series in log.lights if series.id in element_ids))
+
+
+def light_programs(log: DrivingLog) -> list[dict]:
+    """The scenario's ``traffic_lights``: each recorded light replayed as a program of its state
+    changes over the run (simulated time = log time), the last phase outlasting the run so that
+    the cycle never repeats. A program cannot show UNKNOWN (``planning_sim.lights``): an unknown
+    stretch holds the last known state (before the first known one, that one); a light never
+    known gets no program and shows the scenario default."""
+    end = float(log.ego.t[-1])
+    programs = []
+    for series in log.lights:
+        if not series.id.isdigit():
+            continue
+        changes: list[tuple[float, int]] = []
+        for t, state in zip(series.t.tolist(), series.state.tolist()):
+            if state == LightState.UNKNOWN or (changes and changes[-1][1] == state):
+                continue
+            t = round(max(t, 0.0), 3)
+            if changes and t <= changes[-1][0]:
+                changes.pop()  # both before the run starts: the later one holds at its start
+                if changes and changes[-1][1] == state:
+                    continue
+            changes.append((t, state))
+        if not changes:
+            continue
+        changes[0] = (0.0, changes[0][1])
+        ends = [t for t, _ in changes[1:]] + [round(max(end, changes[-1][0]) + 1.0, 3)]
+        programs.append({"id": int(series.id), "phases": [
+            {"state": LightState(state).name, "duration": round(stop - start, 3)}
+            for (start, state), stop in zip(changes, ends)]})
+    return programs
+
+
 def write_scenario(log: DrivingLog, hdmap: HDMap, folder: Path,
                    origin: tuple[float, float] = DEFAULT_ORIGIN) -> Path:
     """``scenario.yaml`` (and the agents' track files) for ``log`` on the map in ``folder``
@@ -198,6 +239,7 @@ def write_scenario(log: DrivingLog, hdmap: HDMap, folder: Path,
                 "velocity": round(float(ego.speed[0]), 3),
                 "goal": {"x": round(goal.x, 3), "y": round(goal.y, 3), "heading": round(goal.heading, 6)}},
         "agents": agents,
+        **({"traffic_lights": programs} if (programs := light_programs(log)) else {}),
         # Replayed agents do not react: only a collision the ego caused counts, and the ego must
         # make at least MIN_PROGRESS_SHARE of the logged ego's progress along its route.
         "success": {"require_goal": False, "require_no_collision": False, "require_no_at_fault_collision": True,
@@ -236,7 +278,9 @@ def import_one(source: SourceLog, out: Path, map_ref: str | None = None) -> dict
         log, graph = recentre(log, graph)
         folder = out / log.domain / safe_name(log.log_id)
         folder.mkdir(parents=True, exist_ok=True)
-        write_lanelet2(graph, folder / "map.osm")
+        written = write_lanelet2(graph, folder / "map.osm")
+        log, counts = keyed_lights(log, written.lights), {**counts, "lights": len(written.lights),
+                                                          "lights_off_map": len(log.lights) - len(written.lights)}
         map_id, origin, lanes = f"{log.domain}/{log.log_id}", DEFAULT_ORIGIN, len(graph.lanes)
     (folder / "map.osm").with_suffix(MAP_ID_SUFFIX).write_text(map_id + "\n")
     hdmap = HDMap.load(folder / "map.osm", origin)

@@ -22,6 +22,14 @@ boundary. The importer rebuilds it:
   ``NEIGHBOUR_GAP`` of each other over most of their length, starts and ends abreast) share
   that boundary, dashed, so a lane change is possible.
 Speed limits: nuScenes has none (the connectors' 100 km/h is a placeholder), so the default.
+
+Traffic lights: ``dynamic_map_states`` (empty in every nuScenes scene here; ScenarioNet's Waymo and
+nuPlan conversions fill it): each ``TRAFFIC_LIGHT`` entry names the lane it governs (``lane``), the
+point where that lane stops for it (``stop_point``) and its state at every frame
+(``state.object_state``: Waymo's ``LANE_STATE_*`` or MetaDrive's ``TRAFFIC_LIGHT_*`` names, read
+as MetaDrive reads them: ``LIGHT_STATES``). Each becomes a ``LaneLight`` of the lane graph (a
+traffic-light regulatory element in the written map) and a ``LightSeries`` of the log with its
+state changes. A state name outside the table is read as unknown and named in the counts.
 """
 
 from __future__ import annotations
@@ -33,9 +41,10 @@ import numpy as np
 
 from planning_common.geometry import polyline_heading
 from planning_common.scene import ObjectClass
-from planning_learning.driving_log import DrivingLog, Track
+from planning_common.scene import LightState
+from planning_learning.driving_log import DrivingLog, LightSeries, Track
 from planning_learning.importers import SourceError
-from planning_learning.lane_graph import LaneGraph, LaneSegment, resample
+from planning_learning.lane_graph import LaneGraph, LaneLight, LaneSegment, resample
 from planning_learning.safe_pickle import UnsafePickleError, load_restricted
 
 JOIN_DISTANCE = 0.6  # m
@@ -52,6 +61,17 @@ CATEGORY_CLASSES = {"vehicle.truck": ObjectClass.TRUCK, "vehicle.trailer": Objec
                     "vehicle.construction": ObjectClass.TRUCK, "vehicle.bus.bendy": ObjectClass.BUS,
                     "vehicle.bus.rigid": ObjectClass.BUS, "vehicle.motorcycle": ObjectClass.MOTORCYCLE,
                     "vehicle.bicycle": ObjectClass.BICYCLE, "vehicle.emergency.police": ObjectClass.CAR}
+#: A light's state names in ScenarioNet files -> ``LightState``, as MetaDrive simplifies them (a
+#: flashing red, like an unknown state, is no signal to go or to stop by).
+LIGHT_STATES = {
+    **dict.fromkeys(("LANE_STATE_STOP", "LANE_STATE_ARROW_STOP", "TRAFFIC_LIGHT_RED", "TRAFFIC_LIGHT_ARROW_RED"),
+                    LightState.RED),
+    **dict.fromkeys(("LANE_STATE_CAUTION", "LANE_STATE_ARROW_CAUTION", "LANE_STATE_FLASHING_CAUTION",
+                     "TRAFFIC_LIGHT_YELLOW", "TRAFFIC_LIGHT_ARROW_YELLOW"), LightState.YELLOW),
+    **dict.fromkeys(("LANE_STATE_GO", "LANE_STATE_ARROW_GO", "TRAFFIC_LIGHT_GREEN", "TRAFFIC_LIGHT_ARROW_GREEN"),
+                    LightState.GREEN),
+    **dict.fromkeys(("LANE_STATE_UNKNOWN", "LANE_STATE_FLASHING_STOP", "TRAFFIC_LIGHT_UNKNOWN"), LightState.UNKNOWN),
+}
 
 
 def _class(track: dict) -> ObjectClass:
@@ -101,14 +121,44 @@ def read_scenarionet(path: Path, domain: str) -> tuple[DrivingLog, LaneGraph, di
             else:
                 agents.append(built)
         graph = _lane_graph(scenario["map_features"])
+        lights, unknown_states = _lights(path, scenario.get("dynamic_map_states") or {}, ts, graph)
     except SourceError:
         raise
     except (KeyError, TypeError, ValueError, IndexError) as error:
         raise SourceError(f"{path}: not a ScenarioNet scenario ({type(error).__name__}: {error})") from None
     log_id = str(metadata.get("scenario_id", metadata.get("id", path.stem)))
-    log = DrivingLog(domain, log_id, "scenarionet", str(path), ego, tuple(agents), city=str(metadata.get("map", "")),
-                     notes=tuple(notes))
-    return log, graph, {"agents": len(agents), "dropped_tracks": dropped, "unknown_categories": []}
+    log = DrivingLog(domain, log_id, "scenarionet", str(path), ego, tuple(agents), lights,
+                     city=str(metadata.get("map", "")), notes=tuple(notes))
+    return log, graph, {"agents": len(agents), "dropped_tracks": dropped, "unknown_categories": [],
+                        "unknown_light_states": unknown_states}
+
+
+def _lights(path: Path, states: dict, ts: np.ndarray, graph: LaneGraph) -> tuple[tuple[LightSeries, ...], list[str]]:
+    """The traffic lights of ``dynamic_map_states``: added to ``graph`` as ``LaneLight``s, and
+    returned as the log's ``LightSeries`` (their source ids, for ``real_import`` to key by the
+    written map's elements) with the state names the table does not know."""
+    series, unknown = [], set()
+    for key, entry in states.items():
+        if str(entry.get("type", "")) != "TRAFFIC_LIGHT":
+            continue
+        frames = list(entry["state"]["object_state"])
+        if len(frames) != len(ts):
+            raise SourceError(f"{path}: traffic light {key} has {len(frames)} states, ts has {len(ts)}")
+        stop_point = np.asarray(entry["stop_point"], dtype=float).reshape(-1)
+        if len(stop_point) < 2 or not np.all(np.isfinite(stop_point[:2])):
+            raise SourceError(f"{path}: traffic light {key} has no usable stop_point ({entry['stop_point']!r})")
+        values = []
+        for frame in frames:
+            name = "TRAFFIC_LIGHT_UNKNOWN" if frame is None else str(frame).upper()
+            if name not in LIGHT_STATES:
+                unknown.add(name)
+            values.append(int(LIGHT_STATES.get(name, LightState.UNKNOWN)))
+        values = np.asarray(values, dtype=np.int64)
+        changes = np.concatenate(([True], values[1:] != values[:-1]))
+        light_id, lane_id = f"scenarionet:{key}", str(entry["lane"])
+        graph.lights.append(LaneLight(light_id, lane_id, stop_point[:2].copy()))
+        series.append(LightSeries(light_id, (lane_id,), ts[changes].astype(np.float64), values[changes]))
+    return tuple(series), sorted(unknown)
 
 
 def _polygon_width(centre: np.ndarray, polygon: np.ndarray) -> float | None:

@@ -121,7 +121,7 @@ def _two_by_two(successors: bool = True, neighbours: bool = True) -> LaneGraph:
 
 
 def test_declared_successors_and_neighbours_become_lanelet2_topology(tmp_path):
-    ids = write_lanelet2(_two_by_two(), tmp_path / "map.osm")
+    ids = write_lanelet2(_two_by_two(), tmp_path / "map.osm").lanelets
     hdmap = HDMap.load(tmp_path / "map.osm")
     assert hdmap.routing_errors() == []
     layer, graph = hdmap.lanelet_map.laneletLayer, hdmap.routing_graph
@@ -151,6 +151,89 @@ def test_a_map_id_file_beside_the_map_names_it(tmp_path):
     assert HDMap.load(tmp_path / "map.osm").map_id == "map"
     (tmp_path / "map.map_id").write_text("av2/sensor_logs/abc\n")
     assert HDMap.load(tmp_path / "map.osm").map_id == "av2/sensor_logs/abc"
+
+
+# --------------------------------------------------------------------------- traffic lights (ScenarioNet)
+
+
+def _scenarionet_with_a_light(states: list) -> dict:
+    """A crafted ScenarioNet scenario: the ego drives 40 m along lane 1 into lane 2; a light on lane 1
+    (stop point 55 m along it) with the per-frame ``states``; a second one on a lane the map lacks."""
+    ts = np.arange(len(states)) * 0.1
+    x = 5.0 + 8.0 * ts
+    ego = {"type": "VEHICLE", "metadata": {"type": "vehicle.car"},
+           "state": {"position": np.column_stack((x, np.zeros_like(x), np.zeros_like(x))),
+                     "heading": np.zeros_like(x), "velocity": np.column_stack((np.full_like(x, 8.0), np.zeros_like(x))),
+                     "valid": np.ones_like(x, dtype=bool), "length": np.full_like(x, 4.5),
+                     "width": np.full_like(x, 1.8), "height": np.full_like(x, 1.5)}}
+
+    def lane(x0: float, x1: float) -> dict:
+        xs = np.linspace(x0, x1, 12)
+        return {"type": "LANE_SURFACE_STREET", "polyline": np.column_stack((xs, np.zeros_like(xs), np.zeros_like(xs)))}
+
+    return {"metadata": {"ts": ts, "sdc_id": "ego", "scenario_id": "crafted-light"},
+            "tracks": {"ego": ego}, "map_features": {"1": lane(0.0, 60.0), "2": lane(60.0, 260.0)},
+            "dynamic_map_states": {
+                "7": {"type": "TRAFFIC_LIGHT", "lane": "1", "stop_point": np.array([55.0, 0.4, 0.0]),
+                      "state": {"object_state": states}},
+                "8": {"type": "TRAFFIC_LIGHT", "lane": "99", "stop_point": np.array([10.0, 0.0, 0.0]),
+                      "state": {"object_state": ["LANE_STATE_GO"] * len(states)}}}}
+
+
+def test_a_scenarionet_light_becomes_a_regulatory_element_its_states_and_a_replayed_program(tmp_path):
+    from planning_common.maps.regulatory import TrafficLightRule
+    from planning_common.scene import LightState
+    from planning_sim.world import World
+
+    states = [None] * 5 + ["LANE_STATE_GO"] * 15 + ["LANE_STATE_CAUTION"] * 10 + ["TRAFFIC_LIGHT_RED"] * 15 \
+        + ["LANE_STATE_SOMETHING_NEW"] * 5
+    src = tmp_path / "src" / "waymo_like"
+    src.mkdir(parents=True)
+    with (src / "crafted.pkl").open("wb") as stream:
+        pickle.dump(_scenarionet_with_a_light(states), stream)
+    report = import_all(tmp_path / "src", tmp_path / "out", echo=lambda _: None)
+    (entry,) = report["logs"]
+    assert entry["lights"] == 1 and entry["lights_off_map"] == 1  # lane 99 is not in the map
+    assert entry["unknown_light_states"] == ["LANE_STATE_SOMETHING_NEW"]
+
+    folder = tmp_path / "out" / "waymo_like" / "crafted-light"
+    hdmap = HDMap.load(folder / "map.osm")
+    (rule,) = hdmap.regulatory_elements(TrafficLightRule)
+    lane_1 = next(ll for ll in hdmap.lanelet_ids() if hdmap.lane(ll).length < 70.0)
+    line = hdmap.stop_line(rule.id, lane_1)
+    assert line is not None  # stops lane 1, across it, where the stop point lies along it (recentred by -5 m)
+    np.testing.assert_allclose(line[:, 0], 50.0, atol=1e-6)
+    assert abs(line[0, 1] - line[1, 1]) == pytest.approx(3.5)
+
+    log = load_log(folder)
+    assert [series.id for series in log.lights] == [str(rule.id)]
+    assert log.lights_at(0.2) == {rule.id: LightState.UNKNOWN}
+    assert log.lights_at(1.0) == {rule.id: LightState.GREEN}
+    assert log.lights_at(2.55) == {rule.id: LightState.YELLOW}
+    assert log.lights_at(3.5) == {rule.id: LightState.RED}
+    assert log.lights_at(4.6) == {rule.id: LightState.UNKNOWN}  # a name the table does not know
+
+    world = World(load_scenario(folder / "scenario.yaml"))  # replayed: unknown stretches hold the known state
+    seen = {}
+    while world.time < 4.9:
+        seen[round(world.time, 2)] = {light.regulatory_element_id: light.state
+                                      for light in world.traffic_lights().lights}[rule.id]
+        world.step()
+    assert seen[0.0] == seen[1.9] == LightState.GREEN
+    assert seen[2.0] == seen[2.9] == LightState.YELLOW
+    assert seen[3.0] == seen[4.8] == LightState.RED
+
+
+def test_a_scenarionet_light_without_a_stop_point_is_a_clear_error(tmp_path):
+    scenario = _scenarionet_with_a_light(["LANE_STATE_GO"] * 20)
+    scenario["dynamic_map_states"]["7"]["stop_point"] = np.array([np.nan])
+    src = tmp_path / "src"
+    src.mkdir()
+    with (src / "bad.pkl").open("wb") as stream:
+        pickle.dump(scenario, stream)
+    report = import_all(src, tmp_path / "out", echo=lambda _: None)
+    assert report["imported"] == 0
+    assert "traffic light 7 has no usable stop_point" in report["skipped_sources"][0]["reason"]
 
 
 # --------------------------------------------------------------------------- the shared real files
