@@ -197,6 +197,11 @@ def test_killing_the_supervision_selects_the_fallback_and_its_restart_recovers(f
 
 def test_killing_the_switch_brakes_to_standstill_and_its_restart_recovers(fault_drive):
     found = _read(fault_drive["bag"], [T.SWITCH_DECISION.value, T.EGO_STATE.value])
+    decided, recorded = found[T.SWITCH_DECISION.value][-1][0], found[T.EGO_STATE.value][-1][0]
+    # Seen once in two runs (cause not found): the restarted switch's container reported healthy (it
+    # published), yet the recorder heard nothing from it -- no decision, no diagnostics -- to the end.
+    assert recorded - decided < 3.0, (f"the switch's decisions end {recorded - decided:.1f} s before the "
+                                      f"recording does: the restarted switch was never heard", fault_drive["logs"])
     last_decision, first_decision = _gap([t for t, _ in found[T.SWITCH_DECISION.value]], 3.0)
     speeds = [(t, ego.velocity) for t, ego in found[T.EGO_STATE.value]]
     before = [v for t, v in speeds if last_decision - 0.5 < t <= last_decision]
