@@ -6,7 +6,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
+
+#: Failed episodes named on the console; the report lists them all.
+FAILURES_SHOWN = 5
 
 
 @click.group()
@@ -63,6 +68,12 @@ def expert(count: int, seed: int, out: str, workers: int | None, perturb_share: 
                                    progress=lambda _: bar.update(1))
     click.echo(f"{report['episodes']} episodes ({len(report['failed'])} failed), {report['simulated_s'] / 3600:.2f} h "
                f"simulated in {report['wall_s']:.0f} s: {report['sim_per_wall']}x real time on {workers} process(es)")
+    for failure in report["failed"][:FAILURES_SHOWN]:
+        click.echo(f"  failed: seed {failure['seed']}: {failure['error']}")
+    if len(report["failed"]) > FAILURES_SHOWN:
+        click.echo(f"  ... {len(report['failed']) - FAILURES_SHOWN} more in {Path(out) / 'expert_report.json'}")
+    if report["valid_share"] is None:
+        raise click.ClickException("no episode was driven: every one failed (reasons above)")
     click.echo(f"expert trajectories valid in {report['valid_share']:.2%} of {report['expert_cycles']} cycles; "
                f"{report['collisions']} collisions, {report['red_light_violations']} red-light violations, "
                f"{report['speeding_s']} s above a limit; about {report['samples_estimate']} samples")

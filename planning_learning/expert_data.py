@@ -80,7 +80,11 @@ def run_episode(seed: int, out: str, perturb_share: float, maps: tuple[str, ...]
     from planning_sim.world import World
 
     started = time.perf_counter()
-    document, family = generate(seed, maps)
+    try:
+        document, family = generate(seed, maps)
+    except Exception as error:  # noqa: BLE001 -- a map without a drivable route fails this episode, not the run
+        return EpisodeResult(seed, "", "", 0.0, time.perf_counter() - started, 0, 0, 0, 0, 0.0, False,
+                             f"generating the scenario: {type(error).__name__}: {error}")
     map_name = document["map"] if isinstance(document["map"], str) else Path(document["map"]["file"]).parent.name
     domain = f"sim/{map_name}/{family}"
     folder = Path(out) / domain / f"{seed:07d}"

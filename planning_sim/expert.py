@@ -15,12 +15,12 @@ stack's own controller core at the simulator's step, the expert at 10 Hz, every 
 trajectory judged by the switch's validator. Demonstrations come from there
 (``planning_learning.expert_data``).
 
-Known limits, measured (not yet the driving-data issue's targets): no corner cutting within the
-lane (it follows the route's reference line as the fallback does) and no headway model beyond the
-fallback's object stops and followed vehicles; on the Karlsruhe map its outputs break the
-validator's 5 m/s^3 lateral jerk at some curve entries (81-96 % of cycles valid there), and it
-exceeded a posted limit by more than 5 % for about 1.5 s in two scenarios (the controller's
-overshoot where the limit drops; the plan itself keeps to it).
+Known limits, measured: no corner cutting within the lane (it follows the route's reference line,
+smoothed within the lane only where the map's line turns too tight, as the fallback does) and no
+headway model beyond the fallback's object stops and followed vehicles. On the Karlsruhe map it
+reaches all three shipped goals with 99.0-100 % of its cycles valid, and on the imported real maps
+99.4 % (the refusals: lateral limits at the raw maps' kinks, collision margins; README, "Expert
+demonstrations").
 """
 
 from __future__ import annotations

@@ -70,3 +70,30 @@ def test_the_experts_lap_is_within_five_percent_of_the_least_the_limits_allow_an
     print(f"test_track_lap: least {least:.1f} s, expert {lap:.1f} s, fallback {slow:.1f} s")
     assert least < lap <= 1.05 * least and lap < slow
     assert expert.valid_share == 1.0 and expert.summary["metrics"]["speed_limit_exceedance_time"] == 0.0
+
+
+def test_an_episode_whose_map_has_no_route_long_enough_fails_alone_with_the_reason(tmp_path):
+    """A map too small for a generated drive (an imported scene's fragment) fails its episode; the run
+    goes on and reports it (it used to end the whole run with the worker's exception)."""
+    import numpy as np
+
+    from planning_learning.expert_data import generate_episodes
+    from planning_learning.lane_graph import LaneGraph, LaneSegment, write_lanelet2
+
+    xs = np.linspace(0.0, 60.0, 7)
+    graph = LaneGraph()
+    graph.lanes["only"] = LaneSegment("only", np.column_stack((xs, np.full(7, 1.75))), np.column_stack((xs, np.full(7, -1.75))))
+    write_lanelet2(graph, tmp_path / "small" / "map.osm")
+    report = generate_episodes(2, 5, tmp_path / "out", workers=1, maps=(str(tmp_path / "small" / "map.osm"),))
+    assert report["episodes"] == 2 and [f["seed"] for f in report["failed"]] == [5, 6]
+    assert all("no route of 150 m found" in f["error"] for f in report["failed"])
+    assert report["valid_share"] is None and report["expert_cycles"] == 0
+
+    from click.testing import CliRunner
+
+    from hplan_cli.main import cli
+
+    result = CliRunner().invoke(cli, ["data", "expert", "--count", "1", "--seed", "5", "--workers", "1",
+                                      "--map", str(tmp_path / "small"), "--out", str(tmp_path / "cli")])
+    assert result.exit_code == 1, result.output
+    assert "failed: seed 5: generating the scenario" in result.output and "no episode was driven" in result.output
