@@ -39,7 +39,7 @@ from planning_common.params import ParameterError, from_mapping, ros_parameters_
 from planning_common.planning import PlanningInput
 from planning_common.scene import EgoState
 from planning_common.trajectory import Trajectory
-from planning_common.vehicle import VehicleParams, load_vehicle
+from planning_common.vehicle import VehicleParams
 from planning_sim.world import World
 from safety_fallback_node.core import FallbackOutput, FallbackParams, FallbackPlanner, load_fallback_params
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from planning_common.maps.hdmap import HDMap
-from planning_common.scene import ObjectClass, Pose2D
+from planning_common.scene import ObjectClass
 from planning_learning.coverage import route_coverage
 from planning_learning.driving_log import DrivingLog, LogFormatError, Track, load_log, save_log
 from planning_learning.lane_graph import LaneGraph, LaneSegment, write_lanelet2
