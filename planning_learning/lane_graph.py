@@ -39,7 +39,7 @@ from lanelet2.io import Origin
 from lanelet2.projection import UtmProjector
 
 from planning_common.geometry import cumulative_arc_length
-from planning_common.maps._polyline import at_fractions, project_points
+from planning_common.maps._polyline import at_fractions, midline, project_points
 from planning_common.maps.hdmap import DEFAULT_ORIGIN
 
 #: m: boundary end points closer than this are one point.
@@ -243,11 +243,10 @@ def build_lanelet_map(graph: LaneGraph, *, location: str = "urban") -> tuple[Lan
 
 def _across(left: np.ndarray, right: np.ndarray, point: np.ndarray) -> np.ndarray:
     """The line across a lane from its left to its right boundary where ``point`` (m) lies along it:
-    at the fraction of the lane's length of its foot point on the midline."""
-    count = max(len(left), len(right), 2)
-    midline = 0.5 * (resample(left, count) + resample(right, count))
-    foot = project_points([point], midline).s[0]
-    fraction = float(np.clip(foot / cumulative_arc_length(midline)[-1], 0.0, 1.0))
+    at the fraction of the lane's length of its foot point on the centerline (``HDMap``'s own)."""
+    centerline = midline(left, right)
+    foot = project_points([point], centerline).s[0]
+    fraction = float(np.clip(foot / cumulative_arc_length(centerline)[-1], 0.0, 1.0))
     return np.vstack((at_fractions(left, np.array([fraction])), at_fractions(right, np.array([fraction]))))
 
 
