@@ -22,7 +22,8 @@ Decoder (stepwise)
     A GRU cell runs ``steps`` times. At each step it reads its kinematic state and attends to
     the fused tokens (that attention is the decoder's interpretability output), then predicts a
     velocity and a heading change, both bounded by tanh scaling:
-    ``v = v_low + (v_high - v_low) (tanh(a) + 1) / 2`` and
+    ``v = v_low + (v_high - v_low) (tanh(a) + 1) / 2`` (with ``standstill_margin`` m > 0 the range
+    starts m below v_low and is clamped at v_low, so that a standstill is reached exactly) and
     ``Δψ = tanh(b) · min(κ_max, a_lat,max / v̄²) · v̄ · dt`` with ``v̄`` the step's mean speed,
     i.e. the curvature within the vehicle's curvature and lateral-acceleration limits
     (``DecoderLimits``, checked against the vehicle file's validator limits by
@@ -86,6 +87,12 @@ class NetworkConfig:
     agent_prediction_steps: int = parameter(6, unit="-", low=1, high=100,
                                             description="steps of the auxiliary agent prediction (at step)")
     limits: DecoderLimits = field(default_factory=DecoderLimits)
+    standstill_margin: float = parameter(
+        0.0, unit="m/s", low=0.0, high=5.0,
+        description="the velocity's tanh range starts this far below limits.velocity's low end and is clamped "
+                    "there (straight-through while training): a standstill is then an ordinary output, not "
+                    "tanh's asymptote, which a plain range approaches only to about 0.2 m/s, 1.5 m of creep in "
+                    "8 s; 0: the plain range")
 
     def __post_init__(self) -> None:
         if self.d_model % self.heads:
@@ -208,6 +215,17 @@ class PlannerNetwork(nn.Module):
         # the auxiliary agent-prediction decoder
         self.agent_decoder = _mlp(d, d, config.agent_prediction_steps * 2)
 
+    def _bounded_speed(self, control: torch.Tensor, v_low: float, v_high: float) -> torch.Tensor:
+        """The step's velocity from its control: tanh-scaled into [v_low - margin, v_high], then
+        clamped at v_low. While training the clamp passes its gradient straight through, so that a
+        step predicted below a moving target is still pulled up."""
+        margin = self.config.standstill_margin
+        speed = (v_low - margin) + (v_high - v_low + margin) * 0.5 * (torch.tanh(control) + 1.0)
+        if margin == 0.0:
+            return speed
+        clamped = speed.clamp(min=v_low)
+        return speed + (clamped - speed).detach() if self.training else clamped
+
     def forward(self, agents, agent_mask, agent_class, map_points, map_attributes, map_mask, goal):
         config, limits = self.config, self.config.limits
         batch, agent_rows = agents.shape[0], agents.shape[1]
@@ -256,7 +274,7 @@ class PlannerNetwork(nn.Module):
             context, attention = self.decoder_attention(query, keys, values, padded)
             hidden = self.decoder_cell(torch.cat((context.squeeze(1), state), dim=-1), hidden)
             control = self.control_head(hidden)
-            new_speed = v_low + (v_high - v_low) * 0.5 * (torch.tanh(control[:, 0]) + 1.0)
+            new_speed = self._bounded_speed(control[:, 0], v_low, v_high)
             mean_speed = 0.5 * (speed + new_speed)
             curvature_bound = torch.clamp(limits.lateral_acceleration / mean_speed.square().clamp(min=1e-3),
                                           max=limits.curvature)

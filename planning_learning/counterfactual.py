@@ -1,4 +1,5 @@
-"""Counterfactual tests of the learned planner on encoded scenes (ego frame).
+"""Counterfactual tests of the learned planner on encoded scenes (ego frame), and the same kind of
+edits as training data (``augment_counterfactual``, below the tests).
 
 Two edits of a frame, each with its paired unedited frame:
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -69,26 +71,82 @@ def _candidates(samples: dict):
             yield k, sample, float(np.linalg.norm(sample["agents"][0, -1, 4:6])), points, directions
 
 
+def _green_light_rows(sample: dict) -> list[tuple[int, np.ndarray, float]]:
+    """Green traffic-light stop lines on route lanelets ahead of the ego, within view: (row, the
+    line's middle point, its distance), in the encoder's order (nearest first)."""
+    attributes, mask = sample["map_attributes"], sample["map_mask"]
+    route_lanelets = set(sample["map_lanelet_id"][mask & (attributes[:, _A["on_route"]] > 0.5)])
+    found = []
+    for row in np.flatnonzero(mask & (attributes[:, _A["kind_stop_line"]] > 0.5)
+                              & (attributes[:, _A["rule_traffic_light"]] > 0.5) & (attributes[:, _A["light_green"]] > 0.5)):
+        if int(sample["map_lanelet_id"][row]) not in route_lanelets:
+            continue
+        middle = sample["map_points"][row, :, 0:2].mean(axis=0)
+        distance = float(np.hypot(*middle))
+        if middle[0] > 0 and MIN_DISTANCE <= distance <= MAX_DISTANCE:
+            found.append((int(row), middle, distance))
+    return found
+
+
+def _turned_red(sample: dict, rows) -> dict:
+    edited = {key: value.copy() for key, value in sample.items()}
+    for row in rows:
+        light = edited["map_attributes"][row]
+        light[[_A[f"light_{state}"] for state in LIGHT_STATES]] = 0.0
+        light[_A["light_red"]] = 1.0
+    return edited
+
+
+def _route_point_at(points: np.ndarray, directions: np.ndarray, distance: float):
+    """The route point ahead nearest ``distance`` m from the ego and its unit direction; None where
+    the route in view does not reach that far (within 2 m)."""
+    ahead = points[:, 0] > 0
+    if not ahead.any():
+        return None
+    error = np.where(ahead, np.abs(np.linalg.norm(points, axis=1) - distance), np.inf)
+    nearest = int(np.argmin(error))
+    if error[nearest] > 2.0:
+        return None
+    return points[nearest], directions[nearest] / max(np.linalg.norm(directions[nearest]), 1e-9)
+
+
+def _lane_is_clear(sample: dict, centre: np.ndarray, direction: np.ndarray) -> bool:
+    """No agent now ahead of the ego on the line through ``centre`` (within 2.5 m of it, 60 m):
+    nothing already on the way to where a car would be inserted."""
+    agents, mask = sample["agents"], sample["agent_mask"]
+    others = np.flatnonzero(mask)[1:]
+    offset = agents[others, -1, 0:2] - centre
+    lateral = np.abs(direction[0] * offset[:, 1] - direction[1] * offset[:, 0])
+    return not ((np.linalg.norm(offset, axis=1) < 60.0) & (agents[others, -1, 0] > 0) & (lateral < 2.5)).any()
+
+
+def _with_stopped_car(sample: dict, centre: np.ndarray, heading: float, length: float, width: float) -> dict:
+    """``sample`` with a stopped car (its whole history, and its future, at ``centre``) in a free
+    agent row, else in the farthest."""
+    edited = {key: value.copy() for key, value in sample.items()}
+    mask = sample["agent_mask"]
+    row = int(np.flatnonzero(~mask)[0]) if (~mask).any() else len(mask) - 1
+    car = np.zeros_like(sample["agents"][row])
+    car[:, 0:2] = centre
+    car[:, 2], car[:, 3] = math.cos(heading), math.sin(heading)
+    car[:, 6], car[:, 7], car[:, 8] = length, width, 1.0
+    edited["agents"][row] = car
+    edited["agent_mask"][row] = True
+    edited["agent_class"][row] = int(ObjectClass.CAR)
+    if "agent_future" in edited:
+        edited["agent_future"][row] = centre
+        edited["agent_future_valid"][row] = True
+    return edited
+
+
 def red_light_edits(samples: dict) -> list[Edit]:
     edits = []
     for k, sample, v0, points, directions in _candidates(samples):
-        attributes = sample["map_attributes"]
-        route_lanelets = set(sample["map_lanelet_id"][sample["map_mask"] & (attributes[:, _A["on_route"]] > 0.5)])
-        for row in np.flatnonzero(sample["map_mask"] & (attributes[:, _A["kind_stop_line"]] > 0.5)
-                                  & (attributes[:, _A["rule_traffic_light"]] > 0.5)
-                                  & (attributes[:, _A["light_green"]] > 0.5)):
-            if int(sample["map_lanelet_id"][row]) not in route_lanelets:
-                continue
-            middle = sample["map_points"][row, :, 0:2].mean(axis=0)
-            distance = float(np.hypot(*middle))
-            if middle[0] <= 0 or not MIN_DISTANCE <= distance <= MAX_DISTANCE or distance < _braking_distance(v0):
+        for row, middle, distance in _green_light_rows(sample):
+            if distance < _braking_distance(v0):
                 continue
             normal = directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))]
-            edited = {key: value.copy() for key, value in sample.items()}
-            light = edited["map_attributes"][row]
-            light[[_A[f"light_{state}"] for state in LIGHT_STATES]] = 0.0
-            light[_A["light_red"]] = 1.0
-            edits.append(Edit(k, edited, middle, normal / max(np.linalg.norm(normal), 1e-9)))
+            edits.append(Edit(k, _turned_red(sample, [row]), middle, normal / max(np.linalg.norm(normal), 1e-9)))
             break
     return edits
 
@@ -98,33 +156,197 @@ def stopped_vehicle_edits(samples: dict) -> list[Edit]:
     for k, sample, v0, points, directions in _candidates(samples):
         if OBSTACLE_DISTANCE - OBSTACLE_LENGTH / 2.0 < _braking_distance(v0):
             continue
-        ahead = points[:, 0] > 0
-        if not ahead.any():
+        placed = _route_point_at(points, directions, OBSTACLE_DISTANCE)
+        if placed is None:
             continue
-        distance = np.where(ahead, np.abs(np.linalg.norm(points, axis=1) - OBSTACLE_DISTANCE), np.inf)
-        nearest = int(np.argmin(distance))
-        if distance[nearest] > 2.0:  # the route in view does not reach 50 m ahead
+        centre, direction = placed
+        if not _lane_is_clear(sample, centre, direction):  # something already on the way there: not a clean pair
             continue
-        centre, direction = points[nearest], directions[nearest] / max(np.linalg.norm(directions[nearest]), 1e-9)
-        agents, mask = sample["agents"], sample["agent_mask"]
-        others = np.flatnonzero(mask)[1:]
-        offset = agents[others, -1, 0:2] - centre
-        lateral = np.abs(direction[0] * offset[:, 1] - direction[1] * offset[:, 0])
-        blocking = (np.linalg.norm(offset, axis=1) < 60.0) & (agents[others, -1, 0] > 0) & (lateral < 2.5)
-        if blocking.any():  # something already on the way there: not a clean pair
-            continue
-        edited = {key: value.copy() for key, value in sample.items()}
-        row = int(np.flatnonzero(~mask)[0]) if (~mask).any() else len(mask) - 1  # a free row, else the farthest
-        car = np.zeros_like(agents[row])
-        heading = math.atan2(direction[1], direction[0])
-        car[:, 0:2] = centre
-        car[:, 2], car[:, 3] = math.cos(heading), math.sin(heading)
-        car[:, 6], car[:, 7], car[:, 8] = OBSTACLE_LENGTH, OBSTACLE_WIDTH, 1.0
-        edited["agents"][row] = car
-        edited["agent_mask"][row] = True
-        edited["agent_class"][row] = int(ObjectClass.CAR)
+        edited = _with_stopped_car(sample, centre, math.atan2(direction[1], direction[0]), OBSTACLE_LENGTH,
+                                   OBSTACLE_WIDTH)
         edits.append(Edit(k, edited, centre - direction * OBSTACLE_LENGTH / 2.0, direction))
     return edits
+
+
+# ------------------------------------------------------------------------ training augmentation
+#
+# The same two situations as training data (ChauffeurNet's idea: synthesise what the logs rarely
+# show): a frame whose driver drove on becomes one with a red light or a stopped car ahead, and its
+# target becomes the recorded path, driven as recorded until a braking envelope that stops before
+# the line or behind the car. Green lights of the map ahead are rare (about 3 % of the simulated
+# frames in which the driver keeps moving), so stop lines are drawn across the route too, some of
+# them green with the recorded target. Distances, car sizes and placement are drawn, not the
+# tests' fixed ones, and the edited frames are a share of each batch beside the unedited ones.
+
+COMFORT_BRAKING = 2.0  # m/s^2: the envelope's deceleration where less would do (a good driver's)
+LIGHT_GAP = 1.0  # m kept between the front bumper and the stop line
+CAR_GAP = STOP_GAP  # m kept behind the stopped car
+ON_PATH = 1.5  # m: the line's or the car's point must lie this close to the recorded path
+ENVELOPE_STEP = 0.05  # s
+NEW_LIGHT_GREEN = 0.3  # share of drawn stop lines that are green
+
+
+def stopping_future(future: np.ndarray, v0: float, stop: float, braking: float) -> np.ndarray:
+    """``future`` ([x, y, heading, speed] per ``FUTURE_STEP``, ego frame) driven along its own path
+    as recorded, but never faster than the envelope sqrt(2 * braking * (stop - s)) at arc length s:
+    it stops at ``stop`` m along the path."""
+    from planning_learning.samples import FUTURE_STEP
+
+    path = np.vstack((np.zeros(2), future[:, 0:2]))
+    arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
+    heading = np.unwrap(np.concatenate(([0.0], future[:, 2])))
+    times = FUTURE_STEP * np.arange(len(future) + 1)
+    speeds = np.concatenate(([v0], future[:, 3]))
+    s, out = 0.0, np.empty_like(future)
+    steps = int(round(FUTURE_STEP / ENVELOPE_STEP))
+    for k in range(len(future)):
+        for j in range(steps):
+            t = times[k] + j * ENVELOPE_STEP
+            left = stop - s
+            v = 0.0 if left < 0.02 else min(float(np.interp(t, times, speeds)), math.sqrt(2.0 * braking * left))
+            s = min(s + v * ENVELOPE_STEP, stop)
+        s = min(s, arc[k + 1])
+        ahead = stop - s
+        speed = 0.0 if ahead < 0.02 else min(float(speeds[k + 1]), math.sqrt(2.0 * braking * ahead))
+        out[k] = (np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1]),
+                  math.remainder(float(np.interp(s, arc, heading)), 2 * math.pi), speed)
+    return out.astype(future.dtype)
+
+
+def _arc_to(future: np.ndarray, point: np.ndarray) -> float | None:
+    """Arc length along the recorded path (from the ego) to where it passes ``point``; None where
+    it passes farther than ``ON_PATH`` or ends before it."""
+    path = np.vstack((np.zeros(2), future[:, 0:2]))
+    start, step = path[:-1], np.diff(path, axis=0)
+    length = np.linalg.norm(step, axis=1)
+    along = np.clip(np.einsum("ij,ij->i", point - start, step) / np.maximum(length ** 2, 1e-12), 0.0, 1.0)
+    miss = np.linalg.norm(start + along[:, None] * step - point, axis=1)
+    k = int(np.argmin(miss))
+    if miss[k] > ON_PATH or (k == len(step) - 1 and along[k] >= 1.0):
+        return None
+    return float(np.sum(length[:k]) + along[k] * length[k])
+
+
+def _stopped(sample: dict, point: np.ndarray, gap: float, front: float, v0: float,
+             max_braking: float) -> np.ndarray | None:
+    """The sample's future stopping with the front bumper ``gap`` before ``point``; None where its
+    path misses the point or stopping there takes more than ``max_braking``."""
+    arc = _arc_to(sample["future"], point)
+    if arc is None:
+        return None
+    stop = arc - front - gap
+    if stop <= 1.0 or v0 * v0 / (2.0 * stop) > max_braking:
+        return None
+    return stopping_future(sample["future"], v0, stop, max(COMFORT_BRAKING, v0 * v0 / (2.0 * stop)))
+
+
+def _red_light_sample(sample, rng, v0, points, directions, front, max_braking):
+    rows = _green_light_rows(sample)
+    if not rows:
+        return None
+    row, middle, _ = rows[0]  # the first light the driver meets
+    future = _stopped(sample, middle, LIGHT_GAP, front, v0, max_braking)
+    if future is None:
+        return None
+    same_line = [r for r, _, _ in rows if sample["map_lanelet_id"][r] == sample["map_lanelet_id"][row]]
+    return {**_turned_red(sample, same_line), "future": future}
+
+
+def _place_ahead(sample, rng, v0, points, directions, front, max_braking, reach: float):
+    """A drawn point on the clear route ahead, far enough to stop before it with at most
+    ``max_braking`` (``reach`` m of the obstacle before its point), and its unit direction."""
+    nearest = max(MIN_DISTANCE, v0 * v0 / (2.0 * max_braking) + front + reach + 1.0)
+    if nearest >= MAX_DISTANCE:
+        return None
+    placed = _route_point_at(points, directions, float(rng.uniform(nearest, MAX_DISTANCE)))
+    if placed is None or not _lane_is_clear(sample, *placed):
+        return None
+    return placed
+
+
+def _stopped_car_sample(sample, rng, v0, points, directions, front, max_braking):
+    length, width = float(rng.uniform(4.0, 5.2)), float(rng.uniform(1.7, 2.0))
+    placed = _place_ahead(sample, rng, v0, points, directions, front, max_braking, CAR_GAP + length / 2.0)
+    if placed is None:
+        return None
+    centre, direction = placed
+    normal = np.array([-direction[1], direction[0]])
+    centre = centre + normal * float(rng.uniform(-0.3, 0.3))
+    heading = math.atan2(direction[1], direction[0]) + float(rng.normal(0.0, 0.03))
+    future = _stopped(sample, centre - direction * length / 2.0, CAR_GAP, front, v0, max_braking)
+    if future is None:
+        return None
+    return {**_with_stopped_car(sample, centre, heading, length, width), "future": future}
+
+
+def _new_light_sample(sample, rng, v0, points, directions, front, max_braking):
+    """A traffic-light stop line drawn across the route ahead: red (the target stops before it) or,
+    in ``NEW_LIGHT_GREEN`` of the cases, green (the target as recorded), so that the line's state
+    and not its presence decides."""
+    placed = _place_ahead(sample, rng, v0, points, directions, front, max_braking, LIGHT_GAP)
+    if placed is None:
+        return None
+    centre, direction = placed
+    attributes, mask = sample["map_attributes"], sample["map_mask"]
+    lanes = np.flatnonzero(mask & (attributes[:, _A["kind_centerline"]] > 0.5) & (attributes[:, _A["on_route"]] > 0.5))
+    lane = lanes[int(np.argmin(np.linalg.norm(sample["map_points"][lanes, :, 0:2] - centre, axis=-1).min(axis=1)))]
+    green = rng.random() < NEW_LIGHT_GREEN
+    future = sample["future"]
+    if not green:
+        future = _stopped(sample, centre, LIGHT_GAP, front, v0, max_braking)
+        if future is None:
+            return None
+    normal = np.array([-direction[1], direction[0]]) * (1.0 if rng.random() < 0.5 else -1.0)
+    half = 0.5 * max(float(attributes[lane, _A["width"]]), 2.5)
+    count = sample["map_points"].shape[1]
+    line = centre + np.linspace(-half, half, count)[:, None] * normal
+    edited = {key: value.copy() for key, value in sample.items()}
+    row = int(np.flatnonzero(~mask)[0]) if (~mask).any() else len(mask) - 1  # a free row, else the farthest
+    edited["map_points"][row] = np.column_stack((line, np.tile(normal, (count, 1))))
+    edited["map_attributes"][row] = 0.0
+    edited["map_attributes"][row, [_A["kind_stop_line"], _A["rule_traffic_light"]]] = 1.0
+    edited["map_attributes"][row, _A["light_green" if green else "light_red"]] = 1.0
+    edited["map_mask"][row] = True
+    edited["map_lanelet_id"][row] = sample["map_lanelet_id"][lane]
+    return {**edited, "future": future}
+
+
+EDITS = {"map_light": _red_light_sample, "new_light": _new_light_sample, "stopped_car": _stopped_car_sample}
+
+
+def augment_counterfactual(batch: dict, rng: np.random.Generator, share: float, front: float,
+                           max_braking: float = 3.5, kinds: Sequence[str] = tuple(EDITS)) -> dict:
+    """A seeded share of ``batch``'s frames (those whose driver keeps moving, as the tests' frames)
+    edited, with the stopping target: a green light of the map ahead on the route turned red where
+    there is one, else a drawn stop line (red, or green with the target as recorded) or a stopped
+    car on the clear route ahead. ``front`` (m): rear axle to front bumper of the ego (pseudo-ego
+    rows: half their own length, their reference being their centre). ``kinds`` (of ``EDITS``)
+    limits the edits drawn. Frames that allow no edit stay as they are."""
+    unknown = set(kinds) - set(EDITS)
+    if unknown:
+        raise ValueError(f"unknown counterfactual edits {sorted(unknown)}; known: {sorted(EDITS)}")
+    drawn = [EDITS[kind] for kind in kinds if kind != "map_light"]
+    first = [_red_light_sample] if "map_light" in kinds else []
+    batch = {key: value.copy() for key, value in batch.items()}
+    chosen = np.flatnonzero(rng.random(len(batch["future"])) < share)
+    for k in chosen:
+        sample = {key: value[k] for key, value in batch.items()}
+        if float(sample["future"][:, 3].min()) <= MOVING:
+            continue
+        points, directions = _route_points(sample)
+        if not len(points):
+            continue
+        v0 = float(np.linalg.norm(sample["agents"][0, -1, 4:6]))
+        ego_front = 0.5 * float(sample["agents"][0, -1, 6]) if sample.get("pseudo_ego", False) else front
+        makers = list(drawn)
+        rng.shuffle(makers)
+        for make in first + makers:  # a light of the map first: the rarest edit
+            edited = make(sample, rng, v0, points, directions, ego_front, max_braking)
+            if edited is not None:
+                for key, value in edited.items():
+                    batch[key][k] = value
+                break
+    return batch
 
 
 def _stack(scenes: list[dict]) -> dict:
@@ -154,4 +376,5 @@ def run_counterfactuals(network, samples: dict, front: float) -> dict:
     return report
 
 
-__all__ = ["red_light_edits", "run_counterfactuals", "stopped_vehicle_edits"]
+__all__ = ["EDITS", "augment_counterfactual", "red_light_edits", "run_counterfactuals", "stopped_vehicle_edits",
+           "stopping_future"]

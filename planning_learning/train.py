@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from planning_common.params import flatten, load_parameters, parameter
+from planning_learning.counterfactual import augment_counterfactual
 from planning_learning.loss import LossWeights, imitation_loss
 from planning_learning.samples import augment
 from planning_learning.training_data import SampleSet, braking_frames, manifest_hash, tensors, with_grounding
@@ -82,6 +83,13 @@ class Augmentation:
     heading_noise: float = parameter(0.03, unit="rad", low=0.0, high=1.0, description="history heading noise")
     speed_noise: float = parameter(0.3, unit="m/s", low=0.0, high=10.0, description="history velocity noise")
     dropout: float = parameter(0.1, unit="-", low=0.0, high=1.0, description="share of non-interacting agents dropped")
+    counterfactual: float = parameter(0.0, unit="-", low=0.0, high=1.0,
+                                      description="share of each batch's frames edited to a red light (of the map, "
+                                                  "or a stop line drawn across the route) or a stopped car ahead, "
+                                                  "the target stopping before it "
+                                                  "(counterfactual.augment_counterfactual); 0: none")
+    counterfactual_braking: float = parameter(3.5, unit="m/s^2", low=0.5, high=10.0,
+                                              description="the most braking an edited frame's stop may need")
 
 
 @dataclass(frozen=True)
@@ -190,7 +198,9 @@ class Trainer:
         except ValueError:
             self.val_set = None  # no validation logs in these domains: reported in the history
         network_config = load_network_config(config.network)
-        problems = check_limits(network_config.limits, load_vehicle())
+        vehicle = load_vehicle()
+        self.front = vehicle.dimensions.rear_axle_to_front_bumper
+        problems = check_limits(network_config.limits, vehicle)
         if problems:
             raise ValueError(f"{config.network}: decoder limits outside the vehicle's: {'; '.join(problems)}")
         torch.manual_seed(_seed(config.seed, 0))
@@ -256,6 +266,9 @@ class Trainer:
         a = self.config.augmentation
         if a.enable:
             rng = np.random.default_rng(_seed(self.config.seed, 3, step))
+            if a.counterfactual > 0.0:  # before the noise: the edits read the recorded histories
+                batch = augment_counterfactual(batch, np.random.default_rng(_seed(self.config.seed, 4, step)),
+                                               a.counterfactual, self.front, a.counterfactual_braking)
             batch = augment(batch, rng, position_noise=a.position_noise, heading_noise=a.heading_noise,
                             speed_noise=a.speed_noise, dropout=a.dropout)
         share = slice(self.distributed.rank, None, self.distributed.world)
@@ -450,6 +463,7 @@ def data_licence(domains) -> str:
 
 
 def model_card(trainer: Trainer, digest: str, wall: float, licence: str) -> str:
+    from behavior_planner_node.model_file import file_sha256
     from behavior_planner_node.network import parameter_count
 
     train = trainer.train_set
@@ -460,6 +474,8 @@ def model_card(trainer: Trainer, digest: str, wall: float, licence: str) -> str:
              f"- model file: `{MODEL}`, SHA-256 `{digest}`, {parameter_count(trainer.network)} parameters",
              f"- trained by `hplan train {trainer.config_path or '<config>'}`: {trainer.step} steps, "
              f"{wall / 60:.1f} min of training (over every start of the run)",
+             *([f"- fine-tuned from `{trainer.config.init_from}`, SHA-256 `{file_sha256(trainer.config.init_from)}`"]
+               if trainer.config.init_from else []),
              f"- data licence: {licence}", "", "## Training data", "",
              f"{len(train)} samples of {len(set(train.log_uid))} logs (the exact logs: `manifest.json`):", ""]
     lines += [f"- `{domain}`: {count}" for domain, count in sorted(domains.items())]

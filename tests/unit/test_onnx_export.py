@@ -31,12 +31,13 @@ def real_scenes(tmp_path_factory):
     return load_shards(root / "dataset", echo=lambda _: None)
 
 
-def test_onnx_runtime_matches_pytorch_on_real_and_padded_scenes(real_scenes, tmp_path):
+@pytest.mark.parametrize("standstill_margin", [0.0, 1.0])
+def test_onnx_runtime_matches_pytorch_on_real_and_padded_scenes(real_scenes, tmp_path, standstill_margin):
     assert len(real_scenes["agents"]) >= 8
     assert (~real_scenes["agent_mask"]).any()  # padded agent rows in real scenes too
     torch.manual_seed(3)
-    network = PlannerNetwork(NetworkConfig(d_model=64, heads=4, encoder_layers=2, feedforward=128),
-                             load_encoder_params()).eval()
+    network = PlannerNetwork(NetworkConfig(d_model=64, heads=4, encoder_layers=2, feedforward=128,
+                                           standstill_margin=standstill_margin), load_encoder_params()).eval()
     model = tmp_path / "model.safetensors"
     save_model(model, network, name="parity", version="1")
     report = export_onnx(model, tmp_path / "model.onnx", real_scenes)

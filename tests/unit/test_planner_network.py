@@ -59,6 +59,25 @@ def test_positions_are_the_kinematic_integral_of_the_bounded_velocity_and_headin
     assert torch.allclose(out["positions"], xy, atol=1e-4)
 
 
+def test_a_standstill_margin_makes_zero_speed_an_ordinary_output_still_pulled_up_while_training():
+    scene = load_encoder_params()
+    plain = PlannerNetwork(SMALL, scene).eval()
+    margin = PlannerNetwork(dataclasses.replace(SMALL, standstill_margin=1.0), scene).eval()
+    v_low, v_high = SMALL.limits.velocity
+    control = torch.tensor([-6.0, -1.6, 0.0, 3.0], requires_grad=True)
+    assert torch.all(plain._bounded_speed(control, v_low, v_high) > v_low)  # tanh's asymptote: never standing
+    speed = margin._bounded_speed(control, v_low, v_high)
+    assert torch.all(speed[:2] == v_low) and torch.all(speed[2:] > v_low) and torch.all(speed <= v_high)
+    speed.sum().backward()
+    assert torch.all(control.grad[:2] == 0.0)  # at inference a clamp
+    margin.train()
+    control.grad = None
+    trained = margin._bounded_speed(control, v_low, v_high)
+    assert torch.equal(trained.detach(), speed.detach())  # the same values ...
+    trained.sum().backward()
+    assert control.grad[1] > 0.5  # ... but a clamped step below a moving target still gets its gradient
+
+
 def test_padded_slots_neither_change_the_output_nor_receive_attention(network):
     inputs = _busy_inputs()
     garbage = [t.clone() for t in inputs]

@@ -14,10 +14,11 @@ import torch
 import yaml
 from safetensors.torch import load_file
 
+from behavior_planner_node.model_file import INPUT_NAMES
 from planning_learning.loss import LossWeights, imitation_loss
 from planning_learning.train import CHECKPOINT, MODEL, Trainer, free_loopback_port, load_train_config, \
     torchrun_command
-from tests.fixtures.driving_logs.make_logs import small_dataset
+from tests.fixtures.driving_logs.make_logs import lap_log, small_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL_NETWORK = {"d_model": 32, "heads": 2, "encoder_layers": 1, "feedforward": 64, "dropout": 0.1, "steps": 16,
@@ -176,3 +177,24 @@ def test_the_promotion_rule_refuses_a_seeded_worse_candidate_and_promotes_a_bett
         other = {**reports["worse"], "domains": {d: {**e, "samples": e["samples"] + 1}
                                                  for d, e in reports["worse"]["domains"].items()}}
         judge(reports["trained"], other)
+
+
+def test_counterfactual_augmentation_edits_a_share_of_each_batch_and_leaves_the_rest_as_drawn(tmp_path):
+    from planning_learning.samples import build_dataset
+
+    for k in range(6):  # a clear road: every frame can take a stopped car ahead
+        lap_log(tmp_path / "logs" / f"log{k}", f"{k:03d}", speed=6.0 + k, lead=False)
+    build_dataset([tmp_path / "logs"], tmp_path / "dataset", stride=0.5, echo=lambda _: None)
+    plain = Trainer(load_train_config(_config(tmp_path, "plain")), echo=lambda _: None)
+    edited = Trainer(load_train_config(_config(tmp_path, "edited", augmentation={"counterfactual": 0.5})),
+                     echo=lambda _: None)
+    (inputs, before), (edited_inputs, after) = plain.batch(0), edited.batch(0)
+    map_mask = INPUT_NAMES.index("map_mask")
+    added_agents = after["agent_mask"].sum(dim=1) - before["agent_mask"].sum(dim=1)
+    added_lines = edited_inputs[map_mask].sum(dim=1) - inputs[map_mask].sum(dim=1)
+    changed = (added_agents + added_lines > 0).numpy()
+    assert 0 < changed.sum() < len(changed) and torch.all(added_agents + added_lines <= 1)
+    stops = (after["future"][:, -1, 3] == 0.0).numpy()
+    assert not (before["future"][:, -1, 3] == 0.0).any() and stops.any() and not (stops & ~changed).any()
+    for name in ("future", "agent_mask", "agent_future"):  # the other frames: the same draw as without
+        assert torch.equal(after[name][~changed], before[name][~changed]), name
