@@ -91,8 +91,8 @@ class NetworkConfig:
         0.0, unit="m/s", low=0.0, high=5.0,
         description="the velocity's tanh range starts this far below limits.velocity's low end and is clamped "
                     "there (straight-through while training): a standstill is then an ordinary output, not "
-                    "tanh's asymptote, which a plain range approaches only to about 0.2 m/s, 1.5 m of creep in "
-                    "8 s; 0: the plain range")
+                    "tanh's asymptote, which the plain range's model 3 approaches only to about 0.14 m/s; "
+                    "0: the plain range")
 
     def __post_init__(self) -> None:
         if self.d_model % self.heads:

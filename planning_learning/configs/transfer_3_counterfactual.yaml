@@ -3,7 +3,7 @@
 # in which the driver keeps moving is edited to a red light (a green one of the map turned red, or
 # a stop line drawn across the route) or a stopped car ahead, with a target that stops before it
 # (planning_learning.counterfactual.augment_counterfactual) -- and a reachable standstill
-# (network_standstill.yaml: model 3's network creeps about 1.5 m in 8 s where it should stand).
+# (network_standstill.yaml: model 3's network ends at about 0.14 m/s where its driver stands).
 # About 20 min on this 2-core machine (3 epochs, 2,412 steps). Data: hplan data expert --count 90
 # --seed 1000 --out out/expert90, then hplan data build --from out/expert90 --out out/datasets/sim.
 # Measured: 24.2 min; counterfactual tests 79.6 % / 96.3 % on the validation frames against model

@@ -120,6 +120,7 @@ def test_retrain_fine_tunes_resumably_evaluates_both_on_the_same_samples_and_ref
     assert report["parent"]["sha256"] == file_sha256(parent) and len(report["relabelled"]) == 1
     config = yaml.safe_load((out / "fine_tune.yaml").read_text())["/**"]["ros__parameters"]
     assert config["init_from"] == str(parent) and config["data"]["repeat_domains"] == ["events"]
+    assert f"fine-tuned from `{parent}`, SHA-256 `{file_sha256(parent)}`" in (out / "run" / "model_card.md").read_text()
     assert config["data"]["datasets"] == [str(base / "dataset"), str(out / "dataset")]
     candidate = load_model(out / "run" / "model.safetensors").network.state_dict()
     start = load_model(parent).network.state_dict()
