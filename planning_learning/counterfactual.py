@@ -59,16 +59,24 @@ def _braking_distance(v0: float) -> float:
     return v0 * v0 / (2.0 * MAX_BRAKING) + STOP_GAP
 
 
+def _qualifying(sample: dict):
+    """(the ego's speed, the route's points and directions) of a frame whose recorded future keeps
+    moving and whose route is in view; None for any other frame."""
+    if float(sample["future"][:, 3].min()) <= MOVING:
+        return None
+    points, directions = _route_points(sample)
+    if not len(points):
+        return None
+    return float(np.linalg.norm(sample["agents"][0, -1, 4:6])), points, directions
+
+
 def _candidates(samples: dict):
-    """Each frame whose recorded future keeps moving and whose route is in view: (index, the
-    frame, its speed, the route's points and directions)."""
+    """Each qualifying frame: (index, the frame, its speed, the route's points and directions)."""
     for k in range(len(samples["future"])):
         sample = {key: value[k] for key, value in samples.items()}
-        if float(sample["future"][:, 3].min()) <= MOVING:
-            continue
-        points, directions = _route_points(sample)
-        if len(points):
-            yield k, sample, float(np.linalg.norm(sample["agents"][0, -1, 4:6])), points, directions
+        found = _qualifying(sample)
+        if found is not None:
+            yield (k, sample, *found)
 
 
 def _green_light_rows(sample: dict) -> list[tuple[int, np.ndarray, float]]:
@@ -120,12 +128,16 @@ def _lane_is_clear(sample: dict, centre: np.ndarray, direction: np.ndarray) -> b
     return not ((np.linalg.norm(offset, axis=1) < 60.0) & (agents[others, -1, 0] > 0) & (lateral < 2.5)).any()
 
 
+def _free_row(mask: np.ndarray) -> int:
+    """The first padded row, else the last (the farthest: rows are nearest first)."""
+    return int(np.flatnonzero(~mask)[0]) if (~mask).any() else len(mask) - 1
+
+
 def _with_stopped_car(sample: dict, centre: np.ndarray, heading: float, length: float, width: float) -> dict:
     """``sample`` with a stopped car (its whole history, and its future, at ``centre``) in a free
     agent row, else in the farthest."""
     edited = {key: value.copy() for key, value in sample.items()}
-    mask = sample["agent_mask"]
-    row = int(np.flatnonzero(~mask)[0]) if (~mask).any() else len(mask) - 1
+    row = _free_row(sample["agent_mask"])
     car = np.zeros_like(sample["agents"][row])
     car[:, 0:2] = centre
     car[:, 2], car[:, 3] = math.cos(heading), math.sin(heading)
@@ -199,11 +211,11 @@ def stopping_future(future: np.ndarray, v0: float, stop: float, braking: float) 
     speeds = np.concatenate(([v0], future[:, 3]))
     s, out = 0.0, np.empty_like(future)
     steps = int(round(FUTURE_STEP / ENVELOPE_STEP))
+    recorded = np.interp(times[:-1, None] + ENVELOPE_STEP * np.arange(steps), times, speeds)  # (T, steps)
     for k in range(len(future)):
         for j in range(steps):
-            t = times[k] + j * ENVELOPE_STEP
             left = stop - s
-            v = 0.0 if left < 0.02 else min(float(np.interp(t, times, speeds)), math.sqrt(2.0 * braking * left))
+            v = 0.0 if left < 0.02 else min(float(recorded[k, j]), math.sqrt(2.0 * braking * left))
             s = min(s + v * ENVELOPE_STEP, stop)
         s = min(s, arc[k + 1])
         ahead = stop - s
@@ -301,7 +313,7 @@ def _new_light_sample(sample, rng, v0, points, directions, front, max_braking):
     count = sample["map_points"].shape[1]
     line = centre + np.linspace(-half, half, count)[:, None] * normal
     edited = {key: value.copy() for key, value in sample.items()}
-    row = int(np.flatnonzero(~mask)[0]) if (~mask).any() else len(mask) - 1  # a free row, else the farthest
+    row = _free_row(mask)
     edited["map_points"][row] = np.column_stack((line, np.tile(normal, (count, 1))))
     edited["map_attributes"][row] = 0.0
     edited["map_attributes"][row, [_A["kind_stop_line"], _A["rule_traffic_light"]]] = 1.0
@@ -331,12 +343,10 @@ def augment_counterfactual(batch: dict, rng: np.random.Generator, share: float, 
     chosen = np.flatnonzero(rng.random(len(batch["future"])) < share)
     for k in chosen:
         sample = {key: value[k] for key, value in batch.items()}
-        if float(sample["future"][:, 3].min()) <= MOVING:
+        found = _qualifying(sample)
+        if found is None:
             continue
-        points, directions = _route_points(sample)
-        if not len(points):
-            continue
-        v0 = float(np.linalg.norm(sample["agents"][0, -1, 4:6]))
+        v0, points, directions = found
         ego_front = 0.5 * float(sample["agents"][0, -1, 6]) if sample.get("pseudo_ego", False) else front
         makers = list(drawn)
         rng.shuffle(makers)
