@@ -96,7 +96,9 @@ def test_selects_supervised_then_falls_back_and_records_an_event(ros, tmp_path):
 
     publisher = tester.create_timer(0.05, inputs.publish)
     assert ros.spin_until(lambda: heard[T.SWITCH_DECISION][-1].reason_code == Reason.SUPERVISED_OK, timeout=3.0)
-    assert ros.spin_until(lambda: heard[T.SELECTED][-1].source == TrajectorySource.SUPERVISED, timeout=1.0)
+    # the selection travels on its own topic and may arrive after the decision: an empty list is "not yet"
+    assert ros.spin_until(lambda: heard[T.SELECTED] and heard[T.SELECTED][-1].source == TrajectorySource.SUPERVISED,
+                          timeout=1.0)
     decision = heard[T.SWITCH_DECISION][-1]
     assert decision.selected_source == TrajectorySource.SUPERVISED and decision.selected_sequence_number == SEQ
     assert list(decision.input_names) == ["supervised", "supervision_status", "fallback", "ego_state", "objects",
