@@ -49,12 +49,16 @@ def import_command(src: str, out: str, map_ref: str | None) -> None:
 @click.option("--map", "map_refs", multiple=True,
               help="maps to draw from (repeatable): a shipped map name, an .osm file, or a folder searched for "
                    "imported map.osm files (hplan data import output); default: urban and test_track")
+@click.option("--expert-config", "expert_config", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="the expert's parameter file (default: planning_sim/config/expert.yaml; "
+                   "planning_sim/config/expert_v1.yaml is the one the shipped model's data came from)")
 def expert(count: int, seed: int, out: str, workers: int | None, perturb_share: float,
-           map_refs: tuple[str, ...]) -> None:
+           map_refs: tuple[str, ...], expert_config: str | None) -> None:
     """Generate COUNT expert demonstrations in-process (no ROS) on every core and write them as
     logs; prints the throughput and the samples they will give."""
     import os
 
+    from planning_common.params import ParameterError
     from planning_learning.expert_data import generate_episodes
     from planning_learning.generator import SHIPPED, expand_maps
 
@@ -64,8 +68,11 @@ def expert(count: int, seed: int, out: str, workers: int | None, perturb_share: 
     except ValueError as error:
         raise click.BadParameter(str(error), param_hint="--map") from None
     with click.progressbar(length=count, label=f"expert episodes on {workers} process(es)") as bar:
-        report = generate_episodes(count, seed, out, workers=workers, perturb_share=perturb_share, maps=maps,
-                                   progress=lambda _: bar.update(1))
+        try:
+            report = generate_episodes(count, seed, out, workers=workers, perturb_share=perturb_share, maps=maps,
+                                       expert_config=expert_config, progress=lambda _: bar.update(1))
+        except ParameterError as error:
+            raise click.BadParameter(str(error), param_hint="--expert-config") from None
     click.echo(f"{report['episodes']} episodes ({len(report['failed'])} failed), {report['simulated_s'] / 3600:.2f} h "
                f"simulated in {report['wall_s']:.0f} s: {report['sim_per_wall']}x real time on {workers} process(es)")
     for failure in report["failed"][:FAILURES_SHOWN]:
@@ -129,9 +136,10 @@ def bench_scene_command(calls: int) -> None:
 @bench.command("expert")
 @click.option("--scenario", "scenario_name", default="test_track_lap", show_default=True, help="a shipped scenario")
 def bench_expert(scenario_name: str) -> None:
-    """The expert's time to goal against the fallback's (the same in-process loop) and against the
-    least time the posted limits and the OCP's bounds allow."""
-    from planning_sim.expert import ExpertDriver, drive_episode, minimum_time_to_goal
+    """The expert's time to goal against its frozen v1 (no corner cutting), the fallback's (the same
+    in-process loop) and the least time the posted limits and the OCP's bounds allow."""
+    from planning_sim.expert import EXPERT_V1_CONFIG, ExpertDriver, drive_episode, load_expert_params, \
+        minimum_time_to_goal
     from planning_sim.scenario import load_shipped_scenario
     from planning_sim.world import World
     from safety_fallback_node.core import load_fallback_params
@@ -139,17 +147,19 @@ def bench_expert(scenario_name: str) -> None:
     scenario = load_shipped_scenario(scenario_name)
     minimum = minimum_time_to_goal(World(scenario))
     rows = []
-    for name in ("expert", "fallback"):
+    drivers = (("expert", load_expert_params()), ("expert v1 (no corner cutting)", load_expert_params(EXPERT_V1_CONFIG)),
+               ("fallback", load_fallback_params()))
+    for name, params in drivers:
         world = World(scenario)
-        driver = None if name == "expert" else ExpertDriver(world.hdmap, load_fallback_params())
-        episode = drive_episode(world, driver)
+        episode = drive_episode(world, ExpertDriver(world.hdmap, params, world.vehicle))
         m = episode.summary["metrics"]
-        rows.append((name, m["time_to_goal"], episode.valid_share, m["collisions"], m["speed_limit_exceedance_time"]))
-    click.echo(f"{scenario_name}: least time the limits allow {minimum:.1f} s")
-    for name, time_to_goal, valid, collisions, speeding in rows:
+        rows.append((name, m["time_to_goal"], episode.valid_share, m["collisions"], m["speed_limit_exceedance_time"],
+                     m["lane_departure_time"]))
+    click.echo(f"{scenario_name}: least time the limits allow {minimum:.1f} s (along the lanes' own lines)")
+    for name, time_to_goal, valid, collisions, speeding, off_lane in rows:
         shown = "not reached" if time_to_goal is None else f"{time_to_goal:.1f} s ({time_to_goal / minimum:.3f}x)"
-        click.echo(f"  {name:8s} time to goal {shown}, validator {valid:.1%} of cycles, {collisions} collisions, "
-                   f"{speeding:.1f} s above a limit")
+        click.echo(f"  {name:29s} time to goal {shown}, validator {valid:.1%} of cycles, {collisions} collisions, "
+                   f"{speeding:.1f} s above a limit, {off_lane:.1f} s off the lanes")
 
 
 COMMANDS = [data, bench]

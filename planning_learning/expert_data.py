@@ -16,6 +16,7 @@ is what the log records from there.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -72,10 +73,12 @@ def episode_log(episode, domain: str, log_id: str, source: str) -> DrivingLog:
     return log_from_states(domain, log_id, "expert", source, episode.ego, episode.objects, episode.lights)
 
 
-def run_episode(seed: int, out: str, perturb_share: float, maps: tuple[str, ...]) -> EpisodeResult:
-    """Generate, drive and write one episode (a process-pool task)."""
+def run_episode(seed: int, out: str, perturb_share: float, maps: tuple[str, ...],
+                expert_config: str | None = None) -> EpisodeResult:
+    """Generate, drive and write one episode (a process-pool task), with the expert of
+    ``expert_config`` (default: the shipped ``planning_sim/config/expert.yaml``)."""
     from planning_learning.generator import generate
-    from planning_sim.expert import drive_episode
+    from planning_sim.expert import EXPERT_CONFIG, ExpertDriver, drive_episode, load_expert_params
     from planning_sim.scenario import parse_scenario
     from planning_sim.world import World
 
@@ -93,7 +96,8 @@ def run_episode(seed: int, out: str, perturb_share: float, maps: tuple[str, ...]
     try:
         scenario = parse_scenario(document, base_dir=folder)
         world = World(scenario)
-        episode = drive_episode(world, perturb=_perturbation(rng, scenario.duration) if perturbed else None)
+        expert = ExpertDriver(world.hdmap, load_expert_params(expert_config or EXPERT_CONFIG), world.vehicle)
+        episode = drive_episode(world, expert, perturb=_perturbation(rng, scenario.duration) if perturbed else None)
     except Exception as error:  # noqa: BLE001 -- one bad episode must not stop a run of thousands
         return EpisodeResult(seed, str(folder), family, 0.0, time.perf_counter() - started, 0, 0, 0, 0, 0.0, perturbed,
                              f"{type(error).__name__}: {error}")
@@ -108,7 +112,8 @@ def run_episode(seed: int, out: str, perturb_share: float, maps: tuple[str, ...]
                            float(metrics["speed_limit_exceedance_time"]), perturbed)
     # the cycles the fallback drove (the expert's plan refused): no demonstration there (samples.py)
     fallback_times = [round(ego.stamp, 6) for ego, plan in zip(episode.ego, episode.plans) if plan is None]
-    (folder / "episode.json").write_text(json.dumps({**result.__dict__, "fallback_times": fallback_times,
+    (folder / "episode.json").write_text(json.dumps({**result.__dict__, "expert_config": str(expert_config or EXPERT_CONFIG),
+                                                     "fallback_times": fallback_times,
                                                      "failures": episode.failures,
                                                      "first_failures": episode.first_failures,
                                                      "summary": episode.summary}, indent=1, default=str) + "\n")
@@ -116,15 +121,21 @@ def run_episode(seed: int, out: str, perturb_share: float, maps: tuple[str, ...]
 
 
 def generate_episodes(count: int, seed: int, out: str | Path, *, workers: int, perturb_share: float = 0.3,
-                      maps: tuple[str, ...] = ("urban", "test_track"),
+                      maps: tuple[str, ...] = ("urban", "test_track"), expert_config: str | Path | None = None,
                       progress: Callable[[EpisodeResult], None] | None = None) -> dict:
-    """``count`` episodes from seed ``seed`` on ``workers`` processes; the run's report."""
+    """``count`` episodes from seed ``seed`` on ``workers`` processes, driven by the expert of
+    ``expert_config`` (default: the shipped one; checked before any episode starts); the run's report."""
+    from planning_sim.expert import EXPERT_CONFIG, load_expert_params
+
+    config = Path(expert_config or EXPERT_CONFIG)
+    load_expert_params(config)  # a bad file fails the run here, with its parameter, not every episode
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     results: list[EpisodeResult] = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_episode, seed + k, str(out), perturb_share, maps) for k in range(count)]
+        futures = [pool.submit(run_episode, seed + k, str(out), perturb_share, maps, str(config))
+                   for k in range(count)]
         for future in futures:
             result = future.result()
             results.append(result)
@@ -144,6 +155,7 @@ def generate_episodes(count: int, seed: int, out: str | Path, *, workers: int, p
         # one sample per 0.1 s of simulated driving that has 2 s of history and 8 s of future
         "samples_estimate": int(sum(max(0.0, r.sim_time - 10.0) for r in ok) * 10),
         "seeds": [seed, seed + count - 1],
+        "expert_config": str(config), "expert_config_sha256": hashlib.sha256(config.read_bytes()).hexdigest(),
     }
     (out / "expert_report.json").write_text(json.dumps(report, indent=1) + "\n")
     return report

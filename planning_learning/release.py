@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 #: The expert run behind ``out/datasets/sim``: ``hplan data expert --count 90 --seed 1000 --out out/expert90``.
-EXPERT_RUN = {"count": 90, "seed": 1000, "perturb_share": 0.3, "maps": ["urban", "test_track"]}
+EXPERT_RUN = {"count": 90, "seed": 1000, "perturb_share": 0.3, "maps": ["urban", "test_track"],
+              "expert_config": "planning_sim/config/expert_v1.yaml"}
 #: Validation logs of that run (urban traffic, urban lead, test-track mixed): the reproducible subset.
 SUBSET_SEEDS = (1005, 1050, 1078)
 SUBSET_STRIDE = 0.5  # s
@@ -36,11 +37,13 @@ def build_subset(out: str | Path, echo: Callable[[str], None] = print) -> Path:
     """Regenerate the subset's expert logs and build their dataset under ``out``; returns the dataset."""
     from planning_learning.expert_data import run_episode
     from planning_learning.samples import build_dataset
+    from planning_sim.expert import EXPERT_V1_CONFIG
 
     out = Path(out)
     logs = out / "logs"
     for seed in SUBSET_SEEDS:
-        result = run_episode(seed, str(logs), EXPERT_RUN["perturb_share"], tuple(EXPERT_RUN["maps"]))
+        result = run_episode(seed, str(logs), EXPERT_RUN["perturb_share"], tuple(EXPERT_RUN["maps"]),
+                             str(EXPERT_V1_CONFIG))
         if result.error:
             raise RuntimeError(f"expert episode {seed} failed: {result.error}")
     dataset = out / "dataset"
@@ -82,6 +85,7 @@ def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequ
     lines = [(run / "model_card.md").read_text().rstrip(), ""]
     lines += ["## Rebuilding the data", "",
               f"- simulated: `hplan data expert --count {EXPERT_RUN['count']} --seed {EXPERT_RUN['seed']} "
+              f"--expert-config {EXPERT_RUN['expert_config']} "
               f"--out out/expert90` (episode k is the generated scenario of seed {EXPERT_RUN['seed']} + k, "
               f"{EXPERT_RUN['perturb_share']:.0%} of them with one displacement of the ego), then "
               "`hplan data build --from out/expert90 --out out/datasets/sim`;",

@@ -15,12 +15,15 @@ stack's own controller core at the simulator's step, the expert at 10 Hz, every 
 trajectory judged by the switch's validator. Demonstrations come from there
 (``planning_learning.expert_data``).
 
-Known limits, measured: no corner cutting within the lane (it follows the route's reference line,
-smoothed within the lane only where the map's line turns too tight, as the fallback does) and no
-headway model beyond the fallback's object stops and followed vehicles. On the Karlsruhe map it
-reaches all three shipped goals with 99.0-100 % of its cycles valid, and on the imported real maps
-99.4 % (the refusals: lateral limits at the raw maps' kinks, collision margins; README, "Expert
-demonstrations").
+It cuts corners within its lane (``corner_cutting`` in its config; the corridor's line is smoothed
+towards each curve's inside, ``planning_common.maps.route_tracker.CornerCutting``), and plans a
+lower posted limit from 1.5 s before its start (``limit_preview``), which its jerk-limited output
+would otherwise overshoot coming out of a slow curve entry. ``config/expert_v1.yaml`` is the expert
+without either, frozen: it generated the shipped model's data (``release.EXPERT_RUN``).
+
+Known limits, measured: no headway model beyond the fallback's object stops and followed
+vehicles; README, "Expert demonstrations", has its figures on the shipped scenarios, the
+Karlsruhe map and the imported real maps.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ from safety_fallback_node.core import FallbackOutput, FallbackParams, FallbackPl
 
 #: The shipped expert configuration: overrides of the fallback's shipped parameters.
 EXPERT_CONFIG = Path(__file__).resolve().parent / "config" / "expert.yaml"
+#: The expert as it generated the shipped model's data (no corner cutting), frozen for reproduction.
+EXPERT_V1_CONFIG = EXPERT_CONFIG.with_name("expert_v1.yaml")
 
 #: s between expert cycles (the learned planner's 10 Hz).
 EXPERT_PERIOD = 0.1
@@ -189,4 +194,4 @@ def minimum_time_to_goal(world: World, *, lateral_acceleration: float | None = N
     return float(np.sum(ds / np.maximum(mean, 1e-3)))
 
 
-__all__ = ["EXPERT_CONFIG", "Episode", "ExpertDriver", "drive_episode", "load_expert_params", "minimum_time_to_goal"]
+__all__ = ["EXPERT_CONFIG", "EXPERT_V1_CONFIG", "Episode", "ExpertDriver", "drive_episode", "load_expert_params", "minimum_time_to_goal"]

@@ -55,7 +55,7 @@ from planning_common.object_motion import object_extent, object_pose_hypotheses
 from planning_common.plausibility import implausible_ego
 from planning_common.maps import Corridor, HDMap, LineObservation, StopKind, StopLineRule, StopLineRuleParams, \
     StopPoint
-from planning_common.maps.route_tracker import RouteTracker
+from planning_common.maps.route_tracker import CornerCutting, RouteTracker
 from planning_common.planning import Health, PlanningInput
 from planning_common.params import load_parameters, parameter
 from planning_common.scene import EgoState, Route, TrackedObject
@@ -140,6 +140,8 @@ class FallbackParams:
     plan_margin: float = parameter(20.0, unit="m", low=0.0, high=200.0,
                                    description="path planned beyond the comfortable stopping distance")
     speed_cap: float = parameter(20.0, unit="m/s", low=0.5, high=40.0, description="speed cap below the map limits")
+    limit_preview: float = parameter(0.0, unit="s", low=0.0, high=5.0,
+                                     description="a lower posted limit holds from this long before its start, at its speed")
     lateral_acceleration: float = parameter(2.0, unit="m/s^2", low=0.5, high=5.0,
                                             description="curve speed: v <= sqrt(a_lat / |curvature|)")
     lateral_jerk: float = parameter(3.5, unit="m/s^3", low=0.5, high=5.0,
@@ -182,6 +184,8 @@ class FallbackParams:
     right_of_way: RightOfWayRules = field(default_factory=RightOfWayRules)
     safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
     stop_lines: StopLineRuleParams = field(default_factory=StopLineRuleParams)
+    # Off for the fallback, which keeps to the lane's line; the expert driver (planning_sim.expert) turns it on.
+    corner_cutting: CornerCutting = field(default_factory=CornerCutting)
 
 
 @dataclass(frozen=True)
@@ -374,6 +378,20 @@ def _object_samples(obj: TrackedObject, stamp: float, now: float, rules: ObjectR
     return [(poses, times) for poses in hypotheses]
 
 
+def _previewed_limits(grid: np.ndarray, limits: np.ndarray, preview: float) -> np.ndarray:
+    """The posted ``limits`` (m/s) over ``grid`` (m), each lower one holding from ``preview`` s (at its
+    own speed) before its start. The profile comes down to a lower limit by its start, but the output
+    follows with bounded jerk: out of a curve's slow entry, accelerating up to where the lower limit
+    starts, it overshoots the limit there (by 0.7 m/s, 8 %, measured at a test-track curve entry)."""
+    if preview <= 0.0:
+        return limits
+    previewed = limits.copy()
+    for k in np.flatnonzero(np.diff(limits) < 0.0) + 1:
+        ahead = (grid >= grid[k] - preview * limits[k]) & (grid < grid[k])
+        previewed[ahead] = np.minimum(previewed[ahead], limits[k])
+    return previewed
+
+
 def _box_corners(poses: np.ndarray, length: float, width: float) -> np.ndarray:
     """Corners (``(4M, 2)``) of boxes at box-centre poses (``(M, 3)``)."""
     local = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * (length / 2.0, width / 2.0)
@@ -402,7 +420,8 @@ class FallbackPlanner:
         self._half_width = dims.width / 2.0
         self._wheelbase = dims.wheelbase
         self._max_curvature = min(abs(v) for v in self.vehicle.limits.ocp.curvature)  # 1/m: what it plans in
-        self.route_tracker = RouteTracker(hdmap, self.vehicle, self.params.lane_change_time)
+        self.route_tracker = RouteTracker(hdmap, self.vehicle, self.params.lane_change_time,
+                                          self.params.corner_cutting)
         self._last_path: np.ndarray | None = None  # (K, 2), the last planned path, for a safe stop
         self._sequence = 0
         # (rear-axle target s m, reason) of the last object stop, held until release_cycles clear cycles.
@@ -603,7 +622,8 @@ class FallbackPlanner:
         wheelbase_curvature = self._wheelbase * profile.curvature
         steering = p.steering_rate * (1.0 + wheelbase_curvature ** 2) / (self._wheelbase * rate)
         turn = np.minimum(curve, np.minimum(np.cbrt(p.lateral_jerk / rate), steering))
-        return grid, profile, np.minimum(np.minimum(profile.speed_limit, p.speed_cap), turn), turn
+        posted = _previewed_limits(grid, profile.speed_limit, p.limit_preview)
+        return grid, profile, np.minimum(np.minimum(posted, p.speed_cap), turn), turn
 
     def _profile(self, grid: np.ndarray, limit: np.ndarray, turn: np.ndarray, v0: float,
                  stops: list[_Stop]) -> np.ndarray:

@@ -57,6 +57,14 @@ LANE_CHANGE_LENGTH = 60.0
 #: Default largest gap (m) between reference-line vertices.
 REFERENCE_SPACING = 1.0
 
+#: m after the route's start and before its last step (the goal's) over which a corner-cutting line
+#: leaves and returns to the lane's own.
+END_TAPER = 20.0
+#: m a corner-cutting window's vertices may always move: its grid is interpolated on the line's chords,
+#: 2.5 mm inside a 50 m arc drawn every metre, and held there the Menger curvature alternates between 0
+#: and twice the arc's (an expert slowed to 2.3 m/s in such a curve for the rate that makes).
+CUT_MIN_BAND = 0.05
+
 #: Reference-line points closer than this (m) at a step join are one point.
 _JOIN_TOLERANCE = 1e-6
 
@@ -217,7 +225,7 @@ class Corridor:
     def along(cls, hdmap: HDMap, lanelet_ids: Sequence[int], *, inverted: Sequence[bool] | None = None,
               lateral_lanelet_ids: Collection[int] = (), start: Pose2D | None = None, goal: Pose2D | None = None,
               lane_change_length: float = LANE_CHANGE_LENGTH, spacing: float = REFERENCE_SPACING,
-              line_limits: LineLimits | None = None) -> Corridor:
+              line_limits: LineLimits | None = None, corner_cutting: LineLimits | None = None) -> Corridor:
         """The corridor along ``lanelet_ids`` (driving order; see the module docstring).
 
         ``inverted`` gives the driving direction of each lanelet (see
@@ -228,6 +236,13 @@ class Corridor:
         is smoothed within the corridor where it turns too tight for a vehicle
         (``smoothing.smooth_line``); bounds and stops are then taken from the
         smoothed line, and ``impassable`` lists where even that breaks the limits.
+        ``corner_cutting`` then smooths that line once more, within the route's own
+        lanes only (never into a lane beside them the corridor may widen into), towards
+        its ``cut_curvature``: a human driver's line through curves, from the outside
+        towards the inside of its lane (``route_tracker.CornerCutting``), except at the
+        route's start and on its last step (which holds the goal). Where
+        the first pass had to move the line closer to an edge than corner cutting's
+        clearance, the second keeps it there rather than push it back into the kink.
         Raises ValueError for a sequence that is not drivable.
         """
         if lane_change_length <= 0.0 or spacing <= 0.0:
@@ -239,10 +254,12 @@ class Corridor:
         left, right = _bounds(hdmap, steps, spans, reference, widen_into)
         impassable: tuple[tuple[float, float], ...] = ()
         largest_offset = 0.0
-        if line_limits is not None:
+
+        def smooth(limits: LineLimits, band_left: np.ndarray, band_right: np.ndarray) -> None:
+            nonlocal reference, owners, spans, left, right, impassable, largest_offset
             raw_s = cumulative_arc_length(reference)
             keep = sorted({float(raw_s[k]) for span in spans for k in span if k is not None})
-            smoothed = smooth_line(reference, left, right, line_limits, keep=np.asarray(keep))
+            smoothed = smooth_line(reference, band_left, band_right, limits, keep=np.asarray(keep))
             if smoothed.max_offset > 0.0:
                 # Each new vertex belongs to the step of the input segment it lies on (that segment's
                 # end vertex's owner), and the step boundaries keep their vertices (``keep``).
@@ -252,7 +269,23 @@ class Corridor:
                 spans = [tuple(None if k is None else index_of[float(raw_s[k])] for k in span) for span in spans]
                 reference = smoothed.points
                 left, right = _bounds(hdmap, steps, spans, reference, widen_into)
-            impassable, largest_offset = smoothed.impassable, smoothed.max_offset
+            impassable = smoothed.impassable
+            largest_offset = max(largest_offset, smoothed.max_offset)
+
+        if line_limits is not None:
+            smooth(line_limits, left, right)
+        if corner_cutting is not None:
+            lane_left, lane_right = _bounds(hdmap, steps, spans, reference, set())
+            # The line keeps to the lane's own (within CUT_MIN_BAND) at its start, where the ego starts on
+            # it (free, a start inside a curve swung round by 24 degrees), and on the last route step, which
+            # holds the goal (the car would stop up to max_offset beside it); the band widens over END_TAPER m.
+            # Offsets inside +-(clearance + CUT_MIN_BAND) always stay allowed, so the band holds the line
+            # where it is, and a window's vertices (interpolated on the line's chords) can lie on a curve.
+            along = cumulative_arc_length(reference)
+            share = np.clip(np.minimum(along, along[spans[-1][0]] - along) / END_TAPER, 0.0, 1.0)
+            least = corner_cutting.clearance + CUT_MIN_BAND
+            smooth(corner_cutting, least + share * np.maximum(lane_left - least, 0.0),
+                   -least + share * np.minimum(lane_right + least, 0.0))
         s = cumulative_arc_length(reference)
         segment_lanelets = owners[1:]  # a segment belongs to the step of its end vertex
         speed = {i: hdmap.speed_limit(i) for i in set(lanelet_ids)}

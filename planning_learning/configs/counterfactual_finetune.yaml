@@ -3,7 +3,8 @@
 # (planning_learning.counterfactual.augment_counterfactual), beside the frames as recorded. It
 # answers the open-loop counterfactual tests (hplan evaluate), which the parent passes on about half
 # of their frames. Two epochs over the parent's own data at a third of its learning rate.
-# Data: as transfer_3_all_sim.yaml (hplan data expert --count 90 --seed 1000 --out out/expert90,
+# Data: as transfer_3_all_sim.yaml (hplan data expert --count 90 --seed 1000
+# --expert-config planning_sim/config/expert_v1.yaml --out out/expert90,
 # then hplan data build --from out/expert90 --out out/datasets/sim).
 # Measured: 1,608 steps, 13.8 min; counterfactual tests 67.3 % (red light) / 94.7 % (stopped vehicle)
 # on the validation frames against the parent's 38.8 / 51.8 %, but not promoted (worse ADE in 3 of 7

@@ -1,7 +1,7 @@
 # Domain-transfer study, model 3: urban, the test track, and the test track's interaction
 # scenarios (traffic, mixed) -- every simulated domain. About 30 min on this 2-core machine
 # (3 epochs of ~51 k samples at ~80 samples/s). Data: hplan data expert --count 90 --seed 1000
-# --out out/expert90, then hplan data build --from out/expert90 --out out/datasets/sim.
+# --expert-config planning_sim/config/expert_v1.yaml --out out/expert90, then hplan data build --from out/expert90 --out out/datasets/sim.
 /**:
   ros__parameters:
     name: transfer-3-all-sim

@@ -5,7 +5,7 @@
 # (planning_learning.counterfactual.augment_counterfactual) -- and a reachable standstill
 # (network_standstill.yaml: model 3's network ends at about 0.14 m/s where its driver stands).
 # About 20 min on this 2-core machine (3 epochs, 2,412 steps). Data: hplan data expert --count 90
-# --seed 1000 --out out/expert90, then hplan data build --from out/expert90 --out out/datasets/sim.
+# --seed 1000 --expert-config planning_sim/config/expert_v1.yaml --out out/expert90, then hplan data build --from out/expert90 --out out/datasets/sim.
 # Measured: 24.2 min; counterfactual tests 79.6 % / 96.3 % on the validation frames against model
 # 3's 38.8 / 51.8 %, but not promoted (worse in 5 of 7 simulated validation domains and on both real
 # logs; README, "Counterfactual frames as training data").

@@ -11,6 +11,7 @@
       plan_time: 5.0              # s, [1, 20]: path planned per m/s ...
       plan_margin: 20.0           # m, [0, 200]: ... or the comfortable stopping distance plus this
       speed_cap: 20.0             # m/s, [0.5, 40]: cap below the map's limits
+      limit_preview: 0.0          # s, [0, 5]: a lower posted limit holds this long (at its speed) before its start
       lateral_acceleration: 2.0   # m/s^2, [0.5, 5]: curve speed sqrt(a_lat / |kappa|)
       # Where the curvature changes (a real map enters a curve within metres): speed so that the lateral
       # jerk v^3 |dkappa/ds| and the steering rate it takes stay below these (validator: 5 m/s^3, 0.75 rad/s).
@@ -63,3 +64,8 @@
         jerk: 2.0                 # m/s^3, [0.1, 50]: how fast that braking builds up (max_jerk above)
         overrun_allowance: 1.0    # m, [0, 5]: a stop ending at most this far past the line is still a stop
         committed_speed: 0.1      # m/s, [0, 5]: crossing a line on green above this commits the ego to it
+      corner_cutting:             # the expert driver's line through curves (planning_sim/config/expert.yaml)
+        enabled: false            # the fallback keeps to the lane's line
+        target_curvature: 0.01    # 1/m, [0.001, 0.05]: tighter curves are straightened as far as the lane allows
+        edge_margin: 0.5          # m, [0.1, 1]: kept between the car's side and the lane's edge (and the tracking error)
+        max_offset: 0.5           # m, [0.1, 2]: farthest the line moves off the lane's line, however wide the lane

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+
+import numpy as np
 
 import pytest
 import yaml
 
 from planning_common.params import ParameterError
 from planning_learning.generator import FAMILIES, generate
-from planning_sim.expert import ExpertDriver, drive_episode, load_expert_params
+from planning_sim.expert import EXPERT_CONFIG, EXPERT_V1_CONFIG, ExpertDriver, drive_episode, load_expert_params
 from planning_sim.scenario import load_shipped_scenario, parse_scenario
 from planning_sim.world import World
 from safety_fallback_node.core import load_fallback_params
@@ -29,6 +32,43 @@ def test_the_expert_is_the_fallback_machinery_with_a_human_drivers_parameters(tm
     bad.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"safety_fallback": {"max_acceleration": 9.0}}}}))
     with pytest.raises(ParameterError, match="max_acceleration"):
         load_expert_params(bad)
+
+
+def test_the_expert_cuts_corners_and_its_frozen_v1_is_the_one_the_shipped_data_came_from():
+    from planning_learning.release import EXPERT_RUN
+
+    expert, v1 = load_expert_params(), load_expert_params(EXPERT_V1_CONFIG)
+    assert expert.corner_cutting.enabled and expert.limit_preview > 0.0 and expert.plan_time == expert.horizon
+    assert not v1.corner_cutting.enabled and v1.limit_preview == 0.0
+    # Everything else is the expert of then: the two files differ only in what came after v1.
+    assert dataclasses.replace(expert, corner_cutting=v1.corner_cutting, limit_preview=0.0,
+                               plan_time=v1.plan_time) == v1
+    assert EXPERT_V1_CONFIG.as_posix().endswith(EXPERT_RUN["expert_config"])
+
+
+def test_the_expert_takes_a_junction_turn_inside_its_lane_and_no_slower_than_on_the_lanes_line():
+    scenario = load_shipped_scenario("unprotected_left_turn")
+    episodes = {}
+    for name, params in (("cut", load_expert_params()), ("v1", load_expert_params(EXPERT_V1_CONFIG))):
+        world = World(scenario)
+        episodes[name] = (world, drive_episode(world, ExpertDriver(world.hdmap, params, world.vehicle)))
+    world, cut = episodes["cut"]
+    metrics = cut.summary["metrics"]
+    assert cut.valid_share == 1.0, cut.first_failures
+    assert metrics["collisions"] == 0 and metrics["lane_departure_time"] == 0.0
+    # Towards the turn's inside, off the lane's own line (world.corridor is the map's centerlines).
+    def inside(episode) -> np.ndarray:
+        frenet = world.corridor.frenet(np.array([(ego.pose.x, ego.pose.y) for ego in episode.ego]))
+        curvature = world.corridor.at(frenet.s).curvature
+        turning = np.abs(curvature) > 0.02
+        assert turning.sum() > 20
+        return frenet.lateral[turning] * np.sign(curvature[turning])
+
+    _, v1 = episodes["v1"]
+    cut_inside, v1_inside = inside(cut), inside(v1)
+    print(f"towards the turn's inside: cut {cut_inside.max():.2f} m, v1 {v1_inside.max():.2f} m")
+    assert cut_inside.max() > v1_inside.max() + 0.2
+    assert metrics["time_to_goal"] <= v1.summary["metrics"]["time_to_goal"]
 
 
 def test_the_expert_drives_a_red_light_scenario_validly_and_faster_than_the_fallback():
@@ -88,6 +128,10 @@ def test_an_episode_whose_map_has_no_route_long_enough_fails_alone_with_the_reas
     assert report["episodes"] == 2 and [f["seed"] for f in report["failed"]] == [5, 6]
     assert all("no route of 150 m found" in f["error"] for f in report["failed"])
     assert report["valid_share"] is None and report["expert_cycles"] == 0
+    import hashlib
+
+    assert report["expert_config"] == str(EXPERT_CONFIG)  # which expert drove, for the data's provenance
+    assert report["expert_config_sha256"] == hashlib.sha256(EXPERT_CONFIG.read_bytes()).hexdigest()
 
     from click.testing import CliRunner
 
@@ -97,3 +141,11 @@ def test_an_episode_whose_map_has_no_route_long_enough_fails_alone_with_the_reas
                                       "--map", str(tmp_path / "small"), "--out", str(tmp_path / "cli")])
     assert result.exit_code == 1, result.output
     assert "failed: seed 5: generating the scenario" in result.output and "no episode was driven" in result.output
+
+    bad = tmp_path / "bad_expert.yaml"
+    bad.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"safety_fallback": {"corner_cutting": {"cut": True}}}}}))
+    result = CliRunner().invoke(cli, ["data", "expert", "--count", "1", "--seed", "5", "--workers", "1",
+                                      "--expert-config", str(bad), "--out", str(tmp_path / "bad")])
+    assert result.exit_code == 2 and "--expert-config" in result.output and "corner_cutting.cut" in result.output, \
+        result.output
+    assert not (tmp_path / "bad").exists()  # refused before any episode
