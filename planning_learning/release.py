@@ -24,7 +24,8 @@ import shutil
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-#: The expert run behind ``out/datasets/sim``: ``hplan data expert --count 90 --seed 1000 --out out/expert90``.
+#: The expert run behind ``out/datasets/sim``: ``hplan data expert --count 90 --seed 1000 --expert-config
+#: planning_sim/config/expert_v1.yaml --out out/expert90`` (the expert before corner cutting, frozen).
 EXPERT_RUN = {"count": 90, "seed": 1000, "perturb_share": 0.3, "maps": ["urban", "test_track"],
               "expert_config": "planning_sim/config/expert_v1.yaml"}
 #: Validation logs of that run (urban traffic, urban lead, test-track mixed): the reproducible subset.

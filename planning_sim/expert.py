@@ -16,10 +16,11 @@ trajectory judged by the switch's validator. Demonstrations come from there
 (``planning_learning.expert_data``).
 
 It cuts corners within its lane (``corner_cutting`` in its config; the corridor's line is smoothed
-towards each curve's inside, ``planning_common.maps.route_tracker.CornerCutting``), and plans a
-lower posted limit from 1.5 s before its start (``limit_preview``), which its jerk-limited output
-would otherwise overshoot coming out of a slow curve entry. ``config/expert_v1.yaml`` is the expert
-without either, frozen: it generated the shipped model's data (``release.EXPERT_RUN``).
+towards each curve's inside, ``planning_common.maps.route_tracker.CornerCutting``), plans a lower
+posted limit from 1.5 s before its start (``limit_preview``), which its jerk-limited output would
+otherwise overshoot coming out of a slow curve entry, and plans its path for the whole 8 s horizon
+(``plan_time``). ``config/expert_v1.yaml`` is the expert without these, frozen: it generated the
+shipped model's data (``release.EXPERT_RUN``).
 
 Known limits, measured: no headway model beyond the fallback's object stops and followed
 vehicles; README, "Expert demonstrations", has its figures on the shipped scenarios, the
