@@ -48,7 +48,8 @@ class CornerCutting:
     """A human driver's line through curves: from the outside of its lane towards the inside and out
     again, entering and leaving each curve gently, so it is driven faster (Corridor.along's
     ``corner_cutting``). Off, the reference line is the lane's centerline (smoothed only where it turns
-    too tight for the vehicle)."""
+    too tight for the vehicle). On, building a route's corridor takes longer, once per route: 0.3-0.5 s
+    for routes of 170-1,200 m here (0.2 s without), which a 10 Hz node would spend in one cycle."""
 
     enabled: bool = parameter(False, unit="-", description="cut corners within the lane")
     target_curvature: float = parameter(0.01, unit="1/m", low=0.001, high=0.05,
@@ -76,7 +77,7 @@ def corner_cutting_limits(vehicle: VehicleParams, cutting: CornerCutting) -> Lin
         return None
     limits = line_limits(vehicle)
     return dataclasses.replace(limits, clearance=0.5 * vehicle.dimensions.width + cutting.edge_margin,
-                               cut_curvature=min(cutting.target_curvature, 0.5 * limits.max_curvature),
+                               cut_curvature=cutting.target_curvature,
                                max_offset=cutting.max_offset, min_segment=0.5 * limits.spacing)
 
 
