@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from pathlib import Path
 
 import numpy as np
-
 import pytest
 import yaml
 
@@ -56,6 +56,7 @@ def test_the_expert_takes_a_junction_turn_inside_its_lane_and_no_slower_than_on_
     metrics = cut.summary["metrics"]
     assert cut.valid_share == 1.0, cut.first_failures
     assert metrics["collisions"] == 0 and metrics["lane_departure_time"] == 0.0
+
     # Towards the turn's inside, off the lane's own line (world.corridor is the map's centerlines).
     def inside(episode) -> np.ndarray:
         frenet = world.corridor.frenet(np.array([(ego.pose.x, ego.pose.y) for ego in episode.ego]))
@@ -128,8 +129,6 @@ def test_an_episode_whose_map_has_no_route_long_enough_fails_alone_with_the_reas
     assert report["episodes"] == 2 and [f["seed"] for f in report["failed"]] == [5, 6]
     assert all("no route of 150 m found" in f["error"] for f in report["failed"])
     assert report["valid_share"] is None and report["expert_cycles"] == 0
-    import hashlib
-
     assert report["expert_config"] == str(EXPERT_CONFIG)  # which expert drove, for the data's provenance
     assert report["expert_config_sha256"] == hashlib.sha256(EXPERT_CONFIG.read_bytes()).hexdigest()
 
