@@ -93,11 +93,15 @@ def expert(count: int, seed: int, out: str, workers: int | None, perturb_share: 
 @click.option("--stride", default=0.1, show_default=True, type=click.FloatRange(min=0.05), help="s between samples")
 @click.option("--pseudo-ego/--no-pseudo-ego", default=False, show_default=True,
               help="every moving vehicle with enough history and future serves as an ego too")
-def build(roots: tuple[str, ...], out: str, stride: float, pseudo_ego: bool) -> None:
+@click.option("--encoder", "encoder_file", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="scene-encoder configuration (default: planning_common/config/scene_encoder.yaml)")
+def build(roots: tuple[str, ...], out: str, stride: float, pseudo_ego: bool, encoder_file: str | None) -> None:
     """Turn logs into sharded training samples with a filter report and a split manifest (by log)."""
+    from planning_common.scene_encoder import load_encoder_params
     from planning_learning.samples import build_dataset
 
-    index = build_dataset(roots, out, stride=stride, pseudo_ego=pseudo_ego, echo=click.echo)
+    encoder = load_encoder_params(encoder_file) if encoder_file else None
+    index = build_dataset(roots, out, stride=stride, pseudo_ego=pseudo_ego, encoder=encoder, echo=click.echo)
     removed = ", ".join(f"{k} {v}" for k, v in sorted(index["filter"]["removed"].items())) or "none"
     click.echo(f"{index['samples']} samples from {len(index['logs'])} logs in {len(index['shards'])} shard(s), "
                f"{index['samples_per_s']} samples/s; removed: {removed}; splits: "

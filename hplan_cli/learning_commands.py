@@ -158,6 +158,27 @@ def model_publish(run: str, to: str, evaluations: tuple[str, ...], limits: tuple
     click.echo(f"published {folder}: " + ", ".join(sorted(p.name for p in folder.iterdir())))
 
 
+@model_group.command("resubset")
+@click.argument("folder", type=click.Path(exists=True, file_okay=False))
+@click.option("--scratch", default="out/model_subset", show_default=True, type=click.Path(file_okay=False),
+              help="where the reproducible subset is regenerated")
+def model_resubset(folder: str, scratch: str) -> None:
+    """Re-evaluate a shipped model's reproducible subset after a change to the evaluation itself:
+    rewrites FOLDER's evaluation_subset.json and its card's subset section, and prints what changed."""
+    import shutil
+    from pathlib import Path
+
+    from planning_learning.release import refresh_subset
+
+    if Path(scratch).exists():
+        shutil.rmtree(scratch)
+    try:
+        changed = refresh_subset(folder, scratch, echo=click.echo)
+    except (OSError, ValueError) as error:
+        raise click.ClickException(str(error)) from None
+    click.echo("\n".join(changed) if changed else "no metric changed")
+
+
 @click.command("retrain")
 @click.option("--events", "events", default=None, type=click.Path(exists=True, file_okay=False),
               help="folder of the switch's fallback-event bags (searched recursively; hplan suite --events)")

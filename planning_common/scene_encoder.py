@@ -26,7 +26,10 @@ most ``polyline_length`` m resampled to ``points_per_polyline`` points ``[x, y, 
 * lane boundaries: crossable for the lane, and its kind (painted line, road border, virtual);
 * crosswalks (their centerline);
 * stop lines of regulatory elements with their rule (traffic light, yield, all-way stop) and,
-  for a light, its current state one-hot.
+  for a light, its current state one-hot; with ``route_rules``, a stop line governing a route
+  lanelet is on the route too, with that lanelet's order (at a junction the lights of the lanes
+  side by side stand within centimetres of each other: without it only geometry tells which
+  one is the route's).
 
 ``map_lanelet_id`` relates each polyline to its lanelet (boundaries and stop lines to the lane
 they govern): the explanation's map element ids, and the relation between centerlines,
@@ -54,6 +57,8 @@ from planning_common.scene import LightState, ObjectClass, Pose2D
 
 #: The shipped encoder configuration.
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "config" / "scene_encoder.yaml"
+#: The same with route-marked stop lines (``SceneEncoderParams.route_rules``).
+ROUTE_RULES_CONFIG = DEFAULT_CONFIG.with_name("scene_encoder_route_rules.yaml")
 
 AGENT_FEATURES = ("x", "y", "cos_heading", "sin_heading", "vx", "vy", "length", "width", "valid")
 POINT_FEATURES = ("x", "y", "dx", "dy")
@@ -86,6 +91,10 @@ class SceneEncoderParams:
     behind_weight: float = parameter(2.0, unit="-", low=1.0, high=10.0,
                                      description="a map polyline's distance behind the ego counts this many "
                                                  "times when choosing the nearest")
+    route_rules: bool = parameter(False, unit="-",
+                                  description="stop lines governing a route lanelet carry on_route and "
+                                              "route_order too: which of the lights side by side at a junction "
+                                              "is the route's")
 
 
 def load_encoder_params(path: str | Path = DEFAULT_CONFIG) -> SceneEncoderParams:
@@ -325,6 +334,9 @@ class SceneEncoder:
                 attrs[_A["on_route"]] = 1.0
                 attrs[_A["route_order"]] = (order[int(e.lanelet_id[element])] - here) * p.route_order_scale
                 attrs[_A["goal_lanelet"]] = float(int(e.lanelet_id[element]) == goal_lanelet)
+            elif p.route_rules and attrs[_A["kind_stop_line"]] and e.lanelet_id[element] in order:
+                attrs[_A["on_route"]] = 1.0
+                attrs[_A["route_order"]] = (order[int(e.lanelet_id[element])] - here) * p.route_order_scale
             if e.rule_id[element] >= 0:
                 state = LightState(scene.lights.get(int(e.rule_id[element]), LightState.UNKNOWN))
                 attrs[_A[f"light_{state.name.lower()}"]] = 1.0

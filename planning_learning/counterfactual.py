@@ -19,6 +19,7 @@ the edits but fails every paired frame; one that ignores the edits fails the edi
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -291,7 +292,7 @@ def _stopped_car_sample(sample, rng, v0, points, directions, front, max_braking)
     return {**_with_stopped_car(sample, centre, heading, length, width), "future": future}
 
 
-def _new_light_sample(sample, rng, v0, points, directions, front, max_braking):
+def _new_light_sample(sample, rng, v0, points, directions, front, max_braking, route_rules=False):
     """A traffic-light stop line drawn across the route ahead: red (the target stops before it) or,
     in ``NEW_LIGHT_GREEN`` of the cases, green (the target as recorded), so that the line's state
     and not its presence decides."""
@@ -318,6 +319,9 @@ def _new_light_sample(sample, rng, v0, points, directions, front, max_braking):
     edited["map_attributes"][row] = 0.0
     edited["map_attributes"][row, [_A["kind_stop_line"], _A["rule_traffic_light"]]] = 1.0
     edited["map_attributes"][row, _A["light_green" if green else "light_red"]] = 1.0
+    if route_rules:  # it governs the route's lane, as the encoder marks such a line
+        edited["map_attributes"][row, [_A["on_route"], _A["route_order"]]] = attributes[lane, [_A["on_route"],
+                                                                                                _A["route_order"]]]
     edited["map_mask"][row] = True
     edited["map_lanelet_id"][row] = sample["map_lanelet_id"][lane]
     return {**edited, "future": future}
@@ -327,17 +331,21 @@ EDITS = {"map_light": _red_light_sample, "new_light": _new_light_sample, "stoppe
 
 
 def augment_counterfactual(batch: dict, rng: np.random.Generator, share: float, front: float,
-                           max_braking: float = 3.5, kinds: Sequence[str] = tuple(EDITS)) -> dict:
+                           max_braking: float = 3.5, kinds: Sequence[str] = tuple(EDITS),
+                           route_rules: bool = False) -> dict:
     """A seeded share of ``batch``'s frames (those whose driver keeps moving, as the tests' frames)
     edited, with the stopping target: a green light of the map ahead on the route turned red where
     there is one, else a drawn stop line (red, or green with the target as recorded) or a stopped
     car on the clear route ahead. ``front`` (m): rear axle to front bumper of the ego (pseudo-ego
     rows: half their own length, their reference being their centre). ``kinds`` (of ``EDITS``)
-    limits the edits drawn. Frames that allow no edit stay as they are."""
+    limits the edits drawn. ``route_rules``: the data's encoder marks the route's stop lines
+    (``SceneEncoderParams.route_rules``), and so does a drawn one. Frames that allow no edit stay
+    as they are."""
     unknown = set(kinds) - set(EDITS)
     if unknown:
         raise ValueError(f"unknown counterfactual edits {sorted(unknown)}; known: {sorted(EDITS)}")
-    drawn = [EDITS[kind] for kind in kinds if kind != "map_light"]
+    edits = {**EDITS, "new_light": functools.partial(_new_light_sample, route_rules=route_rules)}
+    drawn = [edits[kind] for kind in kinds if kind != "map_light"]
     first = [_red_light_sample] if "map_light" in kinds else []
     batch = {key: value.copy() for key, value in batch.items()}
     chosen = np.flatnonzero(rng.random(len(batch["future"])) < share)
@@ -356,6 +364,131 @@ def augment_counterfactual(batch: dict, rng: np.random.Generator, share: float, 
                 for key, value in edited.items():
                     batch[key][k] = value
                 break
+    return batch
+
+
+# ------------------------------------------------------------------- distractors (target unchanged)
+#
+# Real streets are lined with parked cars; the simulated ones are not. A planner trained on
+# simulation alone learns "a car near the road: slow down", and on a real street with cars parked
+# along both sides (nuScenes) it brakes to walking pace where the driver kept 8 m/s. So standing
+# cars are put beside a share of the frames, clear of the ego's path and of the route's lanes, and
+# the target stays the recorded one: what stands off the path does not matter.
+
+PARKED_CLEARANCE = 0.8  # m between a parked car's body and the ego's body on its path or route
+PARKED_SPACING = 5.5  # m between the centres of two cars (a parked car's length and a gap)
+PARKED_AHEAD, PARKED_BEHIND, PARKED_SIDE = 60.0, 25.0, 25.0  # m: the region drawn from, ego frame
+PARKED_MAX = 12  # cars per frame at most (the free agent rows permitting)
+PARKED_ACROSS = 0.3  # share of cars standing across the road's direction (a car park)
+PARKED_KERBSIDE = 0.6  # share of cars drawn beside the path or route (the rest anywhere in the region)
+
+
+def _densified(points: np.ndarray, step: float = 1.0) -> np.ndarray:
+    """``points`` (a path) with points at most ``step`` m apart."""
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        out.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.vstack(out)
+
+
+def _keep_out(sample: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Points of where the ego is, was and will be (history, recorded future) and of the route's
+    lanes in view, each with its driving direction: nothing parked may come near them."""
+    history = sample["agents"][0][sample["agents"][0, :, 8] > 0.5, 0:2]
+    path = _densified(np.vstack((history, np.zeros((1, 2)), sample["future"][:, 0:2])))
+    path_directions = np.gradient(path, axis=0) if len(path) > 1 else np.array([[1.0, 0.0]])
+    route, route_directions = _route_points(sample)
+    return np.vstack((path, route)), np.vstack((path_directions, route_directions))
+
+
+def _body(centre: np.ndarray, heading: float, length: float, width: float) -> np.ndarray:
+    """Corners, edge middles and centre of a box: points that judge its distance to a path."""
+    c, s = math.cos(heading), math.sin(heading)
+    half = np.array([[u * length / 2.0, v * width / 2.0] for u in (-1, 0, 1) for v in (-1, 0, 1)])
+    return centre + half @ np.array([[c, s], [-s, c]])
+
+
+def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float) -> dict | None:
+    """``sample`` with standing cars in its free agent rows, each at least ``PARKED_CLEARANCE``
+    clear of the ego's body along its path and route, ``PARKED_SPACING`` from every other agent,
+    its centre outside every lane of the map, within ``radius`` m (the encoder's view); its target
+    unchanged. None where no car found a place."""
+    free = np.flatnonzero(~sample["agent_mask"])
+    if not len(free):
+        return None
+    keep_out, directions = _keep_out(sample)
+    rows = sample["map_mask"] & (sample["map_attributes"][:, _A["kind_centerline"]] > 0.5)
+    lanes = sample["map_points"][rows, :, 0:2].reshape(-1, 2)
+    lane_half_widths = np.repeat(0.5 * sample["map_attributes"][rows, _A["width"]], sample["map_points"].shape[1])
+    ego_half_width = 0.5 * float(sample["agents"][0, -1, 7])
+    agents_now = sample["agents"][sample["agent_mask"], -1, 0:2]
+    wanted = int(rng.integers(1, min(PARKED_MAX, len(free)) + 1))
+    placed: list[tuple[np.ndarray, float, float, float]] = []
+    taken = list(agents_now)
+    for _ in range(6 * wanted):
+        if len(placed) == wanted:
+            break
+        if rng.random() < PARKED_KERBSIDE:  # beside a point of the path or route, as along a kerb
+            k = int(rng.integers(len(keep_out)))
+            normal = np.array([-directions[k][1], directions[k][0]]) / max(float(np.linalg.norm(directions[k])), 1e-9)
+            offset = ego_half_width + PARKED_CLEARANCE + 1.0 + float(rng.uniform(0.0, 4.0))
+            centre = keep_out[k] + normal * offset * (1.0 if rng.random() < 0.5 else -1.0)
+        else:
+            centre = np.array([rng.uniform(-PARKED_BEHIND, PARKED_AHEAD), rng.uniform(-PARKED_SIDE, PARKED_SIDE)])
+        if np.hypot(*centre) > radius:
+            continue
+        if taken and np.min(np.linalg.norm(np.asarray(taken) - centre, axis=1)) < PARKED_SPACING:
+            continue
+        direction = directions[int(np.argmin(np.linalg.norm(keep_out - centre, axis=1)))]
+        along = math.atan2(direction[1], direction[0])  # parked along the nearest path or lane
+        heading = along + (math.pi / 2.0 if rng.random() < PARKED_ACROSS else 0.0) + float(rng.normal(0.0, 0.05))
+        if len(lanes) and np.any(np.linalg.norm(lanes - centre, axis=1) < lane_half_widths):
+            continue  # standing in a lane: a parked car stands at most half in one, beside the kerb
+        length, width = float(rng.uniform(4.0, 5.2)), float(rng.uniform(1.7, 2.0))
+        body = _body(centre, heading, length, width)
+        gap = np.min(np.linalg.norm(body[:, None, :] - keep_out[None, :, :], axis=-1))
+        if gap < ego_half_width + PARKED_CLEARANCE:
+            continue
+        placed.append((centre, heading, length, width))
+        taken.append(centre)
+    if not placed:
+        return None
+    edited = sample
+    for centre, heading, length, width in placed:
+        edited = _with_stopped_car(edited, centre, heading, length, width)
+    return edited
+
+
+def augment_parked_cars(batch: dict, rng: np.random.Generator, share: float, radius: float) -> dict:
+    """A seeded share of ``batch``'s frames with standing cars put beside the road
+    (``_with_parked_cars``), their targets as recorded. Frames with no free agent row, or no place
+    clear of the path, stay as they are."""
+    batch = {key: value.copy() for key, value in batch.items()}
+    for k in np.flatnonzero(rng.random(len(batch["future"])) < share):
+        edited = _with_parked_cars({key: value[k] for key, value in batch.items()}, rng, radius)
+        if edited is not None:
+            for key, value in edited.items():
+                batch[key][k] = value
+    return batch
+
+
+GOAL_DROP_DISTANCE = 120.0  # m: a goal farther than this is beyond any 8 s reference's reach
+
+
+def drop_far_goals(batch: dict, rng: np.random.Generator, share: float) -> dict:
+    """A seeded share of the frames whose goal lies farther than ``GOAL_DROP_DISTANCE`` without
+    it, as a real log's frames are (no destination, the route going on beyond the view): the
+    planner must not read a missing goal as one at its own position. Their targets do not
+    depend on so far a goal."""
+    goal = batch["goal"]
+    far = (goal[:, 4] > 0.5) & (np.hypot(goal[:, 0], goal[:, 1]) > GOAL_DROP_DISTANCE)
+    dropped = far & (rng.random(len(goal)) < share)
+    if not dropped.any():
+        return batch
+    batch = {**batch, "goal": goal.copy(), "map_attributes": batch["map_attributes"].copy()}
+    batch["goal"][dropped] = 0.0
+    batch["map_attributes"][dropped, :, _A["goal_lanelet"]] = 0.0
     return batch
 
 
@@ -386,5 +519,5 @@ def run_counterfactuals(network, samples: dict, front: float) -> dict:
     return report
 
 
-__all__ = ["EDITS", "augment_counterfactual", "red_light_edits", "run_counterfactuals", "stopped_vehicle_edits",
+__all__ = ["EDITS", "augment_counterfactual", "augment_parked_cars", "drop_far_goals", "red_light_edits", "run_counterfactuals", "stopped_vehicle_edits",
            "stopping_future"]

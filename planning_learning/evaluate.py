@@ -45,6 +45,7 @@ from planning_common.maps.corridor import StopKind
 from planning_common.planning import PlanningInput
 from planning_common.provenance import git_state
 from planning_common.scene import LightState, Pose2D, TrafficLight, TrafficLightStates
+from planning_common.scene_encoder import SceneEncoderParams
 from planning_common.vehicle import load_vehicle
 from planning_learning.samples import FUTURE_STEP, FUTURE_STEPS, LogSampler, find_logs
 from planning_learning.to_bag import objects_at, track_rates, track_state_at
@@ -267,17 +268,22 @@ class _LogContext:
         return hit
 
     def runs_red(self, t: float, pose: np.ndarray, xy: np.ndarray) -> bool:
-        """Whether the front bumper passes a red traffic-light stop line of the route."""
+        """Whether the front bumper passes a red traffic-light stop line of the route: the light's
+        state when the bumper reaches the line, its time interpolated between the prediction's
+        steps (a step is 0.5 s: the step after the line would judge up to that much late)."""
         if not self.light_stops:
             return False
         s0 = self.s_at(pose)
-        s = self.s_of(_to_map(xy, pose), s0).s + self.front
         front0 = s0 + self.front
+        s = np.concatenate(([front0], self.s_of(_to_map(xy, pose), s0).s + self.front))
+        times = np.concatenate(([0.0], STEP_TIMES))
         for stop in self.light_stops:
             if not front0 < stop.s <= float(s.max()):
                 continue
-            k = int(np.argmax(s >= stop.s))
-            state = self.log.lights_at(t + STEP_TIMES[k]).get(stop.regulatory_element_id, LightState.UNKNOWN)
+            k = int(np.argmax(s >= stop.s))  # >= 1: the bumper starts before the line
+            share = (stop.s - s[k - 1]) / max(float(s[k] - s[k - 1]), 1e-9)
+            reached = times[k - 1] + float(np.clip(share, 0.0, 1.0)) * (times[k] - times[k - 1])
+            state = self.log.lights_at(t + reached).get(stop.regulatory_element_id, LightState.UNKNOWN)
             if state == LightState.RED:
                 return True
         return False
@@ -293,13 +299,14 @@ class _LogContext:
 PSEUDO_EGO_SUFFIX = " (pseudo-ego)"
 
 
-def _frames(folder: Path, stride: float, pseudo_ego: bool, skipped: list[dict]) -> list[tuple[LogFrames, _LogContext]]:
+def _frames(folder: Path, stride: float, pseudo_ego: bool, skipped: list[dict],
+            encoder: SceneEncoderParams | None = None) -> list[tuple[LogFrames, _LogContext]]:
     """The evaluated samples of one log, one ``LogFrames`` per ego: the log's own, and with
     ``pseudo_ego`` every other vehicle that serves as one (its domain marked ``PSEUDO_EGO_SUFFIX``).
     A pseudo-ego whose route gives no corridor is skipped with the reason."""
     from planning_learning.samples import FilterReport
 
-    sampler = LogSampler(folder, stride=stride, pseudo_ego=pseudo_ego)
+    sampler = LogSampler(folder, stride=stride, pseudo_ego=pseudo_ego, encoder=encoder)
     by_ego: dict[int, list[dict]] = {}
     for ego_index, row in sampler.windows(FilterReport()):
         by_ego.setdefault(ego_index, []).append(row)
@@ -431,7 +438,9 @@ def evaluate(model: str | Path | None, sources: Sequence[str | Path], *, split: 
         from behavior_planner_node.inference import model_file
 
         model = model_file(model, "torch")  # a model folder (models/<name>/) or its model.safetensors
-    loaded = load_model(model, load_encoder_params()) if model is not None else None
+    # the frames are encoded as the model was trained to read them (its file records the encoder)
+    loaded = load_model(model) if model is not None else None
+    encoder = loaded.network.scene if loaded is not None else load_encoder_params()
     methods = (METHODS if loaded is not None else METHODS[1:]) + (LOGGED,)
     per_domain: dict[str, dict[str, dict[str, list]]] = {}
     counts: dict[str, int] = {}
@@ -443,7 +452,7 @@ def evaluate(model: str | Path | None, sources: Sequence[str | Path], *, split: 
         folders, skipped, described = resolve_sources(sources, split, Path(scratch), echo)
         for folder in folders:
             try:
-                built = _frames(folder, stride, agents == "all", skipped)
+                built = _frames(folder, stride, agents == "all", skipped, encoder)
             except Exception as error:  # noqa: BLE001 -- a bad log is named and skipped, the rest goes on
                 skipped.append({"source": str(folder), "reason": f"{type(error).__name__}: {error}"})
                 echo(f"SKIPPED {folder}: {error}")
@@ -476,7 +485,7 @@ def evaluate(model: str | Path | None, sources: Sequence[str | Path], *, split: 
                              for name, v in merged.items()}
         domains[domain] = entry
     provenance = {"git_commit": _git_commit(), "split": split, "stride_s": stride, "domain_depth": domain_depth,
-                  "agents": agents,
+                  "agents": agents, "scene_encoder": dataclasses.asdict(encoder),
                   "data": described, "data_hash": hashlib.sha256(json.dumps(
                       logs_used, sort_keys=True).encode()).hexdigest(), "logs": logs_used, "skipped": skipped}
     if loaded is not None:

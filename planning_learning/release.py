@@ -96,14 +96,40 @@ def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequ
               "the exact training logs and each dataset index's SHA-256.", ""]
     for title, report in evaluations.items():
         lines += [f"## Evaluation: {title}", "", markdown_table(report).rstrip(), ""]
-    lines += ["## Reproducible subset", "",
-              f"The validation logs of seeds {', '.join(map(str, SUBSET_SEEDS))}, regenerated from their seeds "
-              "(`planning_learning.release.build_subset`); `hplan evaluate --model models/<name> --data "
-              f"SUBSET/dataset --split val --stride {SUBSET_STRIDE} --domain-depth 3` reproduces this table within "
-              f"{SUBSET_TOLERANCE:.0%} (the slow tier checks it: `tests/closed_loop/test_shipped_model.py`).", "",
-              markdown_table(subset).rstrip(), "", "## Known limits", ""]
+    lines += [_subset_section(subset), "## Known limits", ""]
     lines += [f"- {limit}" for limit in limits]
     return "\n".join(lines) + "\n"
+
+
+SUBSET_HEADING, LIMITS_HEADING = "## Reproducible subset", "## Known limits"
+
+
+def _subset_section(subset: dict) -> str:
+    from planning_learning.evaluate import markdown_table
+
+    return "\n".join([
+        SUBSET_HEADING, "",
+        f"The validation logs of seeds {', '.join(map(str, SUBSET_SEEDS))}, regenerated from their seeds "
+        "(`planning_learning.release.build_subset`); `hplan evaluate --model models/<name> --data "
+        f"SUBSET/dataset --split val --stride {SUBSET_STRIDE} --domain-depth 3` reproduces this table within "
+        f"{SUBSET_TOLERANCE:.0%} (the slow tier checks it: `tests/closed_loop/test_shipped_model.py`).", "",
+        markdown_table(subset).rstrip(), ""])
+
+
+def refresh_subset(folder: str | Path, scratch: str | Path, echo: Callable[[str], None] = print) -> list[str]:
+    """Re-evaluate a shipped model's reproducible subset after the evaluation itself changed, and
+    rewrite ``evaluation_subset.json`` and the card's subset section (the rest of the card, and
+    ``evaluation.json``, stay as published). Returns what changed (``metric_differences``)."""
+    folder = Path(folder)
+    card = (folder / "model_card.md").read_text()
+    start, end = card.find(SUBSET_HEADING), card.find(LIMITS_HEADING)
+    if start < 0 or end < start:
+        raise ValueError(f"{folder / 'model_card.md'}: no '{SUBSET_HEADING}' section before '{LIMITS_HEADING}'")
+    before = json.loads((folder / "evaluation_subset.json").read_text())
+    subset = evaluate_subset(folder, scratch, echo=echo)
+    (folder / "evaluation_subset.json").write_text(json.dumps(subset, indent=1) + "\n")
+    (folder / "model_card.md").write_text(card[:start] + _subset_section(subset) + "\n" + card[end:])
+    return metric_differences(before, subset)
 
 
 def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], scratch: str | Path,
@@ -128,4 +154,4 @@ def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], sc
 
 
 __all__ = ["EXPERT_RUN", "SUBSET_SEEDS", "SUBSET_TOLERANCE", "build_subset", "evaluate_subset",
-           "metric_differences", "publish"]
+           "metric_differences", "publish", "refresh_subset"]

@@ -41,7 +41,8 @@ import numpy as np
 import yaml
 
 from planning_common.scene import ObjectClass, Pose2D
-from planning_common.scene_encoder import AgentHistory, SceneInput, encoder_for, load_encoder_params
+from planning_common.scene_encoder import AgentHistory, SceneEncoderParams, SceneInput, encoder_for, \
+    load_encoder_params
 from planning_common.scene_history import TrackTable
 from planning_learning.driving_log import DrivingLog, Track, load_log
 from planning_learning.lanes import end_heading, start_heading
@@ -101,7 +102,8 @@ class FilterReport:
 class LogSampler:
     """The samples of one log."""
 
-    def __init__(self, folder: Path, *, stride: float, pseudo_ego: bool) -> None:
+    def __init__(self, folder: Path, *, stride: float, pseudo_ego: bool,
+                 encoder: SceneEncoderParams | None = None) -> None:
         from planning_sim.scenario import ScenarioError, load_map, parse_scenario
 
         self.folder = folder
@@ -116,7 +118,7 @@ class LogSampler:
             document = {**document, "agents": []}
         scenario = parse_scenario(document, base_dir=folder)
         self.hdmap = load_map(scenario.map)  # the one the scenario loaded (cached per process)
-        self.encoder = encoder_for(self.hdmap)
+        self.encoder = encoder_for(self.hdmap, encoder)  # None: the shipped configuration
         self.params = self.encoder.params
         self.stride = stride
         self.pseudo_ego = pseudo_ego
@@ -296,8 +298,11 @@ def _write_shard(path: Path, rows: list[dict], log_index: list[int]) -> dict:
 
 
 def build_dataset(roots, out: str | Path, *, stride: float = 0.1, pseudo_ego: bool = False,
-                  shard_size: int = SHARD_SIZE, echo: Callable[[str], None] = print) -> dict:
-    """Samples of every log under ``roots`` into ``out``; returns (and writes) ``index.json``."""
+                  shard_size: int = SHARD_SIZE, encoder: SceneEncoderParams | None = None,
+                  echo: Callable[[str], None] = print) -> dict:
+    """Samples of every log under ``roots`` into ``out``, encoded with ``encoder`` (None: the
+    shipped configuration); returns (and writes) ``index.json``."""
+    params = encoder or load_encoder_params()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     logs = find_logs(roots)
@@ -305,7 +310,7 @@ def build_dataset(roots, out: str | Path, *, stride: float = 0.1, pseudo_ego: bo
     started = time.perf_counter()
     for index, folder in enumerate(logs):
         try:
-            sampler = LogSampler(folder, stride=stride, pseudo_ego=pseudo_ego)
+            sampler = LogSampler(folder, stride=stride, pseudo_ego=pseudo_ego, encoder=params)
         except Exception as error:  # noqa: BLE001 -- a bad log is skipped with the reason, the rest goes on
             skipped.append({"log": str(folder), "reason": f"{type(error).__name__}: {error}"})
             echo(f"SKIPPED {folder}: {error}")
@@ -323,7 +328,6 @@ def build_dataset(roots, out: str | Path, *, stride: float = 0.1, pseudo_ego: bo
     if rows:
         shards.append(_write_shard(out / f"shard_{len(shards):05d}.npz", rows, row_logs))
     wall = time.perf_counter() - started
-    params = load_encoder_params()
     index = {"format_version": DATASET_FORMAT_VERSION, "samples": report.kept, "shards": shards, "logs": manifest,
              "skipped_logs": skipped, "filter": {"kept": report.kept, "removed": report.removed},
              "splits": {name: [m["uid"] for m in manifest if m["split"] == name] for name, _ in SPLITS},

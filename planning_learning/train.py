@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from planning_common.params import flatten, load_parameters, parameter
-from planning_learning.counterfactual import augment_counterfactual
+from planning_learning.counterfactual import augment_counterfactual, augment_parked_cars, drop_far_goals
 from planning_learning.loss import LossWeights, imitation_loss
 from planning_learning.samples import augment
 from planning_learning.training_data import SampleSet, braking_frames, manifest_hash, tensors, with_grounding
@@ -90,6 +90,13 @@ class Augmentation:
                                                   "(counterfactual.augment_counterfactual); 0: none")
     counterfactual_braking: float = parameter(3.5, unit="m/s^2", low=0.5, high=10.0,
                                               description="the most braking an edited frame's stop may need")
+    parked_cars: float = parameter(0.0, unit="-", low=0.0, high=1.0,
+                                   description="share of each batch's frames given standing cars beside the road, "
+                                               "clear of the ego's path and route, the target as recorded "
+                                               "(counterfactual.augment_parked_cars); 0: none")
+    goal_dropout: float = parameter(0.0, unit="-", low=0.0, high=1.0,
+                                    description="share of the frames with a goal beyond any 8 s reach that lose it, "
+                                                "as real logs have none (counterfactual.drop_far_goals); 0: none")
 
 
 @dataclass(frozen=True)
@@ -229,11 +236,25 @@ class Trainer:
 
     def _initialise_from(self, path: str) -> None:
         """Start from the weights of the model file ``path`` (read safely); its network and scene-encoder
-        configurations must be this run's, else the weights would mean something else."""
+        configurations must be this run's, else the weights would mean something else (only the
+        standstill margin and the encoder's route_rules may differ)."""
         from behavior_planner_node.model_file import load_model
 
-        loaded = load_model(path, self.train_set.encoder)  # ModelFileError names the file and the mismatch
+        loaded = load_model(path)  # ModelFileError names the file and what is wrong with it
+        # Two settings may change, the weights meaning the same: the standstill margin (the
+        # velocity's tanh range starts lower: a model trained without one learns to reach its
+        # standstill) and the encoder's route_rules (an attribute the stop lines lacked: it learns
+        # to read it).
+        ours, theirs = (dataclasses.asdict(network.scene) for network in (self.network, loaded.network))
+        for scene in (ours, theirs):
+            scene.pop("route_rules")
+        if ours != theirs:
+            changed = sorted(k for k in ours if ours[k] != theirs[k])
+            raise ValueError(f"init_from {path}: trained with another scene encoder than the data's, differing in "
+                             f"{', '.join(changed)}")
         ours, theirs = dataclasses.asdict(self.network.config), dataclasses.asdict(loaded.network.config)
+        for config in (ours, theirs):
+            config.pop("standstill_margin")
         if ours != theirs:
             changed = sorted(k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k))
             raise ValueError(f"init_from {path}: its network differs from {self.config.network} in "
@@ -268,7 +289,13 @@ class Trainer:
             rng = np.random.default_rng(_seed(self.config.seed, 3, step))
             if a.counterfactual > 0.0:  # before the noise: the edits read the recorded histories
                 batch = augment_counterfactual(batch, np.random.default_rng(_seed(self.config.seed, 4, step)),
-                                               a.counterfactual, self.front, a.counterfactual_braking)
+                                               a.counterfactual, self.front, a.counterfactual_braking,
+                                               route_rules=self.train_set.encoder.route_rules)
+            if a.parked_cars > 0.0:
+                batch = augment_parked_cars(batch, np.random.default_rng(_seed(self.config.seed, 7, step)),
+                                            a.parked_cars, self.train_set.encoder.radius)
+            if a.goal_dropout > 0.0:
+                batch = drop_far_goals(batch, np.random.default_rng(_seed(self.config.seed, 8, step)), a.goal_dropout)
             batch = augment(batch, rng, position_noise=a.position_noise, heading_noise=a.heading_noise,
                             speed_noise=a.speed_noise, dropout=a.dropout)
         share = slice(self.distributed.rank, None, self.distributed.world)

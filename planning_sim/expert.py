@@ -51,6 +51,8 @@ from safety_fallback_node.core import FallbackOutput, FallbackParams, FallbackPl
 EXPERT_CONFIG = Path(__file__).resolve().parent / "config" / "expert.yaml"
 #: The expert as it generated the shipped model's data (no corner cutting), frozen for reproduction.
 EXPERT_V1_CONFIG = EXPERT_CONFIG.with_name("expert_v1.yaml")
+#: v1 stopping its front bumper 1.0 m before a stop line, as a careful human does (the stack: 0.15 m).
+EXPERT_V1_LINE_GAP_CONFIG = EXPERT_CONFIG.with_name("expert_v1_line_gap.yaml")
 
 #: s between expert cycles (the learned planner's 10 Hz).
 EXPERT_PERIOD = 0.1

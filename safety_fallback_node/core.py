@@ -159,8 +159,9 @@ class FallbackParams:
                                      description="time constant of the output's correction towards the profile")
     max_deceleration: float = parameter(4.0, unit="m/s^2", low=1.0, high=4.5,
                                         description="hardest planned braking")
-    stop_line_margin: float = parameter(0.15, unit="m", low=0.0, high=0.5,
-                                        description="front bumper stops this far before a stop line")
+    stop_line_margin: float = parameter(0.15, unit="m", low=0.0, high=3.0,
+                                        description="front bumper stops this far before a stop line (the "
+                                                    "stack: its measured stopping error; a human: 1-2 m)")
     # The corridor's lane-change rule (planning_common.maps.route_tracker); the supervision has the same
     # parameter, and the two must agree (a test checks the shipped files).
     lane_change_time: float = parameter(6.0, unit="s", low=1.0, high=15.0,

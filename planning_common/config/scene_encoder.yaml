@@ -13,3 +13,4 @@
     route_order_scale: 0.1    # -, route_order per route lanelet ahead [0, 1]
     speed_scale: 0.1          # s/m, speed_limit attribute per m/s [0, 1]
     behind_weight: 2.0        # -, a polyline's distance behind the ego counts this many times when choosing [1, 10]
+    route_rules: false        # -, stop lines of route lanelets marked on the route too (scene_encoder_route_rules.yaml)

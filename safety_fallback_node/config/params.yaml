@@ -27,7 +27,7 @@
       # way round: its p99 over the shipped suite with both stacks (`hplan suite` prints it; 0.003 m in
       # simulation, see the README) + the 0.1 m clearance the stack promises + a 0.05 m buffer.
       # A vehicle team replaces the simulated p99 by the one measured on its car.
-      stop_line_margin: 0.15      # m, [0, 0.5]
+      stop_line_margin: 0.15      # m, [0, 3]
       lane_change_time: 6.0       # s, [1, 15]: blend length per m/s, at least 2 vehicle lengths
       # The output starts at the ego's pose and blends its offset from the reference line out (quintic) over
       # rejoin_time per m/s, at least rejoin_length, longer until the blend adds at most rejoin_curvature.

@@ -5,6 +5,7 @@ shipped folder holds what the card promises."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import pytest
 
@@ -12,7 +13,8 @@ from behavior_planner_node.core import SHIPPED_MODEL
 from behavior_planner_node.inference import open_backend
 from behavior_planner_node.model_file import file_sha256
 from planning_common.scene_encoder import load_encoder_params
-from planning_learning.release import SUBSET_SEEDS, evaluate_subset, metric_differences
+from planning_learning.evaluate import markdown_table
+from planning_learning.release import SUBSET_SEEDS, metric_differences, refresh_subset
 
 
 def test_the_shipped_folder_holds_weights_export_card_and_evaluations():
@@ -30,7 +32,17 @@ def test_the_shipped_folder_holds_weights_export_card_and_evaluations():
 
 @pytest.mark.long
 def test_the_card_subset_is_reproduced_within_one_percent(tmp_path):
+    # refresh_subset (hplan model resubset) re-evaluates a copy of the shipped folder: nothing may differ
+    shipped = tmp_path / "model"
+    shutil.copytree(SHIPPED_MODEL, shipped)
     expected = json.loads((SHIPPED_MODEL / "evaluation_subset.json").read_text())
-    got = evaluate_subset(SHIPPED_MODEL, tmp_path, echo=lambda _: None)
+    assert refresh_subset(shipped, tmp_path / "subset", echo=lambda _: None) == []
+    got = json.loads((shipped / "evaluation_subset.json").read_text())
     assert metric_differences(expected, got) == []
     assert got["provenance"]["model_sha256"] == expected["provenance"]["model_sha256"]
+    # the card's subset section is the new report's table; the rest of the card is as published
+    card, published = (shipped / "model_card.md").read_text(), (SHIPPED_MODEL / "model_card.md").read_text()
+    start, end = card.index("## Reproducible subset"), card.index("## Known limits")
+    assert card[:start] == published[:published.index("## Reproducible subset")]
+    assert card[end:] == published[published.index("## Known limits"):]
+    assert markdown_table(got).rstrip() in card[start:end]

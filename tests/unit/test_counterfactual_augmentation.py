@@ -10,8 +10,9 @@ import pytest
 from planning_common.scene import LightState
 from planning_common.scene_encoder import MAP_ATTRIBUTES
 from planning_common.vehicle import load_vehicle
-from planning_learning.counterfactual import CAR_GAP, COMFORT_BRAKING, LIGHT_GAP, MAX_DISTANCE, \
-    augment_counterfactual, red_light_edits, stopping_future
+from planning_learning.counterfactual import CAR_GAP, COMFORT_BRAKING, GOAL_DROP_DISTANCE, LIGHT_GAP, MAX_DISTANCE, \
+    PARKED_CLEARANCE, PARKED_SPACING, augment_counterfactual, augment_parked_cars, drop_far_goals, red_light_edits, \
+    stopping_future
 from planning_learning.samples import FUTURE_STEP, FilterReport, LogSampler
 from tests.fixtures.driving_logs.make_logs import lap_log, red_light_run_log
 
@@ -116,3 +117,83 @@ def test_a_drawn_stop_line_across_the_route_stops_the_target_when_red_and_leaves
             assert np.array_equal(edited["future"][k], samples["future"][k])
         colours.append("red" if attributes[RED] else "green")
     assert {"red", "green"} <= set(colours)
+    # with an encoder that marks the route's stop lines, the drawn line is marked as its lane is
+    marked = augment_counterfactual(samples, np.random.default_rng(5), 1.0, FRONT, kinds=("new_light",),
+                                    route_rules=True)
+    on_route, order = MAP_ATTRIBUTES.index("on_route"), MAP_ATTRIBUTES.index("route_order")
+    for k in range(len(samples["time"])):
+        row = int(np.flatnonzero(marked["map_mask"][k] & ~samples["map_mask"][k])[0])
+        lane = np.flatnonzero(samples["map_mask"][k] & (samples["map_lanelet_id"][k] == marked["map_lanelet_id"][k, row])
+                              & (samples["map_attributes"][k][:, MAP_ATTRIBUTES.index("kind_centerline")] > 0.5))
+        assert marked["map_attributes"][k, row, on_route] == 1.0
+        assert marked["map_attributes"][k, row, order] == samples["map_attributes"][k, lane[0], order]
+        plain = edited["map_attributes"][k, row].copy()
+        plain[[on_route, order]] = marked["map_attributes"][k, row, [on_route, order]]
+        assert np.array_equal(plain, marked["map_attributes"][k, row])  # the same draw, marked
+
+
+def _corners(agent_now: np.ndarray) -> np.ndarray:
+    x, y, c, s, _, _, length, width, _ = agent_now
+    half = np.array([[u * length / 2.0, v * width / 2.0] for u in (-1, 1) for v in (-1, 1)])
+    return np.array([x, y]) + half @ np.array([[c, s], [-s, c]])
+
+
+def test_parked_cars_stand_beside_the_road_clear_of_the_path_and_the_target_stays_as_recorded(tmp_path):
+    lap_log(tmp_path / "lead", "lead", speed=10.0, duration=20.0, lead=True)
+    samples = _samples(tmp_path / "lead")
+    edited = augment_parked_cars(samples, np.random.default_rng(7), 1.0, radius=60.0)
+    added = edited["agent_mask"].sum(axis=1) - samples["agent_mask"].sum(axis=1)
+    assert np.all(added >= 1) and added.max() > 1
+    centre, kind, width = (MAP_ATTRIBUTES.index(name) for name in ("kind_centerline", "on_route", "width"))
+    ego_half_width = 0.5 * samples["agents"][0, 0, -1, 7]
+    for k in range(len(samples["time"])):
+        assert np.array_equal(edited["future"][k], samples["future"][k])  # what stands beside does not matter
+        kept = samples["agent_mask"][k]
+        assert np.array_equal(edited["agents"][k][kept], samples["agents"][k][kept])  # the others untouched
+        path = np.vstack((samples["agents"][k, 0, :, 0:2], samples["future"][k, :, 0:2]))
+        lanes = edited["map_mask"][k] & (edited["map_attributes"][k, :, centre] > 0.5)
+        lane_points = edited["map_points"][k, lanes, :, 0:2]
+        route = lanes & (edited["map_attributes"][k, :, kind] > 0.5)
+        keep_out = np.vstack((path, edited["map_points"][k, route, :, 0:2].reshape(-1, 2)))
+        new_rows = np.flatnonzero(edited["agent_mask"][k] & ~kept)
+        now = edited["agents"][k, edited["agent_mask"][k], -1, 0:2]
+        for row in new_rows:
+            car = edited["agents"][k, row]
+            assert np.all(car[:, 4:6] == 0.0) and np.all(car[:, 0:2] == car[-1, 0:2])  # standing all along
+            assert np.linalg.norm(car[-1, 0:2]) <= 60.0 and car[-1, 8] == 1.0
+            assert np.all(edited["agent_future"][k, row] == car[-1, 0:2]) and edited["agent_future_valid"][k, row].all()
+            gap = np.linalg.norm(_corners(car[-1])[:, None, :] - keep_out[None, :, :], axis=-1).min()
+            assert gap >= ego_half_width + PARKED_CLEARANCE - 1e-4
+            # its centre is outside every lane (a parked car may stand half in one, by the kerb)
+            distance = np.linalg.norm(lane_points - car[-1, 0:2], axis=-1)
+            assert np.all(distance >= 0.5 * edited["map_attributes"][k, lanes, width][:, None] - 1e-5)
+            others = np.linalg.norm(now - car[-1, 0:2], axis=1)
+            assert np.sum(others < PARKED_SPACING) == 1  # itself only
+    again = augment_parked_cars(samples, np.random.default_rng(7), 1.0, radius=60.0)
+    assert all(np.array_equal(edited[key], again[key]) for key in samples)  # seeded
+    untouched = augment_parked_cars(samples, np.random.default_rng(7), 0.0, radius=60.0)
+    assert all(np.array_equal(untouched[key], samples[key]) for key in samples)
+    full = {**samples, "agent_mask": np.ones_like(samples["agent_mask"])}
+    assert np.array_equal(augment_parked_cars(full, np.random.default_rng(7), 1.0, radius=60.0)["agents"],
+                          samples["agents"])  # no free row: nothing overwritten
+
+
+def test_far_goals_are_dropped_as_real_logs_have_none_and_near_ones_kept(tmp_path):
+    lap_log(tmp_path / "clear", "clear", speed=10.0, duration=20.0, lead=False)
+    samples = _samples(tmp_path / "clear")
+    goal_lanelet = MAP_ATTRIBUTES.index("goal_lanelet")
+    goals = np.zeros((len(samples["time"]), 5), dtype=np.float32)
+    goals[:, 0], goals[:, 2], goals[:, 4] = np.linspace(20.0, 400.0, len(goals)), 1.0, 1.0
+    attributes = samples["map_attributes"].copy()
+    attributes[:, 0, goal_lanelet] = 1.0
+    batch = {**samples, "goal": goals, "map_attributes": attributes}
+    dropped = drop_far_goals(batch, np.random.default_rng(1), 1.0)
+    far = goals[:, 0] > GOAL_DROP_DISTANCE
+    assert far.any() and (~far).any()
+    assert np.all(dropped["goal"][far] == 0.0) and np.all(dropped["map_attributes"][far, :, goal_lanelet] == 0.0)
+    assert np.array_equal(dropped["goal"][~far], goals[~far])  # a goal within reach decides where to stop
+    assert np.all(dropped["map_attributes"][~far, 0, goal_lanelet] == 1.0)
+    assert np.array_equal(dropped["future"], samples["future"]) and np.array_equal(batch["goal"], goals)
+    assert np.array_equal(drop_far_goals(batch, np.random.default_rng(1), 0.0)["goal"], goals)
+    half = drop_far_goals(batch, np.random.default_rng(1), 0.5)["goal"]
+    assert 0 < np.sum(half[far, 4] == 0.0) < far.sum()

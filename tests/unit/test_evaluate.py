@@ -63,6 +63,40 @@ def test_every_method_is_measured_on_the_same_samples_with_metrics_that_see_what
     assert methods["fallback_open_loop"]["red_light_crossings"] <= 3
 
 
+def test_a_red_light_run_is_judged_by_the_lights_state_when_the_bumper_reaches_the_line(tmp_path):
+    # the bumper reaches J10's line at 6.02 s; the predictions' steps are 0.5 s apart, so the step
+    # after the line comes up to 0.5 s late: a light turning red at 6.3 s has been passed in green
+    for green_until, crossings in ((6.3, 0), (5.9, 5)):
+        red_light_run_log(tmp_path / str(green_until), "red", green_until=green_until)
+        methods = evaluate(None, [tmp_path / str(green_until)], split=None, stride=1.0, domain_depth=3,
+                           echo=lambda _: None)["domains"]["sim/urban/unit"]
+        assert methods["constant_velocity"]["red_light_crossings"] == crossings, green_until
+        assert methods["logged"]["red_light_crossings"] == crossings, green_until
+
+
+def test_frames_are_encoded_as_the_model_was_trained_to_read_them(logs, tmp_path):
+    from planning_common.scene_encoder import ROUTE_RULES_CONFIG
+    from planning_learning.evaluate import predict_network
+    from planning_learning.samples import FilterReport, LogSampler
+
+    torch.manual_seed(0)
+    route_rules = load_encoder_params(ROUTE_RULES_CONFIG)
+    network = PlannerNetwork(NetworkConfig(d_model=32, heads=2, encoder_layers=1, feedforward=64), route_rules)
+    path = tmp_path / "model.safetensors"
+    save_model(path, network, name="route-rules", version="0")
+    report = evaluate(path, [logs / "red"], split=None, stride=1.0, domain_depth=3, echo=lambda _: None)
+    assert report["provenance"]["scene_encoder"]["route_rules"] is True
+    network.eval()
+    ade = {}
+    for name, encoder in (("route_rules", route_rules), ("shipped", load_encoder_params())):
+        rows = list(LogSampler(logs / "red", stride=1.0, pseudo_ego=False, encoder=encoder).samples(FilterReport()))
+        samples = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
+        predicted = predict_network(network, samples)
+        ade[name] = float(np.linalg.norm(predicted.xy - samples["future"][..., 0:2], axis=-1).mean())
+    assert report["domains"]["sim/urban/unit"]["planner"]["pos_ade_8s"] == pytest.approx(ade["route_rules"], rel=1e-5)
+    assert ade["shipped"] != pytest.approx(ade["route_rules"], rel=1e-5)  # the marked stop line is read
+
+
 def test_the_report_has_the_json_layout_provenance_and_a_table(logs, model):
     report = evaluate(model, [logs], split=None, stride=2.0, echo=lambda _: None)
     assert set(report["domains"]) == {"sim/test_track", "sim/urban"}

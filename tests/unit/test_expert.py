@@ -12,7 +12,8 @@ import yaml
 
 from planning_common.params import ParameterError
 from planning_learning.generator import FAMILIES, generate
-from planning_sim.expert import EXPERT_CONFIG, EXPERT_V1_CONFIG, ExpertDriver, drive_episode, load_expert_params
+from planning_sim.expert import EXPERT_CONFIG, EXPERT_V1_CONFIG, EXPERT_V1_LINE_GAP_CONFIG, ExpertDriver, drive_episode, \
+    load_expert_params
 from planning_sim.scenario import load_shipped_scenario, parse_scenario
 from planning_sim.world import World
 from safety_fallback_node.core import load_fallback_params
@@ -84,6 +85,31 @@ def test_the_expert_drives_a_red_light_scenario_validly_and_faster_than_the_fall
         assert episode.valid_share == 1.0, episode.first_failures
     assert expert.summary["metrics"]["time_to_goal"] < slow.summary["metrics"]["time_to_goal"]
     assert len(expert.ego) == expert.cycles and all(p is not None for p in expert.plans)
+
+
+def test_the_line_gap_expert_stands_a_metre_before_a_red_line_where_v1_stands_15_cm_before_it():
+    from planning_common.maps.corridor import StopKind
+
+    scenario = load_shipped_scenario("red_light_stop_and_go")
+    gaps, params = {}, {}
+    for name, path in (("v1", EXPERT_V1_CONFIG), ("line_gap", EXPERT_V1_LINE_GAP_CONFIG)):
+        world = World(scenario)
+        params[name] = load_expert_params(path)
+        episode = drive_episode(world, ExpertDriver(world.hdmap, params[name], world.vehicle))
+        metrics = episode.summary["metrics"]
+        assert metrics["red_light_violations"] == 0 and metrics["collisions"] == 0
+        assert episode.valid_share == 1.0, episode.first_failures
+        line = min(stop.s for stop in world.corridor.stops if stop.kind is StopKind.TRAFFIC_LIGHT)
+        front = world.corridor.frenet(np.array([(e.pose.x, e.pose.y) for e in episode.ego])).s \
+            + world.vehicle.dimensions.rear_axle_to_front_bumper
+        standing = np.array([e.velocity for e in episode.ego]) < 0.05
+        waiting = standing & (front < line) & (front > line - 10.0)
+        assert waiting.sum() > 20  # it waits at the red light
+        gaps[name] = float(line - front[waiting].max())
+    print(f"front bumper before the line when standing: {gaps}")
+    assert gaps["v1"] < 0.3 and 0.9 <= gaps["line_gap"] <= 1.2
+    # the one difference
+    assert dataclasses.replace(params["line_gap"], stop_line_margin=params["v1"].stop_line_margin) == params["v1"]
 
 
 def test_a_seed_gives_the_same_scenario_and_every_family_parses():

@@ -491,6 +491,6 @@ def test_missing_invalid_or_stale_ego_publishes_nothing(track, ego, why):
 def test_the_shipped_parameters_load_and_a_bad_value_is_named(tmp_path):
     assert load_fallback_params(default_params_file()) == FallbackParams()
     bad = tmp_path / "params.yaml"
-    bad.write_text("/**:\n  ros__parameters:\n    safety_fallback:\n      stop_line_margin: 0.8\n")
+    bad.write_text("/**:\n  ros__parameters:\n    safety_fallback:\n      stop_line_margin: 3.5\n")
     with pytest.raises(ParameterError, match="safety_fallback.stop_line_margin"):
         load_fallback_params(bad)

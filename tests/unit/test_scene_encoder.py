@@ -11,7 +11,7 @@ from planning_common.maps.hdmap import HDMap
 from planning_common.maps.regulatory import TrafficLightRule
 from planning_common.scene import LightState, ObjectClass, Pose2D
 from planning_common.scene_encoder import (
-    AGENT_FEATURES, MAP_ATTRIBUTES, AgentHistory, SceneEncoder, SceneInput, load_encoder_params,
+    AGENT_FEATURES, MAP_ATTRIBUTES, ROUTE_RULES_CONFIG, AgentHistory, SceneEncoder, SceneInput, load_encoder_params,
 )
 from planning_learning.lane_graph import LaneGraph, LaneSegment, write_lanelet2
 from planning_sim.scenario import load_shipped_scenario
@@ -133,6 +133,32 @@ def test_light_states_and_the_route_land_on_their_tokens():
                                                            abs=1e-6) for k in route_rows)
     assert len({ids[k] for k in route_rows}) >= 2  # the route ahead, not only the ego's lanelet
     assert scene.goal[4] == 1.0
+
+
+def test_with_route_rules_the_routes_stop_lines_are_on_the_route_and_the_neighbours_are_not():
+    import dataclasses
+
+    hdmap, scenario, plan, light, start = _before_the_red_light(20.0)
+    lights = {r.id: LightState.GREEN for r in hdmap.regulatory_elements(TrafficLightRule)}
+    scene_input = SceneInput(history(0, start.x, start.y, start.heading, 5.0), (), lights, plan.lanelet_ids,
+                             scenario.ego.goal)
+    plain = SceneEncoder(hdmap, load_encoder_params()).encode(scene_input)
+    params = dataclasses.replace(load_encoder_params(), route_rules=True)
+    assert params == load_encoder_params(ROUTE_RULES_CONFIG)
+    marked = SceneEncoder(hdmap, params).encode(scene_input)
+    attrs, ids, mask = marked.map_attributes, marked.map_lanelet_id, marked.map_mask
+    lines = mask & (attrs[:, A["kind_stop_line"]] == 1.0)
+    routes = np.isin(ids, plan.lanelet_ids)
+    assert (lines & routes).any() and (lines & ~routes).any()  # the route's line and its neighbours'
+    assert np.all(attrs[lines & routes, A["on_route"]] == 1.0) and np.all(attrs[lines & ~routes, A["on_route"]] == 0.0)
+    order = {lanelet_id: k for k, lanelet_id in enumerate(plan.lanelet_ids)}
+    here = order[next(m.lanelet_id for m in hdmap.match(start) if m.lanelet_id in order)]
+    assert all(attrs[k, A["route_order"]] == pytest.approx((order[ids[k]] - here) * params.route_order_scale, abs=1e-6)
+               for k in np.flatnonzero(lines & routes))
+    assert np.all(plain.map_attributes[lines, A["on_route"]] == 0.0)  # the shipped encoder: centerlines only
+    unchanged = ~lines  # every other attribute and row is the shipped encoding's
+    assert np.array_equal(plain.map_attributes[unchanged], attrs[unchanged])
+    assert np.array_equal(plain.map_points, marked.map_points) and np.array_equal(plain.agents, marked.agents)
 
 
 def test_empty_slots_are_zero_and_masked_never_nan(tmp_path):

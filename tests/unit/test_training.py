@@ -4,6 +4,7 @@ equal to one process's, and the ONNX export matching PyTorch on real scenes."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 from pathlib import Path
@@ -102,6 +103,41 @@ def test_a_checkpoint_of_another_config_is_refused_with_what_differs(dataset):
         Trainer(load_train_config(_config(dataset, "changed")), echo=lambda _: None).run()
 
 
+def test_fine_tuning_starts_from_the_parents_weights_and_refuses_another_network(dataset, tmp_path):
+    from behavior_planner_node.model_file import save_model
+
+    parent_network = Trainer(load_train_config(_config(dataset, "parent")), echo=lambda _: None).network
+    parent = tmp_path / "parent.safetensors"
+    save_model(parent, parent_network, name="parent", version="0")
+    child = Trainer(load_train_config(_config(dataset, "child", init_from=str(parent))), echo=lambda _: None)
+    assert all(torch.equal(a, b) for a, b in zip(child.network.state_dict().values(),
+                                                 parent_network.state_dict().values()))
+    # a standstill margin may be added in fine-tuning: the same weights, the velocity range starts lower
+    margin = Trainer(load_train_config(_config(dataset, "margin", init_from=str(parent),
+                                               network={"standstill_margin": 1.0})), echo=lambda _: None)
+    assert margin.network.config.standstill_margin == 1.0
+    assert all(torch.equal(a, b) for a, b in zip(margin.network.state_dict().values(),
+                                                 parent_network.state_dict().values()))
+    with pytest.raises(ValueError, match=r"parent.safetensors: its network differs from .* in d_model, feedforward"):
+        Trainer(load_train_config(_config(dataset, "wider", init_from=str(parent),
+                                          network={"d_model": 64, "feedforward": 128})), echo=lambda _: None)
+    # data encoded with route-marked stop lines: the same weights learn to read the new attribute;
+    # another encoder shape is refused
+    from planning_common.scene_encoder import ROUTE_RULES_CONFIG, load_encoder_params
+    from planning_learning.samples import build_dataset
+
+    for name, encoder in (("route_rules", load_encoder_params(ROUTE_RULES_CONFIG)),
+                          ("wider_view", dataclasses.replace(load_encoder_params(), radius=80.0))):
+        build_dataset([dataset / "logs"], tmp_path / name, stride=2.0, encoder=encoder, echo=lambda _: None)
+    marked = Trainer(load_train_config(_config(dataset, "marked", init_from=str(parent),
+                                               data={"datasets": [str(tmp_path / "route_rules")]})), echo=lambda _: None)
+    assert marked.network.scene.route_rules and all(torch.equal(a, b) for a, b in zip(
+        marked.network.state_dict().values(), parent_network.state_dict().values()))
+    with pytest.raises(ValueError, match=r"another scene encoder than the data's, differing in radius"):
+        Trainer(load_train_config(_config(dataset, "wide", init_from=str(parent),
+                                          data={"datasets": [str(tmp_path / "wider_view")]})), echo=lambda _: None)
+
+
 def test_two_data_parallel_processes_take_the_gradient_of_one_process_on_the_same_batch(dataset, tmp_path):
     # no dropout: each process draws its own masks; augmentation is drawn for the whole batch
     config = _config(dataset, "ddp", network={"dropout": 0.0})
@@ -198,3 +234,24 @@ def test_counterfactual_augmentation_edits_a_share_of_each_batch_and_leaves_the_
     assert not (before["future"][:, -1, 3] == 0.0).any() and stops.any() and not (stops & ~changed).any()
     for name in ("future", "agent_mask", "agent_future"):  # the other frames: the same draw as without
         assert torch.equal(after[name][~changed], before[name][~changed]), name
+
+
+def test_parked_cars_and_goal_dropout_are_drawn_per_step_and_leave_the_targets_as_recorded(tmp_path):
+    from planning_learning.samples import build_dataset
+
+    for k in range(4):
+        lap_log(tmp_path / "logs" / f"log{k}", f"{k:03d}", speed=6.0 + k, lead=False)
+    build_dataset([tmp_path / "logs"], tmp_path / "dataset", stride=0.5, echo=lambda _: None)
+    plain = Trainer(load_train_config(_config(tmp_path, "plain")), echo=lambda _: None)
+    parked = Trainer(load_train_config(_config(tmp_path, "parked", augmentation={"parked_cars": 1.0,
+                                                                                "goal_dropout": 1.0})),
+                     echo=lambda _: None)
+    (inputs, before), (parked_inputs, after) = plain.batch(0), parked.batch(0)
+    assert torch.all(after["agent_mask"].sum(dim=1) > before["agent_mask"].sum(dim=1))
+    assert torch.equal(after["future"], before["future"])
+    goal = INPUT_NAMES.index("goal")
+    far = torch.hypot(inputs[goal][:, 0], inputs[goal][:, 1]) > 120.0
+    assert far.all()  # the laps' goal lies 400 m from their start (near goals: test_counterfactual_augmentation)
+    assert torch.all(parked_inputs[goal] == 0.0) and torch.all(inputs[goal][:, 4] == 1.0)
+    assert not torch.equal(parked.batch(1)[1]["agent_mask"], after["agent_mask"])  # each step its own draw
+    assert torch.equal(parked.batch(0)[1]["agent_mask"], after["agent_mask"])  # seeded
