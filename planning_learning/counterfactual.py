@@ -26,6 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
+from planning_common.maps._polyline import densify
 from planning_common.scene import ObjectClass
 from planning_common.scene_encoder import LIGHT_STATES, MAP_ATTRIBUTES
 
@@ -383,20 +384,11 @@ PARKED_ACROSS = 0.3  # share of cars standing across the road's direction (a car
 PARKED_KERBSIDE = 0.6  # share of cars drawn beside the path or route (the rest anywhere in the region)
 
 
-def _densified(points: np.ndarray, step: float = 1.0) -> np.ndarray:
-    """``points`` (a path) with points at most ``step`` m apart."""
-    out = [points[:1]]
-    for a, b in zip(points[:-1], points[1:]):
-        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
-        out.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
-    return np.vstack(out)
-
-
 def _keep_out(sample: dict) -> tuple[np.ndarray, np.ndarray]:
     """Points of where the ego is, was and will be (history, recorded future) and of the route's
     lanes in view, each with its driving direction: nothing parked may come near them."""
     history = sample["agents"][0][sample["agents"][0, :, 8] > 0.5, 0:2]
-    path = _densified(np.vstack((history, np.zeros((1, 2)), sample["future"][:, 0:2])))
+    path = densify(np.vstack((history, np.zeros((1, 2)), sample["future"][:, 0:2])), 1.0)
     path_directions = np.gradient(path, axis=0) if len(path) > 1 else np.array([[1.0, 0.0]])
     route, route_directions = _route_points(sample)
     return np.vstack((path, route)), np.vstack((path_directions, route_directions))

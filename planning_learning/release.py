@@ -96,7 +96,7 @@ def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequ
               "the exact training logs and each dataset index's SHA-256.", ""]
     for title, report in evaluations.items():
         lines += [f"## Evaluation: {title}", "", markdown_table(report).rstrip(), ""]
-    lines += [_subset_section(subset), "## Known limits", ""]
+    lines += [_subset_section(subset), LIMITS_HEADING, ""]
     lines += [f"- {limit}" for limit in limits]
     return "\n".join(lines) + "\n"
 
