@@ -148,16 +148,22 @@ class Distributed:
     def main(self) -> bool:
         return self.rank == 0
 
-    def close(self) -> None:
-        """Leave the process group once every rank is done: a rank that tore its connections down while
-        another still wrote its results aborted once (gloo: 'terminate called without an active exception')."""
+    def leave(self) -> None:
+        """End a data-parallel process once every rank is done (a barrier), without tearing the
+        process group down: gloo's teardown (``destroy_process_group``, or the destructors at
+        interpreter exit) aborted a rank now and then with 'terminate called without an active
+        exception' -- 2 of about 25 runs of the gradient test, after a barrier -- and torchrun then
+        failed a run whose results were written. Every file is closed by then; the streams are
+        flushed and the process exits at once. One process: returns."""
         if self.world <= 1:
             return
         import torch.distributed as dist
 
         if dist.is_initialized():
             dist.barrier()
-            dist.destroy_process_group()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
     def sum(self, value: torch.Tensor) -> torch.Tensor:
         if self.world == 1:
@@ -528,7 +534,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if distributed.main:
         print(json.dumps(state))
-    distributed.close()
+    distributed.leave()
     return 0
 
 
