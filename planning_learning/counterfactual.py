@@ -138,18 +138,25 @@ def _free_row(mask: np.ndarray) -> int:
 def _with_stopped_car(sample: dict, centre: np.ndarray, heading: float, length: float, width: float) -> dict:
     """``sample`` with a stopped car (its whole history, and its future, at ``centre``) in a free
     agent row, else in the farthest."""
+    return _with_stopped_cars(sample, [(centre, heading, length, width)])
+
+
+def _with_stopped_cars(sample: dict, cars) -> dict:
+    """``sample`` (copied once) with each of ``cars`` ((centre, heading, length, width)) stopped in
+    the next free agent row, else in the farthest."""
     edited = {key: value.copy() for key, value in sample.items()}
-    row = _free_row(sample["agent_mask"])
-    car = np.zeros_like(sample["agents"][row])
-    car[:, 0:2] = centre
-    car[:, 2], car[:, 3] = math.cos(heading), math.sin(heading)
-    car[:, 6], car[:, 7], car[:, 8] = length, width, 1.0
-    edited["agents"][row] = car
-    edited["agent_mask"][row] = True
-    edited["agent_class"][row] = int(ObjectClass.CAR)
-    if "agent_future" in edited:
-        edited["agent_future"][row] = centre
-        edited["agent_future_valid"][row] = True
+    for centre, heading, length, width in cars:
+        row = _free_row(edited["agent_mask"])
+        car = np.zeros_like(edited["agents"][row])
+        car[:, 0:2] = centre
+        car[:, 2], car[:, 3] = math.cos(heading), math.sin(heading)
+        car[:, 6], car[:, 7], car[:, 8] = length, width, 1.0
+        edited["agents"][row] = car
+        edited["agent_mask"][row] = True
+        edited["agent_class"][row] = int(ObjectClass.CAR)
+        if "agent_future" in edited:
+            edited["agent_future"][row] = centre
+            edited["agent_future_valid"][row] = True
     return edited
 
 
@@ -435,6 +442,7 @@ def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float) -> 
         direction = directions[int(np.argmin(np.linalg.norm(keep_out - centre, axis=1)))]
         along = math.atan2(direction[1], direction[0])  # parked along the nearest path or lane
         heading = along + (math.pi / 2.0 if rng.random() < PARKED_ACROSS else 0.0) + float(rng.normal(0.0, 0.05))
+        # checked after the heading's draws, not before: the measured runs' draws stay as they were
         if len(lanes) and np.any(np.linalg.norm(lanes - centre, axis=1) < lane_half_widths):
             continue  # standing in a lane: a parked car stands at most half in one, beside the kerb
         length, width = float(rng.uniform(4.0, 5.2)), float(rng.uniform(1.7, 2.0))
@@ -444,12 +452,7 @@ def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float) -> 
             continue
         placed.append((centre, heading, length, width))
         taken.append(centre)
-    if not placed:
-        return None
-    edited = sample
-    for centre, heading, length, width in placed:
-        edited = _with_stopped_car(edited, centre, heading, length, width)
-    return edited
+    return _with_stopped_cars(sample, placed) if placed else None
 
 
 def augment_parked_cars(batch: dict, rng: np.random.Generator, share: float, radius: float) -> dict:
@@ -511,5 +514,6 @@ def run_counterfactuals(network, samples: dict, front: float) -> dict:
     return report
 
 
-__all__ = ["EDITS", "augment_counterfactual", "augment_parked_cars", "drop_far_goals", "red_light_edits", "run_counterfactuals", "stopped_vehicle_edits",
+__all__ = ["EDITS", "augment_counterfactual", "augment_parked_cars", "drop_far_goals", "red_light_edits",
+           "run_counterfactuals", "stopped_vehicle_edits",
            "stopping_future"]
