@@ -30,6 +30,21 @@ Decoder (stepwise)
     ``check_limits``). A kinematic model (midpoint rule) integrates them into positions;
     positions are never regressed.
 
+Stop target (``NetworkConfig.stop_target``, off unless enabled)
+    Before the decoder runs, a head on the fused tokens chooses what, if anything, the ego stops
+    for within the horizon: one of the stop lines in view, one of the standing agents, or
+    nothing (it stops when the candidates' probabilities together outweigh 'none's, before the
+    likeliest of them). The choice is learned (a classification over those tokens, from the ego's and the
+    candidate's fused tokens, the candidate's position and its distance to the route's
+    centerlines, trained on where the expert stopped); its distance is geometry: from the front bumper to the line's nearest point,
+    less ``line_margin``, or to the agent's rear, less ``vehicle_gap``. The decoder reads the
+    choice (a flag and the distance left) with its kinematic state at every step, so that its own
+    speed profile follows it (slowing for a line it does not stop at was the paired frames' failure);
+    its velocity is then never above the speed from which the ego still stops before that distance with
+    ``braking``, so a chosen stop is kept to the centimetre, where a regressed speed profile
+    stopped up to a metre past the line. While training the choice is straight-through (the
+    chosen one forward, the probabilities' gradient backward).
+
 Auxiliary heads
     (a) a separate decoder on the fused agent tokens predicts each agent's next
     ``agent_prediction_steps`` positions; (b) from the ego decoder's per-step state, the lateral
@@ -59,6 +74,11 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "config" / "network.yaml"
 
 OBJECT_CLASSES = 8  # planning_common.scene.ObjectClass values 0..7
 POLYLINE_KIND_COLUMNS = slice(0, 4)  # MAP_ATTRIBUTES starts with the kind one-hot
+_KIND_STOP_LINE = MAP_ATTRIBUTES.index("kind_stop_line")
+_KIND_CENTERLINE = MAP_ATTRIBUTES.index("kind_centerline")
+_ON_ROUTE = MAP_ATTRIBUTES.index("on_route")
+ROUTE_SCALE = 2.0  # m: a stop candidate's distance to the route's centerlines, as a feature
+ROUTE_FAR = 1.0e3  # m: no route in view
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.
 POSITION_SCALE = 20.0  # m
 SPEED_SCALE = 10.0  # m/s
@@ -73,6 +93,23 @@ class DecoderLimits:
                                  description="largest curvature a heading change may imply")
     lateral_acceleration: float = parameter(3.0, unit="m/s^2", low=0.1, high=20.0,
                                             description="largest lateral acceleration a heading change may imply")
+
+
+@dataclass(frozen=True)
+class StopTargetConfig:
+    enabled: bool = parameter(False, unit="-", description="choose a stop line or standing agent to stop before "
+                                                          "(the module docstring's 'Stop target'); off: none")
+    front: float = parameter(3.8, unit="m", low=0.5, high=20.0,
+                             description="rear axle to front bumper, where the targets' distances start; at least "
+                                         "the vehicle file's (checked)")
+    line_margin: float = parameter(0.3, unit="m", low=0.0, high=5.0,
+                                   description="kept between the front bumper and a chosen stop line")
+    vehicle_gap: float = parameter(1.5, unit="m", low=0.0, high=20.0,
+                                   description="kept between the front bumper and a chosen agent's rear")
+    standing_speed: float = parameter(1.0, unit="m/s", low=0.0, high=5.0,
+                                      description="an agent slower than this may be chosen")
+    braking: float = parameter(3.0, unit="m/s^2", low=0.5, high=10.0,
+                               description="the deceleration of the envelope below a chosen target")
 
 
 @dataclass(frozen=True)
@@ -93,6 +130,7 @@ class NetworkConfig:
                     "there (straight-through while training): a standstill is then an ordinary output, not "
                     "tanh's asymptote, which the plain range's model 3 approaches only to about 0.14 m/s; "
                     "0: the plain range")
+    stop_target: StopTargetConfig = field(default_factory=StopTargetConfig)
 
     def __post_init__(self) -> None:
         if self.d_model % self.heads:
@@ -106,10 +144,16 @@ def load_network_config(path: str | Path = DEFAULT_CONFIG) -> NetworkConfig:
     return load_parameters(NetworkConfig, path)
 
 
-def check_limits(limits: DecoderLimits, vehicle: VehicleParams) -> list[str]:
-    """Where the decoder's ranges exceed what the trajectory validator accepts (empty: none)."""
+def check_limits(limits: DecoderLimits, vehicle: VehicleParams,
+                 stop_target: StopTargetConfig | None = None) -> list[str]:
+    """Where the decoder's ranges exceed what the trajectory validator accepts, or the stop target
+    measures from behind the vehicle's front bumper (empty: none)."""
     v = vehicle.limits.validator
     problems = []
+    if stop_target is not None and stop_target.enabled \
+            and stop_target.front < vehicle.dimensions.rear_axle_to_front_bumper:
+        problems.append(f"stop_target.front {stop_target.front} m is behind the vehicle's front bumper "
+                        f"({vehicle.dimensions.rear_axle_to_front_bumper} m from the rear axle)")
     if limits.velocity[0] < v.velocity[0] or limits.velocity[1] > v.velocity[1]:
         problems.append(f"velocity {list(limits.velocity)} is not inside the validator's {list(v.velocity)}")
     if limits.curvature > min(-v.curvature[0], v.curvature[1]):
@@ -151,6 +195,50 @@ class _Attention(nn.Module):
         weights = torch.softmax(scores, dim=-1)
         context = (weights @ values).transpose(1, 2).reshape(batch, queries, -1)
         return self.out(context), weights.mean(dim=1)
+
+
+def stop_candidates(agents: torch.Tensor, agent_mask: torch.Tensor, map_points: torch.Tensor,
+                    map_attributes: torch.Tensor, map_mask: torch.Tensor, config: StopTargetConfig,
+                    bumper: torch.Tensor | None = None):
+    """What the ego may stop before, over the agent rows then the map rows: ``points`` (B, K, 2)
+    (a stop line's point nearest the front bumper, an agent's rear centre, ego frame),
+    ``distances`` (B, K) from the front bumper to there (m, negative behind it), ``caps`` (B, K)
+    the rear axle's travel that keeps the margin or the gap (m, at least 0) and ``candidate``
+    (B, K): a standing agent ahead (not the ego) or a stop line at most 1 m behind the bumper.
+    ``bumper`` (B, 2): measure from there instead of the ego's front bumper now (the training
+    labels measure from where the expert stopped)."""
+    if bumper is None:
+        bumper = agents.new_tensor([config.front, 0.0]).expand(agents.shape[0], 2)
+    front = bumper[:, None, :]  # (B, 1, 2)
+    last = agents[:, :, -1]
+    rear = last[..., 0:2] - 0.5 * last[..., 6:7] * last[..., 2:4]
+    standing = torch.linalg.vector_norm(last[..., 4:6], dim=-1) < config.standing_speed
+    not_ego = torch.arange(agents.shape[1], device=agents.device) > 0
+    offsets = map_points[..., 0:2] - front[:, :, None, :]  # (B, M, P, 2)
+    nearest = torch.linalg.vector_norm(offsets, dim=-1).argmin(dim=-1, keepdim=True)  # (B, M, 1)
+    line_points = torch.gather(map_points[..., 0:2], 2, nearest[..., None].expand(-1, -1, 1, 2)).squeeze(2)
+    points = torch.cat((rear, line_points), dim=1)
+    relative = points - front
+    distances = torch.linalg.vector_norm(relative, dim=-1) * torch.where(relative[..., 0] >= 0.0, 1.0, -1.0)
+    margins = torch.cat((torch.full_like(rear[..., 0], config.vehicle_gap),
+                         torch.full_like(line_points[..., 0], config.line_margin)), dim=1)
+    caps = (distances - margins).clamp(min=0.0)
+    is_line = map_attributes[..., _KIND_STOP_LINE] > 0.5
+    candidate = torch.cat((agent_mask & (last[..., 8] > 0.5) & standing & not_ego & (distances[:, :agents.shape[1]] > 0.0),
+                           map_mask & is_line & (distances[:, agents.shape[1]:] > -1.0)), dim=1)
+    return points, distances, caps, candidate
+
+
+def envelope_speed(remaining: torch.Tensor, speed: torch.Tensor, braking: float, dt: float) -> torch.Tensor:
+    """The highest speed at the end of a step (midpoint rule from ``speed``) after which the ego
+    still stops within ``remaining`` m with ``braking``: ``v²/(2a) + a·dt²/8 + (v + v₀)·dt/2 =
+    remaining`` solved for v; 0 where even stopping now runs past. The a·dt²/8 is the most the
+    last, partial step of a stop covers beyond v²/(2a) (its speed below a·dt): with it, a stop
+    that starts inside the envelope never passes ``remaining``, since
+    ``v²/(2a) + a·dt²/8 - v·dt/2 = (v - a·dt/2)²/(2a) ≥ 0`` (it stands at most a·dt²/8 short)."""
+    half = 0.5 * braking * dt
+    headroom = (remaining - 0.5 * dt * speed - braking * dt * dt / 8.0).clamp(min=0.0)
+    return torch.sqrt(half * half + 2.0 * braking * headroom) - half
 
 
 class _GRUCell(nn.Module):
@@ -207,13 +295,44 @@ class PlannerNetwork(nn.Module):
         self.memory_norm = nn.LayerNorm(d)
         # the stepwise ego decoder
         self.decoder_start = nn.Linear(d, d)
-        self.decoder_query = nn.Linear(6, d)
+        state_width = 6 + (2 if config.stop_target.enabled else 0)  # + the chosen target's flag and distance left
+        self.decoder_query = nn.Linear(state_width, d)
         self.decoder_attention = _Attention(d, config.heads)
-        self.decoder_cell = _GRUCell(d + 6, d)
+        self.decoder_cell = _GRUCell(d + state_width, d)
         self.control_head = _mlp(d, d, 2)  # velocity and heading-change pre-activations
         self.grounding_head = _mlp(d, d // 2, 2)  # route offset and corridor distance (m)
         # the auxiliary agent-prediction decoder
         self.agent_decoder = _mlp(d, d, config.agent_prediction_steps * 2)
+        if config.stop_target.enabled:  # scores each candidate from the ego's and its token and its geometry
+            self.stop_head = _mlp(2 * d + 4, d, 1)
+            self.stop_none = nn.Linear(d, 1)
+
+    def _stop_choice(self, memory, agents, agent_mask, map_points, map_attributes, map_mask):
+        """The stop target's logits (B, K + 1: the candidates, then 'none'), the chosen one-hot
+        over the candidates (B, K; straight-through while training) and their caps (B, K)."""
+        points, distances, caps, candidate = stop_candidates(agents, agent_mask, map_points, map_attributes, map_mask,
+                                                             self.config.stop_target)
+        tokens = memory[:, :candidate.shape[1]]
+        ego = memory[:, :1].expand_as(tokens)
+        # the route's lane against the one beside it or the kerb is metres, not tens of metres: its own feature
+        route = map_mask & (map_attributes[..., _KIND_CENTERLINE] > 0.5) & (map_attributes[..., _ON_ROUTE] > 0.5)
+        route_points = map_points[..., 0:2].masked_fill(~route[..., None, None], ROUTE_FAR)
+        off_route = torch.cdist(points, route_points.flatten(1, 2)).min(dim=-1).values.clamp(max=ROUTE_FAR)
+        geometry = torch.cat((distances.unsqueeze(-1) / POSITION_SCALE, points / POSITION_SCALE,
+                              off_route.unsqueeze(-1) / ROUTE_SCALE), dim=-1)
+        scores = self.stop_head(torch.cat((ego, tokens, geometry), dim=-1)).squeeze(-1)
+        scores = scores.masked_fill(~candidate, float("-inf"))
+        none = self.stop_none(memory[:, 0])
+        logits = torch.cat((scores, none), dim=-1)
+        # stop when the candidates together outweigh 'none' (the route's line and the next lane's, side
+        # by side on one stop bar, split one decision between them), then before the likeliest of them
+        stop = torch.logsumexp(scores, dim=-1, keepdim=True) > none
+        likeliest = (scores >= scores.max(dim=-1, keepdim=True).values) & stop
+        chosen = torch.cat((likeliest, ~stop), dim=-1).to(logits.dtype)
+        if self.training:
+            probabilities = torch.softmax(logits, dim=-1)
+            chosen = chosen + probabilities - probabilities.detach()
+        return logits, chosen[:, :-1], caps
 
     def _bounded_speed(self, control: torch.Tensor, v_low: float, v_high: float) -> torch.Tensor:
         """The step's velocity from its control: tanh-scaled into [v_low - margin, v_high], then
@@ -226,7 +345,10 @@ class PlannerNetwork(nn.Module):
         clamped = speed.clamp(min=v_low)
         return speed + (clamped - speed).detach() if self.training else clamped
 
-    def forward(self, agents, agent_mask, agent_class, map_points, map_attributes, map_mask, goal):
+    def forward(self, agents, agent_mask, agent_class, map_points, map_attributes, map_mask, goal,
+                stop_logits: bool = False):
+        """The outputs in ``OUTPUT_NAMES``' order; with ``stop_logits`` (training) the stop target's
+        logits (B, K + 1) after them (None without a stop target)."""
         config, limits = self.config, self.config.limits
         batch, agent_rows = agents.shape[0], agents.shape[1]
         # ------------------------------------------------------------------ tokens
@@ -265,16 +387,26 @@ class PlannerNetwork(nn.Module):
         y = agents.new_zeros(batch)
         psi = agents.new_zeros(batch)
         speed = torch.linalg.vector_norm(agents[:, 0, -1, 4:6], dim=-1).clamp(v_low, v_high)
+        logits = None
+        if config.stop_target.enabled:
+            logits, chosen, caps = self._stop_choice(memory, agents, agent_mask, map_points, map_attributes, map_mask)
+            travelled = agents.new_zeros(batch, 1)
         outputs = {name: [] for name in ("positions", "heading", "velocity", "heading_change", "hidden",
                                          "decoder_attention")}
         for k in range(config.steps):
             state = torch.stack((x / POSITION_SCALE, y / POSITION_SCALE, torch.cos(psi), torch.sin(psi),
                                  speed / SPEED_SCALE, torch.full_like(x, (k + 1) / config.steps)), dim=-1)
+            if logits is not None:  # the decoder knows what it stops for: its own braking follows the choice
+                left = (chosen * (caps - travelled)).sum(dim=-1, keepdim=True)
+                state = torch.cat((state, chosen.sum(dim=-1, keepdim=True), left / POSITION_SCALE), dim=-1)
             query = (self.decoder_query(state) + hidden).unsqueeze(1)
             context, attention = self.decoder_attention(query, keys, values, padded)
             hidden = self.decoder_cell(torch.cat((context.squeeze(1), state), dim=-1), hidden)
             control = self.control_head(hidden)
             new_speed = self._bounded_speed(control[:, 0], v_low, v_high)
+            if logits is not None:  # never above the envelope of the chosen target
+                envelope = envelope_speed(caps - travelled, speed.unsqueeze(-1), config.stop_target.braking, dt)
+                new_speed = new_speed - (chosen * torch.relu(new_speed.unsqueeze(-1) - envelope)).sum(dim=-1)
             mean_speed = 0.5 * (speed + new_speed)
             curvature_bound = torch.clamp(limits.lateral_acceleration / mean_speed.square().clamp(min=1e-3),
                                           max=limits.curvature)
@@ -284,6 +416,8 @@ class PlannerNetwork(nn.Module):
             y = y + mean_speed * dt * torch.sin(heading_mid)
             psi = psi + turn
             speed = new_speed
+            if logits is not None:
+                travelled = travelled + (mean_speed * dt).unsqueeze(-1)
             outputs["positions"].append(torch.stack((x, y), dim=-1))
             outputs["heading"].append(psi)
             outputs["velocity"].append(speed)
@@ -299,11 +433,16 @@ class PlannerNetwork(nn.Module):
                                                                      config.agent_prediction_steps, 2)
         result["agent_prediction"] = now + offsets * POSITION_SCALE
         result["fusion_attention"] = fusion_attention
-        return tuple(result[name] for name in OUTPUT_NAMES)
+        outputs = tuple(result[name] for name in OUTPUT_NAMES)
+        return outputs + (logits,) if stop_logits else outputs
 
 
 def outputs_by_name(outputs) -> dict[str, torch.Tensor]:
-    return dict(zip(OUTPUT_NAMES, outputs))
+    """By name; a trailing stop-target logits output (``forward(stop_logits=True)``) as ``stop_logits``."""
+    named = dict(zip(OUTPUT_NAMES, outputs))
+    if len(outputs) > len(OUTPUT_NAMES):
+        named["stop_logits"] = outputs[len(OUTPUT_NAMES)]
+    return named
 
 
 def parameter_count(module: nn.Module) -> int:
@@ -322,5 +461,6 @@ def dummy_inputs(scene: SceneEncoderParams, batch: int = 1) -> tuple[torch.Tenso
             torch.zeros(batch, scene.max_polylines, dtype=torch.bool), torch.zeros(batch, 5))
 
 
-__all__ = ["DecoderLimits", "INPUT_NAMES", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork", "check_limits",
-           "dummy_inputs", "load_network_config", "outputs_by_name", "parameter_count"]
+__all__ = ["DecoderLimits", "INPUT_NAMES", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork", "StopTargetConfig",
+           "check_limits", "dummy_inputs", "envelope_speed", "load_network_config", "outputs_by_name",
+           "parameter_count", "stop_candidates"]

@@ -40,7 +40,7 @@ import torch
 
 from planning_common.params import flatten, load_parameters, parameter
 from planning_learning.counterfactual import augment_counterfactual, augment_parked_cars, drop_far_goals
-from planning_learning.loss import LossWeights, imitation_loss
+from planning_learning.loss import LossWeights, imitation_loss, stop_target_labels
 from planning_learning.samples import augment
 from planning_learning.training_data import SampleSet, braking_frames, manifest_hash, tensors, with_grounding
 
@@ -213,7 +213,7 @@ class Trainer:
         network_config = load_network_config(config.network)
         vehicle = load_vehicle()
         self.front = vehicle.dimensions.rear_axle_to_front_bumper
-        problems = check_limits(network_config.limits, vehicle)
+        problems = check_limits(network_config.limits, vehicle, network_config.stop_target)
         if problems:
             raise ValueError(f"{config.network}: decoder limits outside the vehicle's: {'; '.join(problems)}")
         torch.manual_seed(_seed(config.seed, 0))
@@ -314,13 +314,20 @@ class Trainer:
         self.model.train()
         # dropout: each process its own draw (a data-parallel step equals one process without dropout)
         torch.manual_seed(_seed(self.config.seed, 4, step, self.distributed.rank))
-        inputs, targets = self.batch(step)
-        outputs = outputs_by_name(self.model(*inputs))
+        inputs, targets = self._with_stop_labels(*self.batch(step))
+        outputs = outputs_by_name(self.model(*inputs, stop_logits=True))
         loss, terms = imitation_loss(outputs, targets, self.config.loss, count_reduce=self.distributed.sum)
         self.optimizer.zero_grad(set_to_none=True)
         # DDP averages the gradients; with globally counted means the sum over processes is the loss
         (loss * self.distributed.world).backward()
         return float(self.distributed.sum(loss.detach())), terms
+
+    def _with_stop_labels(self, inputs, targets):
+        """The targets with the stop target's class where the network chooses one."""
+        stop_target = self.network.config.stop_target
+        if stop_target.enabled:
+            targets = {**targets, "stop_target": stop_target_labels(inputs, targets["future"], stop_target)}
+        return inputs, targets
 
     def train_step(self) -> tuple[float, dict[str, float]]:
         lr = self.learning_rate(self.step)
@@ -388,8 +395,8 @@ class Trainer:
         self.network.eval()
         totals: dict[str, float] = {}
         for start in range(0, count, 256):
-            inputs, targets = tensors(self.val_set.batch(chosen[start:start + 256]))
-            outputs = outputs_by_name(self.network(*inputs))
+            inputs, targets = self._with_stop_labels(*tensors(self.val_set.batch(chosen[start:start + 256])))
+            outputs = outputs_by_name(self.network(*inputs, stop_logits=True))
             loss, terms = imitation_loss(outputs, targets, self.config.loss)
             error = torch.linalg.vector_norm(outputs["positions"] - targets["future"][..., 0:2], dim=-1)
             n = len(error)

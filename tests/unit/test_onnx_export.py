@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from behavior_planner_node.model_file import save_model
-from behavior_planner_node.network import NetworkConfig, PlannerNetwork
+from behavior_planner_node.network import NetworkConfig, PlannerNetwork, StopTargetConfig
 from planning_common.scene_encoder import load_encoder_params
 from planning_learning.export import PARITY_TOLERANCE, export_onnx
 from planning_learning.real_import import import_all
@@ -31,13 +31,17 @@ def real_scenes(tmp_path_factory):
     return load_shards(root / "dataset", echo=lambda _: None)
 
 
-@pytest.mark.parametrize("standstill_margin", [0.0, 1.0])
-def test_onnx_runtime_matches_pytorch_on_real_and_padded_scenes(real_scenes, tmp_path, standstill_margin):
+VARIANTS = {"plain": {}, "standstill": {"standstill_margin": 1.0},
+            "stop_target": {"standstill_margin": 1.0, "stop_target": StopTargetConfig(enabled=True)}}
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_onnx_runtime_matches_pytorch_on_real_and_padded_scenes(real_scenes, tmp_path, variant):
     assert len(real_scenes["agents"]) >= 8
     assert (~real_scenes["agent_mask"]).any()  # padded agent rows in real scenes too
     torch.manual_seed(3)
-    network = PlannerNetwork(NetworkConfig(d_model=64, heads=4, encoder_layers=2, feedforward=128,
-                                           standstill_margin=standstill_margin), load_encoder_params()).eval()
+    network = PlannerNetwork(NetworkConfig(d_model=64, heads=4, encoder_layers=2, feedforward=128, **VARIANTS[variant]),
+                             load_encoder_params()).eval()
     model = tmp_path / "model.safetensors"
     save_model(model, network, name="parity", version="1")
     report = export_onnx(model, tmp_path / "model.onnx", real_scenes)

@@ -138,11 +138,18 @@ def test_fine_tuning_starts_from_the_parents_weights_and_refuses_another_network
                                           data={"datasets": [str(tmp_path / "wider_view")]})), echo=lambda _: None)
 
 
-def test_two_data_parallel_processes_take_the_gradient_of_one_process_on_the_same_batch(dataset, tmp_path):
+@pytest.mark.parametrize("variant", ["plain", "stop_target"])
+def test_two_data_parallel_processes_take_the_gradient_of_one_process_on_the_same_batch(dataset, tmp_path, variant):
     # no dropout: each process draws its own masks; augmentation is drawn for the whole batch
-    config = _config(dataset, "ddp", network={"dropout": 0.0})
+    network, extra = {"dropout": 0.0}, {}
+    if variant == "stop_target":  # its labels and its cross entropy's count over both processes' shares
+        network.update(standstill_margin=1.0, stop_target={"enabled": True})
+        extra = {"augmentation": {"parked_cars": 0.5}}  # standing cars: candidates on the lap, which has none
+    config = _config(dataset, f"ddp_{variant}", network=network, **extra)
     single = Trainer(load_train_config(config), echo=lambda _: None)
     single.backward(0)
+    if variant == "stop_target":
+        assert float(single.network.stop_none.weight.grad.abs().max()) > 0.0  # the choice was trained
     out = tmp_path / "gradients.safetensors"
     command, env = torchrun_command(2, free_loopback_port(),
                                     [str(ROOT / "tests/fixtures/driving_logs/ddp_gradients.py"), str(config), str(out)])

@@ -1,0 +1,192 @@
+"""The network's stop target (NetworkConfig.stop_target): the envelope that keeps a chosen
+distance, which tokens may be chosen and how far they are, the decoder that never passes a
+chosen line or standing car, the labels taken from where the expert stopped, and the loss term."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from behavior_planner_node.model_file import load_model, save_model
+from behavior_planner_node.network import (NetworkConfig, PlannerNetwork, StopTargetConfig, check_limits,
+                                           dummy_inputs, envelope_speed, load_network_config, outputs_by_name,
+                                           stop_candidates)
+from planning_common.scene_encoder import MAP_ATTRIBUTES, load_encoder_params
+from planning_common.vehicle import load_vehicle
+from planning_learning.loss import IGNORE, LossWeights, imitation_loss, stop_target_labels
+
+STOP = StopTargetConfig(enabled=True)
+SMALL = NetworkConfig(d_model=32, heads=2, encoder_layers=1, feedforward=64, dropout=0.0, standstill_margin=1.0,
+                      stop_target=STOP)
+LINE_ROW, CAR_ROW = 3, 2  # the map row of the stop line, the agent row of the standing car
+
+
+def _scene(line_x: float | None = 30.0, car_x: float | None = None, car_speed: float = 0.0, line_y: float = 0.0,
+           ego_speed: float = 10.0):
+    """One frame: the ego at ``ego_speed`` along x, a route centerline, a stop line across the lane
+    at ``line_x`` (centred at ``line_y``) and a 4.5 m car centred at ``car_x`` driving ``car_speed``."""
+    scene = load_encoder_params()
+    agents, agent_mask, agent_class, points, attributes, map_mask, goal = dummy_inputs(scene, 1)
+    agents[0, 0, :, 2] = 1.0
+    agents[0, 0, -1, 4] = ego_speed
+    agents[0, 0, :, 6:8] = torch.tensor([4.8, 1.9])
+    count = scene.points_per_polyline
+    points[0, 0, :, 0] = torch.linspace(0.0, 60.0, count)
+    points[0, 0, :, 2] = 1.0
+    attributes[0, 0, MAP_ATTRIBUTES.index("kind_centerline")] = 1.0
+    attributes[0, 0, MAP_ATTRIBUTES.index("on_route")] = 1.0
+    map_mask[0, 0] = True
+    if line_x is not None:
+        points[0, LINE_ROW, :, 0] = line_x
+        points[0, LINE_ROW, :, 1] = line_y + torch.linspace(-1.75, 1.75, count)
+        points[0, LINE_ROW, :, 3] = 1.0
+        attributes[0, LINE_ROW, MAP_ATTRIBUTES.index("kind_stop_line")] = 1.0
+        attributes[0, LINE_ROW, MAP_ATTRIBUTES.index("light_red")] = 1.0
+        map_mask[0, LINE_ROW] = True
+    if car_x is not None:
+        agents[0, CAR_ROW, :, 0] = car_x
+        agents[0, CAR_ROW, :, 2] = 1.0
+        agents[0, CAR_ROW, :, 4] = car_speed
+        agents[0, CAR_ROW, :, 6:9] = torch.tensor([4.5, 1.8, 1.0])
+        agent_mask[0, CAR_ROW] = True
+        agent_class[0, CAR_ROW] = 1
+    return agents, agent_mask, agent_class, points, attributes, map_mask, goal
+
+
+def _future(stop_x: float | None, speed: float = 10.0) -> torch.Tensor:
+    """An expert's future along x: at ``speed`` throughout, or braking evenly to stand at ``stop_x``."""
+    t = 0.5 * torch.arange(1, 17, dtype=torch.float32)
+    if stop_x is None:
+        x, v = speed * t, torch.full_like(t, speed)
+    else:
+        duration = 2.0 * stop_x / speed
+        braking = speed / duration
+        tc = t.clamp(max=duration)
+        x, v = speed * tc - 0.5 * braking * tc ** 2, (speed - braking * t).clamp(min=0.0)
+    return torch.stack((x, torch.zeros_like(t), torch.zeros_like(t), v), dim=-1)[None]
+
+
+def _network(choose: str) -> PlannerNetwork:
+    """A small network that wants full speed and chooses a candidate (``candidate``) or nothing."""
+    torch.manual_seed(0)
+    network = PlannerNetwork(SMALL, load_encoder_params()).eval()
+    with torch.no_grad():
+        network.control_head[-1].weight.zero_()
+        network.control_head[-1].bias.copy_(torch.tensor([5.0, 0.0]))  # tanh(5): top speed, straight on
+        network.stop_head[-1].bias.fill_(50.0 if choose == "candidate" else -50.0)
+        network.stop_none.bias.fill_(0.0)
+    return network
+
+
+def test_the_envelope_stops_within_the_distance_from_any_speed_and_is_the_braking_curve_far_away():
+    dt, braking = 0.5, 3.0
+    for v0, distance in ((10.0, 20.0), (14.0, 40.0), (2.0, 1.0), (0.0, 5.0)):
+        speed, travelled = torch.tensor([v0]), 0.0
+        for _ in range(40):
+            new = envelope_speed(torch.tensor([distance - travelled]), speed, braking, dt)
+            travelled += float(0.5 * (speed + new)) * dt
+            speed = new
+        assert travelled <= distance + 1e-4 and float(speed) < 0.05, (v0, distance)
+        assert travelled > distance - 0.3  # it stops at the distance, not short of it
+    far = envelope_speed(torch.tensor([200.0]), torch.tensor([10.0]), braking, dt)
+    v = float(far)  # far away: the braking curve, less the two steps' travel
+    assert v * v / (2 * braking) + 0.5 * (v + 10.0) * dt + braking * dt * dt / 8 == pytest.approx(200.0, abs=1e-3)
+    assert v == pytest.approx(math.sqrt(2 * braking * 200.0), rel=0.05)
+    assert float(envelope_speed(torch.tensor([0.5]), torch.tensor([10.0]), braking, dt)) == 0.0  # too late
+
+
+def test_candidates_are_stop_lines_ahead_and_standing_agents_ahead_measured_from_the_front_bumper():
+    inputs = _scene(line_x=30.0, car_x=20.0)
+    agents, agent_mask, _, points, attributes, map_mask, _ = inputs
+    nearest, distances, caps, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, STOP)
+    a = agents.shape[1]
+    assert candidate[0].nonzero().flatten().tolist() == [CAR_ROW, a + LINE_ROW]  # not the ego, the lane, padding
+    assert float(distances[0, a + LINE_ROW]) == pytest.approx(30.0 - STOP.front, abs=0.05)
+    assert float(caps[0, a + LINE_ROW]) == pytest.approx(30.0 - STOP.front - STOP.line_margin, abs=0.05)
+    assert float(distances[0, CAR_ROW]) == pytest.approx(20.0 - 2.25 - STOP.front, abs=1e-4)  # to its rear
+    assert float(caps[0, CAR_ROW]) == pytest.approx(20.0 - 2.25 - STOP.front - STOP.vehicle_gap, abs=1e-4)
+    assert float(nearest[0, a + LINE_ROW, 1]).__abs__() < 0.2  # the line's point in front of the bumper
+    moving = stop_candidates(*_pick(_scene(line_x=2.0, car_x=20.0, car_speed=5.0)), STOP)[3]
+    assert not moving[0, CAR_ROW] and not moving[0, a + LINE_ROW]  # a driving car; a line 1.8 m behind the bumper
+    behind = stop_candidates(*_pick(_scene(line_x=None, car_x=-10.0)), STOP)[3]
+    assert not behind.any()
+
+
+def _pick(inputs):
+    agents, agent_mask, _, points, attributes, map_mask, _ = inputs
+    return agents, agent_mask, points, attributes, map_mask
+
+
+@pytest.mark.parametrize("scene, limit", [({"line_x": 30.0}, 30.0), ({"line_x": None, "car_x": 25.0}, 25.0 - 2.25)])
+def test_a_chosen_target_is_never_passed_and_without_one_the_network_drives_on(scene, limit):
+    inputs = _scene(**scene)
+    with torch.no_grad():
+        chosen = outputs_by_name(_network("candidate")(*inputs))
+        free = outputs_by_name(_network("none")(*inputs))
+    gap = STOP.line_margin if scene["line_x"] is not None else STOP.vehicle_gap
+    front = chosen["positions"][0, :, 0] + STOP.front
+    assert float(front.max()) <= limit - gap + 0.05  # the bumper keeps the margin (the midpoint rule's slack)
+    assert float(front.max()) >= limit - gap - 0.5  # and it stops there, not anywhere short of it
+    assert float(chosen["velocity"][0, -1]) == 0.0
+    assert float(free["positions"][0, -1, 0]) > 100.0  # nothing chosen: full speed through
+
+
+def test_while_training_the_choice_is_straight_through_so_its_scores_learn_from_the_trajectory():
+    network = _network("none").train()
+    inputs = _scene(line_x=30.0)
+    out = outputs_by_name(network(*inputs, stop_logits=True))
+    assert out["stop_logits"].shape == (1, inputs[0].shape[1] + inputs[3].shape[1] + 1)
+    out["positions"][..., 0].sum().backward()  # driving farther: the line's score should fall
+    assert network.stop_head[-1].bias.grad is not None and float(network.stop_head[-1].bias.grad) != 0.0
+    with torch.no_grad():
+        assert len(network(*inputs)) == len(outputs_by_name(network(*inputs)))  # no logits unless asked
+
+
+def test_labels_name_what_the_expert_stopped_before_and_nothing_else():
+    a = load_encoder_params().max_agents
+    none = a + load_encoder_params().max_polylines
+    before_line = 30.0 - STOP.front - 0.15  # the rear axle where the bumper stands 0.15 m before the line
+    cases = [(_scene(line_x=30.0), _future(before_line), a + LINE_ROW),
+             (_scene(line_x=30.0), _future(None), none),  # drives through (green, say): nothing
+             (_scene(line_x=30.0), _future(before_line - 6.0), IGNORE),  # stopped well before it: undecided
+             (_scene(line_x=30.0, ego_speed=3.0), _future(None, speed=3.0), IGNORE),  # at the line after 8 s: undecided
+             (_scene(line_x=30.0, line_y=3.5), _future(before_line), none),  # the next lane's line
+             (_scene(line_x=30.0, car_x=25.0), _future(25.0 - 2.25 - STOP.front - 2.0), CAR_ROW),  # the car first
+             (_scene(line_x=None, car_x=25.0, car_speed=5.0), _future(15.0), none)]  # a driving car is no target
+    for inputs, future, expected in cases:
+        assert int(stop_target_labels(inputs, future, STOP)[0]) == expected
+
+
+def test_the_loss_adds_the_choices_cross_entropy_only_for_a_network_that_chooses():
+    network = _network("none").train()
+    inputs = _scene(line_x=30.0)
+    future = _future(30.0 - STOP.front - 0.15)
+    targets = {"future": future, "stop_target": stop_target_labels(inputs, future, STOP)}
+    weights = dataclasses.replace(LossWeights(), agent_prediction=0.0, route_offset=0.0, corridor_distance=0.0)
+    out = outputs_by_name(network(*inputs, stop_logits=True))
+    total, terms = imitation_loss(out, targets, weights)
+    expected = float(torch.nn.functional.cross_entropy(out["stop_logits"].detach(), targets["stop_target"]))
+    assert terms["stop_target"] == pytest.approx(expected, rel=1e-5) and expected > 10.0  # 'none' was scored far up
+    without = {k: v for k, v in out.items() if k != "stop_logits"}
+    assert "stop_target" not in imitation_loss(without, targets, weights)[1]
+
+
+def test_the_shipped_stop_target_config_loads_checks_against_the_vehicle_and_round_trips_a_model_file(tmp_path):
+    config = load_network_config(
+        load_network_config.__globals__["DEFAULT_CONFIG"].with_name("network_stop_target.yaml"))
+    assert config.stop_target.enabled and config.standstill_margin == 1.0
+    vehicle = load_vehicle()
+    assert check_limits(config.limits, vehicle, config.stop_target) == []
+    short = dataclasses.replace(config.stop_target, front=vehicle.dimensions.rear_axle_to_front_bumper - 0.5)
+    assert "behind the vehicle's front bumper" in check_limits(config.limits, vehicle, short)[0]
+    network = _network("candidate")
+    path = tmp_path / "model.safetensors"
+    save_model(path, network, name="stop", version="1")
+    loaded = load_model(path)
+    assert loaded.network.config == SMALL
+    inputs = _scene(line_x=30.0)
+    with torch.no_grad():
+        assert all(torch.equal(x, y) for x, y in zip(network(*inputs), loaded.network(*inputs)))
