@@ -33,17 +33,18 @@ Decoder (stepwise)
 Stop target (``NetworkConfig.stop_target``, off unless enabled)
     Before the decoder runs, a head on the fused tokens chooses what, if anything, the ego stops
     for within the horizon: one of the stop lines in view, one of the standing agents, or
-    nothing (it stops when the candidates' probabilities together outweigh 'none's, before the
-    likeliest of them). The choice is learned (a classification over those tokens, from the ego's and the
-    candidate's fused tokens, the candidate's position and its distance to the route's
-    centerlines, trained on where the expert stopped); its distance is geometry: from the front bumper to the line's nearest point,
-    less ``line_margin``, or to the agent's rear, less ``vehicle_gap``. The decoder reads the
-    choice (a flag and the distance left) with its kinematic state at every step, so that its own
-    speed profile follows it (slowing for a line it does not stop at was the paired frames' failure);
-    its velocity is then never above the speed from which the ego still stops before that distance with
-    ``braking``, so a chosen stop is kept to the centimetre, where a regressed speed profile
-    stopped up to a metre past the line. While training the choice is straight-through (the
-    chosen one forward, the probabilities' gradient backward).
+    nothing. It stops when the candidates' probabilities together outweigh 'none's, before the
+    likeliest of them. The choice is learned: a classification over those tokens from the ego's
+    and the candidate's fused tokens, the candidate's position and its distance to the route's
+    centerlines, trained on where the expert stopped. Its distance is geometry: from the front
+    bumper to the line's nearest point, less ``line_margin``, or to the agent's rear, less
+    ``vehicle_gap``. The decoder reads the choice (a flag and the distance left) with its
+    kinematic state at every step, so that its own speed profile follows it (slowing for a line
+    it does not stop at was the paired frames' failure), and its velocity is never above the
+    speed from which the ego still stops before that distance with ``braking``
+    (``envelope_speed``): a chosen stop is never passed, where a regressed speed profile stopped
+    up to a metre past the line. While training the choice is straight-through (the chosen one
+    forward, the probabilities' gradient backward).
 
 Auxiliary heads
     (a) a separate decoder on the fused agent tokens predicts each agent's next
@@ -224,8 +225,9 @@ def stop_candidates(agents: torch.Tensor, agent_mask: torch.Tensor, map_points: 
                          torch.full_like(line_points[..., 0], config.line_margin)), dim=1)
     caps = (distances - margins).clamp(min=0.0)
     is_line = map_attributes[..., _KIND_STOP_LINE] > 0.5
-    candidate = torch.cat((agent_mask & (last[..., 8] > 0.5) & standing & not_ego & (distances[:, :agents.shape[1]] > 0.0),
-                           map_mask & is_line & (distances[:, agents.shape[1]:] > -1.0)), dim=1)
+    rows = agents.shape[1]
+    candidate = torch.cat((agent_mask & (last[..., 8] > 0.5) & standing & not_ego & (distances[:, :rows] > 0.0),
+                           map_mask & is_line & (distances[:, rows:] > -1.0)), dim=1)
     return points, distances, caps, candidate
 
 

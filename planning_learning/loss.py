@@ -155,5 +155,5 @@ def imitation_loss(outputs: Mapping[str, torch.Tensor], targets: Mapping[str, to
     return total, {name: float(value.detach()) for name, value in terms.items()}
 
 
-__all__ = ["ENVELOPE_SLACK", "IGNORE", "LINE_LATERAL", "LINE_WINDOW", "LossWeights", "MOVING_SPEED", "VEHICLE_LATERAL", "VEHICLE_WINDOW",
-           "imitation_loss", "stop_target_labels", "wrap"]
+__all__ = ["ENVELOPE_SLACK", "IGNORE", "LINE_LATERAL", "LINE_WINDOW", "LossWeights", "MOVING_SPEED",
+           "VEHICLE_LATERAL", "VEHICLE_WINDOW", "imitation_loss", "stop_target_labels", "wrap"]
