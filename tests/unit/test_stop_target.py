@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from behavior_planner_node.model_file import load_model, save_model
-from behavior_planner_node.network import (NetworkConfig, PlannerNetwork, StopTargetConfig, check_limits,
-                                           dummy_inputs, envelope_speed, load_network_config, outputs_by_name,
-                                           stop_candidates)
+from behavior_planner_node.network import (DEFAULT_CONFIG, NetworkConfig, PlannerNetwork, StopTargetConfig,
+                                           check_limits, dummy_inputs, envelope_speed, load_network_config,
+                                           outputs_by_name, stop_candidates)
 from planning_common.scene_encoder import MAP_ATTRIBUTES, load_encoder_params
 from planning_common.vehicle import load_vehicle
 from planning_learning.loss import IGNORE, LossWeights, imitation_loss, stop_target_labels
@@ -175,8 +175,7 @@ def test_the_loss_adds_the_choices_cross_entropy_only_for_a_network_that_chooses
 
 
 def test_the_shipped_stop_target_config_loads_checks_against_the_vehicle_and_round_trips_a_model_file(tmp_path):
-    config = load_network_config(
-        load_network_config.__globals__["DEFAULT_CONFIG"].with_name("network_stop_target.yaml"))
+    config = load_network_config(DEFAULT_CONFIG.with_name("network_stop_target.yaml"))
     assert config.stop_target.enabled and config.standstill_margin == 1.0
     vehicle = load_vehicle()
     assert check_limits(config.limits, vehicle, config.stop_target) == []
