@@ -98,26 +98,26 @@ def test_the_envelope_stops_within_the_distance_from_any_speed_and_is_the_brakin
     assert float(envelope_speed(torch.tensor([0.5]), torch.tensor([10.0]), braking, dt)) == 0.0  # too late
 
 
+def _pick(inputs):
+    """The inputs ``stop_candidates`` reads, from the network's seven."""
+    agents, agent_mask, _, points, attributes, map_mask, _ = inputs
+    return agents, agent_mask, points, attributes, map_mask
+
+
 def test_candidates_are_stop_lines_ahead_and_standing_agents_ahead_measured_from_the_front_bumper():
     inputs = _scene(line_x=30.0, car_x=20.0)
-    agents, agent_mask, _, points, attributes, map_mask, _ = inputs
-    nearest, distances, caps, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, STOP)
-    a = agents.shape[1]
+    nearest, distances, caps, candidate = stop_candidates(*_pick(inputs), STOP)
+    a = inputs[0].shape[1]
     assert candidate[0].nonzero().flatten().tolist() == [CAR_ROW, a + LINE_ROW]  # not the ego, the lane, padding
     assert float(distances[0, a + LINE_ROW]) == pytest.approx(30.0 - STOP.front, abs=0.05)
     assert float(caps[0, a + LINE_ROW]) == pytest.approx(30.0 - STOP.front - STOP.line_margin, abs=0.05)
     assert float(distances[0, CAR_ROW]) == pytest.approx(20.0 - 2.25 - STOP.front, abs=1e-4)  # to its rear
     assert float(caps[0, CAR_ROW]) == pytest.approx(20.0 - 2.25 - STOP.front - STOP.vehicle_gap, abs=1e-4)
-    assert float(nearest[0, a + LINE_ROW, 1]).__abs__() < 0.2  # the line's point in front of the bumper
+    assert abs(float(nearest[0, a + LINE_ROW, 1])) < 0.2  # the line's point in front of the bumper
     moving = stop_candidates(*_pick(_scene(line_x=2.0, car_x=20.0, car_speed=5.0)), STOP)[3]
     assert not moving[0, CAR_ROW] and not moving[0, a + LINE_ROW]  # a driving car; a line 1.8 m behind the bumper
     behind = stop_candidates(*_pick(_scene(line_x=None, car_x=-10.0)), STOP)[3]
     assert not behind.any()
-
-
-def _pick(inputs):
-    agents, agent_mask, _, points, attributes, map_mask, _ = inputs
-    return agents, agent_mask, points, attributes, map_mask
 
 
 @pytest.mark.parametrize("scene, limit", [({"line_x": 30.0}, 30.0), ({"line_x": None, "car_x": 25.0}, 25.0 - 2.25)])
