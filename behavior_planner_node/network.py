@@ -46,6 +46,15 @@ Stop target (``NetworkConfig.stop_target``, off unless enabled)
     up to a metre past the line. While training the choice is straight-through (the chosen one
     forward, the probabilities' gradient backward).
 
+Light rule (``StopTargetConfig.light_rule``, off unless enabled)
+    The road rules, not the head, decide a light that says stop: a route stop line the route
+    approaches, whose light is red or red-yellow while stopping before it takes at most
+    ``red_braking``, or yellow while it takes at most ``yellow_braking`` (``light_rule_targets``;
+    the expert's own rule), is the stop target -- the nearest such line, unless the head chose a
+    nearer target. The head still decides standing agents, yield and all-way-stop lines, and a
+    light too close to stop for. Measured before it: the head gave a red route line 3-5 m ahead
+    0.41-0.49 against 'none', and the ego crept past it.
+
 Auxiliary heads
     (a) a separate decoder on the fused agent tokens predicts each agent's next
     ``agent_prediction_steps`` positions; (b) from the ego decoder's per-step state, the lateral
@@ -80,6 +89,13 @@ _KIND_CENTERLINE = MAP_ATTRIBUTES.index("kind_centerline")
 _ON_ROUTE = MAP_ATTRIBUTES.index("on_route")
 ROUTE_SCALE = 2.0  # m: a stop candidate's distance to the route's centerlines, as a feature
 ROUTE_FAR = 1.0e3  # m: no route in view
+_RULE_LIGHT = MAP_ATTRIBUTES.index("rule_traffic_light")
+_LIGHT_RED = MAP_ATTRIBUTES.index("light_red")
+_LIGHT_RED_YELLOW = MAP_ATTRIBUTES.index("light_red_yellow")
+_LIGHT_YELLOW = MAP_ATTRIBUTES.index("light_yellow")
+APPROACH_RADIUS = 5.0  # m: a route centerline point this near a stop line tells the route's direction there
+STANDING_EGO = 0.1  # m/s: an ego this slow stands, and the light rule holds it at any distance
+LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking")  # StopTargetConfig's, with no weights
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.
 POSITION_SCALE = 20.0  # m
 SPEED_SCALE = 10.0  # m/s
@@ -111,6 +127,16 @@ class StopTargetConfig:
                                       description="an agent slower than this may be chosen")
     braking: float = parameter(3.0, unit="m/s^2", low=0.5, high=10.0,
                                description="the deceleration of the envelope below a chosen target")
+    light_rule: bool = parameter(False, unit="-",
+                                 description="a route stop line whose light says stop is chosen by rule, whatever "
+                                             "the head says (the module docstring's 'Light rule'; needs an encoder "
+                                             "with route_rules); off: the head alone chooses")
+    red_braking: float = parameter(6.0, unit="m/s^2", low=0.5, high=10.0,
+                                   description="light rule: a red or red-yellow line is chosen while stopping "
+                                               "before it takes at most this")
+    yellow_braking: float = parameter(2.0, unit="m/s^2", low=0.5, high=10.0,
+                                      description="light rule: a yellow line is chosen while stopping before it "
+                                                  "takes at most this")
 
 
 @dataclass(frozen=True)
@@ -231,6 +257,45 @@ def stop_candidates(agents: torch.Tensor, agent_mask: torch.Tensor, map_points: 
     return points, distances, caps, candidate
 
 
+def _approached(line_points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
+                map_mask: torch.Tensor, front: float) -> torch.Tensor:
+    """(B, M): whether the route runs away from the ego's front bumper at each line point
+    (B, M, 2): its centerline point nearest the line, within ``APPROACH_RADIUS``, heads away from
+    the bumper. A line of a route lanelet driven later the other way (a route around a block) is
+    seen from its far side and is not approached. True where no route centerline is that near."""
+    route = map_mask & (map_attributes[..., _KIND_CENTERLINE] > 0.5) & (map_attributes[..., _ON_ROUTE] > 0.5)
+    route_points = map_points[..., 0:2].masked_fill(~route[..., None, None], ROUTE_FAR).flatten(1, 2)
+    gaps = torch.cdist(line_points, route_points)  # (B, M, M * P)
+    nearest = gaps.argmin(dim=-1, keepdim=True)
+    direction = torch.gather(map_points[..., 2:4].flatten(1, 2), 1, nearest.expand(-1, -1, 2))  # (B, M, 2)
+    ahead = ((line_points - line_points.new_tensor([front, 0.0])) * direction).sum(dim=-1) > 0.0
+    return ahead | (gaps.min(dim=-1).values > APPROACH_RADIUS)
+
+
+def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
+                       map_mask: torch.Tensor, points: torch.Tensor, distances: torch.Tensor,
+                       candidate: torch.Tensor, config: StopTargetConfig) -> torch.Tensor:
+    """(B, K) over ``stop_candidates``' rows (``points``, ``distances``, ``candidate`` its
+    outputs): the stop lines the road rules make the ego stop before -- of a traffic light, on the
+    route and approached by it (``_approached``), whose light forbids entering (red, red-yellow)
+    while stopping before it takes at most ``red_braking``, or is yellow while that takes at most
+    ``yellow_braking``, or the ego stands. A light it is too close to stop for it drives through,
+    as the expert does."""
+    rows = agents.shape[1]
+    speed = torch.linalg.vector_norm(agents[:, 0, -1, 4:6], dim=-1, keepdim=True)
+    # to the line itself: a stop inside line_margin is still a stop before the line
+    needed = speed.square() / (2.0 * distances[:, rows:].clamp(min=1e-3))  # (B, M) m/s^2
+    standing = speed < STANDING_EGO
+    route_light = (map_attributes[..., _ON_ROUTE] > 0.5) & (map_attributes[..., _RULE_LIGHT] > 0.5)
+    says_stop = (map_attributes[..., _LIGHT_RED] > 0.5) | (map_attributes[..., _LIGHT_RED_YELLOW] > 0.5)
+    yellow = map_attributes[..., _LIGHT_YELLOW] > 0.5
+    lines = route_light & candidate[:, rows:] & _approached(points[:, rows:], map_points, map_attributes, map_mask,
+                                                            config.front) & (
+        (says_stop & (standing | (needed <= config.red_braking)))
+        | (yellow & (standing | (needed <= config.yellow_braking))))
+    return torch.cat((torch.zeros_like(candidate[:, :rows]), lines), dim=1)
+
+
 def envelope_speed(remaining: torch.Tensor, speed: torch.Tensor, braking: float, dt: float) -> torch.Tensor:
     """The highest speed at the end of a step (midpoint rule from ``speed``) after which the ego
     still stops within ``remaining`` m with ``braking``: ``v²/(2a) + a·dt²/8 + (v + v₀)·dt/2 =
@@ -283,6 +348,9 @@ class _FusionBlock(nn.Module):
 class PlannerNetwork(nn.Module):
     def __init__(self, config: NetworkConfig, scene: SceneEncoderParams) -> None:
         super().__init__()
+        if config.stop_target.enabled and config.stop_target.light_rule and not scene.route_rules:
+            raise ValueError("stop_target.light_rule needs a scene encoder with route_rules: without it no stop "
+                             "line is marked on the route, and the rule would never hold")
         self.config, self.scene = config, scene
         d = config.d_model
         self.agent_encoder = _mlp(scene.history_steps * len(AGENT_FEATURES), d, d)
@@ -330,6 +398,19 @@ class PlannerNetwork(nn.Module):
         # by side on one stop bar, split one decision between them), then before the likeliest of them
         stop = torch.logsumexp(scores, dim=-1, keepdim=True) > none
         likeliest = (scores >= scores.max(dim=-1, keepdim=True).values) & stop
+        if self.config.stop_target.light_rule:
+            # the nearest line the rule asks for, unless the head chose something nearer (a car
+            # standing before that line)
+            ruled = light_rule_targets(agents, map_points, map_attributes, map_mask, points, distances, candidate,
+                                       self.config.stop_target)
+            far = torch.full_like(caps, float("inf"))
+            ruled_cap = torch.where(ruled, caps, far)
+            nearest = torch.arange(caps.shape[1], device=caps.device) == ruled_cap.argmin(dim=-1, keepdim=True)
+            chosen_cap = torch.where(likeliest, caps, far).min(dim=-1, keepdim=True).values
+            overrule = ruled.any(dim=-1, keepdim=True) & (ruled_cap.min(dim=-1, keepdim=True).values < chosen_cap)
+            # in logic, not Where: ONNX Runtime has no Where over booleans
+            likeliest = (overrule & nearest) | (~overrule & likeliest)
+            stop = stop | overrule
         chosen = torch.cat((likeliest, ~stop), dim=-1).to(logits.dtype)
         if self.training:
             probabilities = torch.softmax(logits, dim=-1)
@@ -463,6 +544,6 @@ def dummy_inputs(scene: SceneEncoderParams, batch: int = 1) -> tuple[torch.Tenso
             torch.zeros(batch, scene.max_polylines, dtype=torch.bool), torch.zeros(batch, 5))
 
 
-__all__ = ["DecoderLimits", "INPUT_NAMES", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork", "StopTargetConfig",
-           "check_limits", "dummy_inputs", "envelope_speed", "load_network_config", "outputs_by_name",
-           "parameter_count", "stop_candidates"]
+__all__ = ["DecoderLimits", "INPUT_NAMES", "LIGHT_RULE_SETTINGS", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork",
+           "StopTargetConfig", "check_limits", "dummy_inputs", "envelope_speed", "light_rule_targets",
+           "load_network_config", "outputs_by_name", "parameter_count", "stop_candidates"]

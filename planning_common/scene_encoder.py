@@ -29,7 +29,10 @@ most ``polyline_length`` m resampled to ``points_per_polyline`` points ``[x, y, 
   for a light, its current state one-hot; with ``route_rules``, a stop line governing a route
   lanelet is on the route too, with that lanelet's order (at a junction the lights of the lanes
   side by side stand within centimetres of each other: without it only geometry tells which
-  one is the route's).
+  one is the route's). With ``route_stop_radius`` the route's stop lines ahead are kept up to
+  that far and take the first rows: a light the ego stops at within 8 s can be 110 m away at
+  urban speed, beyond ``radius``, and in a dense street the 64 rows fill up before a line 55 m
+  ahead is reached.
 
 ``map_lanelet_id`` relates each polyline to its lanelet (boundaries and stop lines to the lane
 they govern): the explanation's map element ids, and the relation between centerlines,
@@ -95,6 +98,10 @@ class SceneEncoderParams:
                                   description="stop lines governing a route lanelet carry on_route and "
                                               "route_order too: which of the lights side by side at a junction "
                                               "is the route's")
+    route_stop_radius: float = parameter(0.0, unit="m", low=0.0, high=500.0,
+                                         description="with route_rules, the route's stop lines ahead are kept up "
+                                                     "to this far and take the first map rows; 0 or at most "
+                                                     "radius: ranked like every other polyline")
 
 
 def load_encoder_params(path: str | Path = DEFAULT_CONFIG) -> SceneEncoderParams:
@@ -309,11 +316,20 @@ class SceneEncoder:
         if len(e.points) == 0:
             return points, attributes, mask, ids
         distance = np.min(np.hypot(e.points[..., 0] - x0, e.points[..., 1] - y0), axis=1)
-        near = np.flatnonzero(distance <= p.radius)
+        within = distance <= p.radius
+        route_line = None
+        if p.route_rules and p.route_stop_radius > p.radius and scene.route_lanelet_ids:
+            route_line = (e.attributes[:, _A["kind_stop_line"]] == 1.0) & np.isin(e.lanelet_id,
+                                                                                 scene.route_lanelet_ids)
+            within |= route_line & (distance <= p.route_stop_radius)
+        near = np.flatnonzero(within)
         # only the polylines within the radius move into the ego frame to be ranked (a 10 Hz path)
         near_local = to_ego(e.points[near].reshape(-1, 2)).reshape(len(near), p.points_per_polyline, 2)
         ahead_x = np.where(near_local[..., 0] < 0.0, p.behind_weight * near_local[..., 0], near_local[..., 0])
         ranking = np.min(np.hypot(ahead_x, near_local[..., 1]), axis=1)
+        if route_line is not None:  # the route's lines ahead first, nearest first among them
+            first = route_line[near] & (near_local[..., 0] > 0.0).any(axis=1)
+            ranking = np.where(first, ranking - 2.0 * p.route_stop_radius, ranking)
         order = np.lexsort((near, ranking))[:m]  # nearest first (behind weighted), ties by index
         chosen = near[order]
         n = len(chosen)

@@ -81,9 +81,12 @@ def _candidates(samples: dict):
             yield (k, sample, *found)
 
 
-def _green_light_rows(sample: dict) -> list[tuple[int, np.ndarray, float]]:
-    """Green traffic-light stop lines on route lanelets ahead of the ego, within view: (row, the
-    line's middle point, its distance), in the encoder's order (nearest first)."""
+def _green_light_rows(sample: dict, points: np.ndarray, directions: np.ndarray) -> list[tuple[int, np.ndarray, float]]:
+    """Green traffic-light stop lines on route lanelets ahead of the ego, within view, that the
+    route approaches: (row, the line's middle point, its distance), in the encoder's order
+    (nearest first). ``points``, ``directions``: the route's (``_route_points``). A line where the
+    route's nearest point runs back towards the ego governs a route lanelet driven later the other
+    way (a route around a block) and is seen from its far side: no stop before it is possible."""
     attributes, mask = sample["map_attributes"], sample["map_mask"]
     route_lanelets = set(sample["map_lanelet_id"][mask & (attributes[:, _A["on_route"]] > 0.5)])
     found = []
@@ -93,8 +96,11 @@ def _green_light_rows(sample: dict) -> list[tuple[int, np.ndarray, float]]:
             continue
         middle = sample["map_points"][row, :, 0:2].mean(axis=0)
         distance = float(np.hypot(*middle))
-        if middle[0] > 0 and MIN_DISTANCE <= distance <= MAX_DISTANCE:
-            found.append((int(row), middle, distance))
+        if not (middle[0] > 0 and MIN_DISTANCE <= distance <= MAX_DISTANCE):
+            continue
+        if float(directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))] @ middle) <= 0.0:
+            continue  # seen from its far side
+        found.append((int(row), middle, distance))
     return found
 
 
@@ -163,7 +169,7 @@ def _with_stopped_cars(sample: dict, cars) -> dict:
 def red_light_edits(samples: dict) -> list[Edit]:
     edits = []
     for k, sample, v0, points, directions in _candidates(samples):
-        for row, middle, distance in _green_light_rows(sample):
+        for row, middle, distance in _green_light_rows(sample, points, directions):
             if distance < _braking_distance(v0):
                 continue
             normal = directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))]
@@ -262,7 +268,7 @@ def _stopped(sample: dict, point: np.ndarray, gap: float, front: float, v0: floa
 
 
 def _red_light_sample(sample, rng, v0, points, directions, front, max_braking):
-    rows = _green_light_rows(sample)
+    rows = _green_light_rows(sample, points, directions)
     if not rows:
         return None
     row, middle, _ = rows[0]  # the first light the driver meets

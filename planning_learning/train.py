@@ -243,17 +243,21 @@ class Trainer:
     def _initialise_from(self, path: str) -> None:
         """Start from the weights of the model file ``path`` (read safely); its network and scene-encoder
         configurations must be this run's, else the weights would mean something else (only the
-        standstill margin and the encoder's route_rules may differ)."""
+        standstill margin, the light rule's settings, and the encoder's route_rules and
+        route_stop_radius may differ)."""
         from behavior_planner_node.model_file import load_model
+        from behavior_planner_node.network import LIGHT_RULE_SETTINGS
 
         loaded = load_model(path)  # ModelFileError names the file and what is wrong with it
-        # Two settings may change, the weights meaning the same: the standstill margin (the
+        # Some settings may change, the weights meaning the same: the standstill margin (the
         # velocity's tanh range starts lower: a model trained without one learns to reach its
-        # standstill) and the encoder's route_rules (an attribute the stop lines lacked: it learns
-        # to read it).
+        # standstill), the light rule (no weights of its own: the decoder learns to follow its
+        # choices), and the encoder's route_rules (an attribute the stop lines lacked: it learns to
+        # read it) and route_stop_radius (the route's farther lines in view, encoded as the near ones).
         ours, theirs = (dataclasses.asdict(network.scene) for network in (self.network, loaded.network))
         for scene in (ours, theirs):
             scene.pop("route_rules")
+            scene.pop("route_stop_radius")
         if ours != theirs:
             changed = sorted(k for k in ours if ours[k] != theirs[k])
             raise ValueError(f"init_from {path}: trained with another scene encoder than the data's, differing in "
@@ -261,6 +265,8 @@ class Trainer:
         ours, theirs = dataclasses.asdict(self.network.config), dataclasses.asdict(loaded.network.config)
         for config in (ours, theirs):
             config.pop("standstill_margin")
+            for rule in LIGHT_RULE_SETTINGS:
+                config["stop_target"].pop(rule)
         if ours != theirs:
             changed = sorted(k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k))
             raise ValueError(f"init_from {path}: its network differs from {self.config.network} in "

@@ -146,6 +146,13 @@ def test_counterfactual_edits_turn_a_green_route_light_red_and_put_a_car_on_the_
         assert len(changed) == 1 and edit.scene["map_attributes"][changed[0], red] == 1.0
         assert edit.scene["map_attributes"][changed[0], green] == 0.0
         assert edit.line_normal[0] == pytest.approx(1.0, abs=1e-3)  # driving east, along x
+    # the same line seen from its far side (the route's lanes there run back towards the ego, as a
+    # route around a block meets a lanelet it drives later the other way): no edit, no stop possible
+    route = (samples["map_attributes"][..., MAP_ATTRIBUTES.index("kind_centerline")] > 0.5) \
+        & (samples["map_attributes"][..., MAP_ATTRIBUTES.index("on_route")] > 0.5)
+    reversed_route = {**samples, "map_points": samples["map_points"].copy()}
+    reversed_route["map_points"][..., 2:4] *= np.where(route, -1.0, 1.0)[..., None, None]
+    assert red_light_edits(reversed_route) == []
 
 
 def test_pseudo_ego_windows_are_reported_apart_with_the_recording_car_among_the_others(logs):

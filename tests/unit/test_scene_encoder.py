@@ -201,3 +201,26 @@ def test_a_junction_just_passed_does_not_crowd_out_the_stop_line_ahead():
             & np.isin(scene.map_lanelet_id, light.lanelet_ids) & (scene.map_points[:, :, 0].mean(axis=1) > 0)
         assert bool(lines.any()) is seen, weight
         assert scene.map_mask.sum() == PARAMS.max_polylines  # a full scene: the choice matters
+
+
+def test_route_stop_radius_keeps_the_routes_line_ahead_beyond_the_radius_in_the_first_row():
+    """90 m before the light on the route: beyond the 60 m radius, so left out, unless
+    ``route_stop_radius`` keeps the route's line -- first among the rows, and only the route's."""
+    import dataclasses
+
+    hdmap, scenario, plan, light, start = _before_the_red_light(90.0)
+    ego = history(0, start.x, start.y, start.heading, 10.0)
+    scene_input = SceneInput(ego, (), {light.id: LightState.RED}, plan.lanelet_ids, scenario.ego.goal)
+    rules = dataclasses.replace(PARAMS, route_rules=True)
+    for params, seen in ((rules, False), (dataclasses.replace(rules, route_stop_radius=120.0), True),
+                         (dataclasses.replace(PARAMS, route_stop_radius=120.0), False)):  # it needs route_rules
+        scene = SceneEncoder(hdmap, params).encode(scene_input)
+        red = scene.map_mask & (scene.map_attributes[:, A["light_red"]] == 1.0)
+        assert bool(red.any()) is seen, params
+        if seen:
+            assert np.flatnonzero(red).tolist() == [0]  # the route's line only, in the first row
+            assert scene.map_attributes[0, A["on_route"]] == 1.0 and scene.map_lanelet_id[0] in plan.lanelet_ids
+            assert float(np.hypot(scene.map_points[0, :, 0], scene.map_points[0, :, 1]).min()) > PARAMS.radius
+            plain = SceneEncoder(hdmap, rules).encode(scene_input)  # the other rows: the plain encoding's first
+            assert np.array_equal(scene.map_points[1:], plain.map_points[:-1])
+            assert np.array_equal(scene.map_attributes[1:], plain.map_attributes[:-1])

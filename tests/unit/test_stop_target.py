@@ -1,6 +1,7 @@
 """The network's stop target (NetworkConfig.stop_target): the envelope that keeps a chosen
 distance, which tokens may be chosen and how far they are, the decoder that never passes a
-chosen line or standing car, the labels taken from where the expert stopped, and the loss term."""
+chosen line or standing car, the labels taken from where the expert stopped, the loss term, and
+the light rule that stops for a route light saying stop whatever the head chooses."""
 
 from __future__ import annotations
 
@@ -10,10 +11,10 @@ import math
 import pytest
 import torch
 
-from behavior_planner_node.model_file import load_model, save_model
+from behavior_planner_node.model_file import INPUT_NAMES, load_model, save_model
 from behavior_planner_node.network import (DEFAULT_CONFIG, NetworkConfig, PlannerNetwork, StopTargetConfig,
-                                           check_limits, dummy_inputs, envelope_speed, load_network_config,
-                                           outputs_by_name, stop_candidates)
+                                           check_limits, dummy_inputs, envelope_speed, light_rule_targets,
+                                           load_network_config, outputs_by_name, stop_candidates)
 from planning_common.scene_encoder import MAP_ATTRIBUTES, load_encoder_params
 from planning_common.vehicle import load_vehicle
 from planning_learning.loss import IGNORE, LossWeights, imitation_loss, stop_target_labels
@@ -189,3 +190,106 @@ def test_the_shipped_stop_target_config_loads_checks_against_the_vehicle_and_rou
     inputs = _scene(line_x=30.0)
     with torch.no_grad():
         assert all(torch.equal(x, y) for x, y in zip(network(*inputs), loaded.network(*inputs)))
+
+
+# ---------------------------------------------------------------------- the light rule
+RULED = dataclasses.replace(STOP, light_rule=True)
+ROUTE_RULES = dataclasses.replace(load_encoder_params(), route_rules=True)
+
+
+def _light(inputs, state: str = "red", on_route: bool = True):
+    """``inputs`` with the stop line a traffic light's in ``state``, of the route or not."""
+    attributes = inputs[4]
+    for name in ("light_red", "light_red_yellow", "light_yellow", "light_green"):
+        attributes[0, LINE_ROW, MAP_ATTRIBUTES.index(name)] = 0.0
+    attributes[0, LINE_ROW, MAP_ATTRIBUTES.index(f"light_{state}")] = 1.0
+    attributes[0, LINE_ROW, MAP_ATTRIBUTES.index("rule_traffic_light")] = 1.0
+    attributes[0, LINE_ROW, MAP_ATTRIBUTES.index("on_route")] = float(on_route)
+    return inputs
+
+
+def _ruled(inputs) -> bool:
+    """Whether the light rule makes the scene's stop line the ego's target."""
+    agents, agent_mask, points, attributes, map_mask = _pick(inputs)
+    nearest, distances, _, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, RULED)
+    targets = light_rule_targets(agents, points, attributes, map_mask, nearest, distances, candidate, RULED)
+    assert not targets[0, :agents.shape[1]].any()  # never an agent
+    return bool(targets[0, agents.shape[1] + LINE_ROW])
+
+
+def test_the_light_rule_takes_a_route_light_that_says_stop_while_the_ego_can_still_stop_for_it():
+    # at 10 m/s: 26.2 m to the line needs 1.9 m/s^2, 21.2 m 2.4 and 6.2 m 8.1
+    assert _ruled(_light(_scene(line_x=30.0), "red")) and _ruled(_light(_scene(line_x=30.0), "red_yellow"))
+    assert _ruled(_light(_scene(line_x=30.0), "yellow"))  # within yellow_braking (2)
+    assert not _ruled(_light(_scene(line_x=25.0), "yellow"))  # 2.4 m/s^2: a yellow it drives through
+    assert _ruled(_light(_scene(line_x=25.0), "red"))  # within red_braking (6)
+    assert not _ruled(_light(_scene(line_x=10.0), "red"))  # too close to stop for: through, as the expert
+    assert not _ruled(_light(_scene(line_x=30.0), "green"))
+    assert not _ruled(_light(_scene(line_x=30.0), "red", on_route=False))  # the next lane's light
+    far_side = _light(_scene(line_x=30.0), "red")
+    far_side[3][0, 0, :, 2] = -1.0  # the route's lane there runs towards the ego: a lanelet driven later, the other way
+    assert not _ruled(far_side)
+    plain_line = _scene(line_x=30.0)  # a stop line of no light (the scene's default marks it red, no rule)
+    assert not _ruled(plain_line)
+    # standing, or rolling at 0.4 m/s 0.2 m before the line (inside line_margin): held
+    assert _ruled(_light(_scene(line_x=STOP.front + 0.05, ego_speed=0.0), "red"))
+    assert _ruled(_light(_scene(line_x=STOP.front + 0.2, ego_speed=0.4), "red"))
+
+
+class _ScoresByDistance(torch.nn.Module):
+    """A stop head preferring near candidates (``sign`` 1) or far ones (-1), all above 'none'."""
+
+    def __init__(self, sign: float) -> None:
+        super().__init__()
+        self.sign = sign
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return 50.0 - self.sign * features[..., -4:-3]  # the geometry's first column: distance / scale
+
+
+def _ruled_network(choose: str) -> PlannerNetwork:
+    """``_network(choose)`` with the light rule, on an encoder with route rules."""
+    torch.manual_seed(0)
+    network = PlannerNetwork(dataclasses.replace(SMALL, stop_target=RULED), ROUTE_RULES).eval()
+    network.load_state_dict(_network(choose).state_dict())
+    return network
+
+
+def test_with_the_light_rule_a_red_route_line_is_kept_whatever_the_head_says_and_green_is_driven_through():
+    network = _ruled_network("none")  # the head says 'none' by 50
+    with torch.no_grad():
+        red = outputs_by_name(network(*_light(_scene(line_x=30.0), "red")))
+        green = outputs_by_name(network(*_light(_scene(line_x=30.0), "green")))
+        unruled = outputs_by_name(_network("none")(*_light(_scene(line_x=30.0), "red")))
+    front = red["positions"][0, :, 0] + STOP.front
+    assert float(front.max()) <= 30.0 - STOP.line_margin + 0.05 and float(red["velocity"][0, -1]) == 0.0
+    assert float(green["positions"][0, -1, 0]) > 100.0 and float(unruled["positions"][0, -1, 0]) > 100.0
+
+
+@pytest.mark.parametrize("car_x, prefers, stop_before", [(20.0, 1.0, 20.0 - 2.25 - STOP.vehicle_gap),
+                                                        (45.0, -1.0, 30.0 - STOP.line_margin)])
+def test_the_light_rule_keeps_a_nearer_target_the_head_chose_and_overrules_a_farther_one(car_x, prefers, stop_before):
+    network = _ruled_network("candidate")
+    network.stop_head = _ScoresByDistance(prefers)  # the head chooses the car: the nearest at 20 m, the farthest at 45
+    with torch.no_grad():
+        out = outputs_by_name(network(*_light(_scene(line_x=30.0, car_x=car_x), "red")))
+    front = out["positions"][0, :, 0] + STOP.front
+    assert stop_before - 0.5 <= float(front.max()) <= stop_before + 0.05
+
+
+def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
+    from planning_learning.export import PARITY_TOLERANCE, export_onnx
+
+    with pytest.raises(ValueError, match="route_rules"):
+        PlannerNetwork(dataclasses.replace(SMALL, stop_target=RULED), load_encoder_params())
+    config = load_network_config(DEFAULT_CONFIG.with_name("network_light_rule.yaml"))
+    assert config.stop_target == dataclasses.replace(
+        load_network_config(DEFAULT_CONFIG.with_name("network_stop_target.yaml")).stop_target, light_rule=True)
+    network = _ruled_network("none")
+    path = tmp_path / "model.safetensors"
+    save_model(path, network, name="rule", version="1")
+    scenes = [_light(_scene(line_x=30.0), "red"), _light(_scene(line_x=30.0), "green"),
+              _light(_scene(line_x=25.0, car_x=20.0), "red_yellow")]
+    arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
+    report = export_onnx(path, tmp_path / "model.onnx", arrays)
+    assert report["max_abs_difference"] <= PARITY_TOLERANCE

@@ -121,18 +121,33 @@ def test_fine_tuning_starts_from_the_parents_weights_and_refuses_another_network
     with pytest.raises(ValueError, match=r"parent.safetensors: its network differs from .* in d_model, feedforward"):
         Trainer(load_train_config(_config(dataset, "wider", init_from=str(parent),
                                           network={"d_model": 64, "feedforward": 128})), echo=lambda _: None)
-    # data encoded with route-marked stop lines: the same weights learn to read the new attribute;
-    # another encoder shape is refused
+    # data encoded with route-marked stop lines, the route's farther ones kept: the same weights learn
+    # to read the new attribute; another encoder shape is refused
     from planning_common.scene_encoder import ROUTE_RULES_CONFIG, load_encoder_params
     from planning_learning.samples import build_dataset
 
-    for name, encoder in (("route_rules", load_encoder_params(ROUTE_RULES_CONFIG)),
+    route_stops = dataclasses.replace(load_encoder_params(ROUTE_RULES_CONFIG), route_stop_radius=120.0)
+    for name, encoder in (("route_rules", route_stops),
                           ("wider_view", dataclasses.replace(load_encoder_params(), radius=80.0))):
         build_dataset([dataset / "logs"], tmp_path / name, stride=2.0, encoder=encoder, echo=lambda _: None)
-    marked = Trainer(load_train_config(_config(dataset, "marked", init_from=str(parent),
-                                               data={"datasets": [str(tmp_path / "route_rules")]})), echo=lambda _: None)
-    assert marked.network.scene.route_rules and all(torch.equal(a, b) for a, b in zip(
+    marked_data = {"datasets": [str(tmp_path / "route_rules")]}
+    marked = Trainer(load_train_config(_config(dataset, "marked", init_from=str(parent), data=marked_data)),
+                     echo=lambda _: None)
+    assert marked.network.scene == route_stops and all(torch.equal(a, b) for a, b in zip(
         marked.network.state_dict().values(), parent_network.state_dict().values()))
+    # the light rule has no weights: a stop-target parent's child may follow it; the stop target itself
+    # (a head of its own) may not be added
+    chooser = {"standstill_margin": 1.0, "stop_target": {"enabled": True}}
+    stop_parent = tmp_path / "stop_parent.safetensors"
+    save_model(stop_parent, Trainer(load_train_config(_config(dataset, "stop", network=chooser)),
+                                    echo=lambda _: None).network, name="stop", version="0")
+    ruled = Trainer(load_train_config(_config(
+        dataset, "ruled", init_from=str(stop_parent), data=marked_data,
+        network={**chooser, "stop_target": {"enabled": True, "light_rule": True}})), echo=lambda _: None)
+    assert ruled.network.config.stop_target.light_rule
+    with pytest.raises(ValueError, match=r"its network differs from .* in stop_target"):
+        Trainer(load_train_config(_config(dataset, "chooser", init_from=str(parent), network=chooser)),
+                echo=lambda _: None)
     with pytest.raises(ValueError, match=r"another scene encoder than the data's, differing in radius"):
         Trainer(load_train_config(_config(dataset, "wide", init_from=str(parent),
                                           data={"datasets": [str(tmp_path / "wider_view")]})), echo=lambda _: None)
