@@ -1,6 +1,10 @@
 # transfer_3_stop_target.yaml's recipe and seed with the light rule (network_light_rule.yaml: a red or
 # stoppable yellow route line is the stop target by rule) on data whose encoder keeps the route's stop
 # lines up to 120 m, first among the map rows (scene_encoder_route_stops.yaml).
+# Measured: 2,412 steps (resumed once from its checkpoint); the red-light test 95.9 % (49 frames) / 97.4 %
+# (193 new), stopped vehicle 99.1 % (672) / 94.1 % (410 new), 3 red-light crossings in the urban validation
+# samples (a light that turns red within the horizon), urban ADE 8 s 2.54 m with 0.0 % 4 s collisions, AV2
+# 2.74 m, nuScenes 9.40 m; not promoted (README, "The light rule").
 # Data: hplan data build --from out/expert90 --out out/datasets/sim_rs
 # --encoder planning_common/config/scene_encoder_route_stops.yaml (out/expert90 as in transfer_3_stop_target.yaml).
 /**:
