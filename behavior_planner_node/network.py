@@ -257,15 +257,21 @@ def stop_candidates(agents: torch.Tensor, agent_mask: torch.Tensor, map_points: 
     return points, distances, caps, candidate
 
 
+def _route_centerline_points(map_points: torch.Tensor, map_attributes: torch.Tensor,
+                             map_mask: torch.Tensor) -> torch.Tensor:
+    """(B, M * P, 2): the points of the route's centerlines in view, every other point ``ROUTE_FAR``
+    away (their directions are ``map_points[..., 2:4]`` in the same flattened order)."""
+    route = map_mask & (map_attributes[..., _KIND_CENTERLINE] > 0.5) & (map_attributes[..., _ON_ROUTE] > 0.5)
+    return map_points[..., 0:2].masked_fill(~route[..., None, None], ROUTE_FAR).flatten(1, 2)
+
+
 def _approached(line_points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
                 map_mask: torch.Tensor, front: float) -> torch.Tensor:
     """(B, M): whether the route runs away from the ego's front bumper at each line point
     (B, M, 2): its centerline point nearest the line, within ``APPROACH_RADIUS``, heads away from
     the bumper. A line of a route lanelet driven later the other way (a route around a block) is
     seen from its far side and is not approached. True where no route centerline is that near."""
-    route = map_mask & (map_attributes[..., _KIND_CENTERLINE] > 0.5) & (map_attributes[..., _ON_ROUTE] > 0.5)
-    route_points = map_points[..., 0:2].masked_fill(~route[..., None, None], ROUTE_FAR).flatten(1, 2)
-    gaps = torch.cdist(line_points, route_points)  # (B, M, M * P)
+    gaps = torch.cdist(line_points, _route_centerline_points(map_points, map_attributes, map_mask))  # (B, M, M * P)
     nearest = gaps.argmin(dim=-1, keepdim=True)
     direction = torch.gather(map_points[..., 2:4].flatten(1, 2), 1, nearest.expand(-1, -1, 2))  # (B, M, 2)
     ahead = ((line_points - line_points.new_tensor([front, 0.0])) * direction).sum(dim=-1) > 0.0
@@ -385,9 +391,8 @@ class PlannerNetwork(nn.Module):
         tokens = memory[:, :candidate.shape[1]]
         ego = memory[:, :1].expand_as(tokens)
         # the route's lane against the one beside it or the kerb is metres, not tens of metres: its own feature
-        route = map_mask & (map_attributes[..., _KIND_CENTERLINE] > 0.5) & (map_attributes[..., _ON_ROUTE] > 0.5)
-        route_points = map_points[..., 0:2].masked_fill(~route[..., None, None], ROUTE_FAR)
-        off_route = torch.cdist(points, route_points.flatten(1, 2)).min(dim=-1).values.clamp(max=ROUTE_FAR)
+        route_points = _route_centerline_points(map_points, map_attributes, map_mask)
+        off_route = torch.cdist(points, route_points).min(dim=-1).values.clamp(max=ROUTE_FAR)
         geometry = torch.cat((distances.unsqueeze(-1) / POSITION_SCALE, points / POSITION_SCALE,
                               off_route.unsqueeze(-1) / ROUTE_SCALE), dim=-1)
         scores = self.stop_head(torch.cat((ego, tokens, geometry), dim=-1)).squeeze(-1)

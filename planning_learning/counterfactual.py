@@ -81,12 +81,14 @@ def _candidates(samples: dict):
             yield (k, sample, *found)
 
 
-def _green_light_rows(sample: dict, points: np.ndarray, directions: np.ndarray) -> list[tuple[int, np.ndarray, float]]:
+def _green_light_rows(sample: dict, points: np.ndarray,
+                      directions: np.ndarray) -> list[tuple[int, np.ndarray, float, np.ndarray]]:
     """Green traffic-light stop lines on route lanelets ahead of the ego, within view, that the
-    route approaches: (row, the line's middle point, its distance), in the encoder's order
-    (nearest first). ``points``, ``directions``: the route's (``_route_points``). A line where the
-    route's nearest point runs back towards the ego governs a route lanelet driven later the other
-    way (a route around a block) and is seen from its far side: no stop before it is possible."""
+    route approaches: (row, the line's middle point, its distance, the route's unit direction
+    there), in the encoder's order (nearest first). ``points``, ``directions``: the route's
+    (``_route_points``). A line where the route's nearest point runs back towards the ego governs
+    a route lanelet driven later the other way (a route around a block) and is seen from its far
+    side: no stop before it is possible."""
     attributes, mask = sample["map_attributes"], sample["map_mask"]
     route_lanelets = set(sample["map_lanelet_id"][mask & (attributes[:, _A["on_route"]] > 0.5)])
     found = []
@@ -98,9 +100,10 @@ def _green_light_rows(sample: dict, points: np.ndarray, directions: np.ndarray) 
         distance = float(np.hypot(*middle))
         if not (middle[0] > 0 and MIN_DISTANCE <= distance <= MAX_DISTANCE):
             continue
-        if float(directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))] @ middle) <= 0.0:
+        direction = directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))]
+        if float(direction @ middle) <= 0.0:
             continue  # seen from its far side
-        found.append((int(row), middle, distance))
+        found.append((int(row), middle, distance, direction / max(float(np.linalg.norm(direction)), 1e-9)))
     return found
 
 
@@ -169,11 +172,10 @@ def _with_stopped_cars(sample: dict, cars) -> dict:
 def red_light_edits(samples: dict) -> list[Edit]:
     edits = []
     for k, sample, v0, points, directions in _candidates(samples):
-        for row, middle, distance in _green_light_rows(sample, points, directions):
+        for row, middle, distance, normal in _green_light_rows(sample, points, directions):
             if distance < _braking_distance(v0):
                 continue
-            normal = directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))]
-            edits.append(Edit(k, _turned_red(sample, [row]), middle, normal / max(np.linalg.norm(normal), 1e-9)))
+            edits.append(Edit(k, _turned_red(sample, [row]), middle, normal))
             break
     return edits
 
@@ -271,11 +273,11 @@ def _red_light_sample(sample, rng, v0, points, directions, front, max_braking):
     rows = _green_light_rows(sample, points, directions)
     if not rows:
         return None
-    row, middle, _ = rows[0]  # the first light the driver meets
+    row, middle, _, _ = rows[0]  # the first light the driver meets
     future = _stopped(sample, middle, LIGHT_GAP, front, v0, max_braking)
     if future is None:
         return None
-    same_line = [r for r, _, _ in rows if sample["map_lanelet_id"][r] == sample["map_lanelet_id"][row]]
+    same_line = [r for r, _, _, _ in rows if sample["map_lanelet_id"][r] == sample["map_lanelet_id"][row]]
     return {**_turned_red(sample, same_line), "future": future}
 
 
