@@ -56,6 +56,11 @@ class BehaviorPlannerParams:
 
     model: str = parameter("", unit="-", description="model folder (model.safetensors, model.onnx) or file; "
                                                      "empty: the shipped model")
+    scene_encoder: str = parameter("", unit="-",
+                                   description="the scene encoder's configuration file, the one the model was "
+                                               "trained with (checked at start; a light-rule model's is "
+                                               "planning_common/config/scene_encoder_route_stops.yaml); empty: "
+                                               "planning_common/config/scene_encoder.yaml")
     backend: str = parameter("onnxruntime", unit="-", description="torch or onnxruntime")
     device: str = parameter("cpu", unit="-", description="torch device (cpu, cuda, cuda:1); onnxruntime: cpu")
     threads: int = parameter(1, unit="-", low=1, high=64, description="inference threads")

@@ -55,6 +55,14 @@ Light rule (``StopTargetConfig.light_rule``, off unless enabled)
     light too close to stop for. Measured before it: the head gave a red route line 3-5 m ahead
     0.41-0.49 against 'none', and the ego crept past it.
 
+Held history (``NetworkConfig.hold_history``, off unless enabled)
+    The encoder pads an agent's history steps from before its track began with zeros (``valid``
+    0), which the agent encoder reads as a car standing at the ego's rear axle 2 s ago. Simulated
+    tracks exist from the start and rarely show one; real tracks begin wherever a car comes into
+    view. With it, those steps take the track's first valid state (``hold_history_back``), the flag
+    kept 0. Measured before it: run e slowed from 8.5 to 3-4 m/s on the nuScenes validation scene
+    (7 % of its agent steps padded), 9.40 m ADE 8 s; the same weights with the steps held: 3.71 m.
+
 Auxiliary heads
     (a) a separate decoder on the fused agent tokens predicts each agent's next
     ``agent_prediction_steps`` positions; (b) from the ego decoder's per-step state, the lateral
@@ -158,6 +166,13 @@ class NetworkConfig:
                     "tanh's asymptote, which the plain range's model 3 approaches only to about 0.14 m/s; "
                     "0: the plain range")
     stop_target: StopTargetConfig = field(default_factory=StopTargetConfig)
+    hold_history: bool = parameter(
+        False, unit="-",
+        description="an agent's history steps before its track began (valid 0) take the state of its first "
+                    "valid step, the valid flag kept 0 (hold_history_back), instead of the encoder's zeros: a "
+                    "zero row reads as a car at the ego's rear axle, and simulated tracks, which exist from "
+                    "the start, rarely show one (7 % of the agent steps on the nuScenes validation scene); "
+                    "no weights; off: the zeros as encoded")
 
     def __post_init__(self) -> None:
         if self.d_model % self.heads:
@@ -302,6 +317,20 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     return torch.cat((torch.zeros_like(candidate[:, :rows]), lines), dim=1)
 
 
+def hold_history_back(agents: torch.Tensor) -> torch.Tensor:
+    """``agents`` (B, A, H, 9) with each invalid history step (``valid`` 0) before a valid one given
+    that step's state (its first valid one, held back in time), the ``valid`` column as it was.
+    A row with no valid step stays as it is (zeros)."""
+    steps = agents.shape[2]
+    held = [agents[:, :, -1]]
+    for k in range(steps - 2, -1, -1):  # from the newest back: a step takes the next one's held state
+        row = agents[:, :, k]
+        valid = row[..., 8:9] > 0.5
+        state = torch.where(valid, row[..., 0:8], held[0][..., 0:8])
+        held.insert(0, torch.cat((state, row[..., 8:9]), dim=-1))
+    return torch.stack(held, dim=2)
+
+
 def envelope_speed(remaining: torch.Tensor, speed: torch.Tensor, braking: float, dt: float) -> torch.Tensor:
     """The highest speed at the end of a step (midpoint rule from ``speed``) after which the ego
     still stops within ``remaining`` m with ``braking``: ``v²/(2a) + a·dt²/8 + (v + v₀)·dt/2 =
@@ -442,7 +471,8 @@ class PlannerNetwork(nn.Module):
         # ------------------------------------------------------------------ tokens
         scale = agents.new_tensor([POSITION_SCALE, POSITION_SCALE, 1.0, 1.0, SPEED_SCALE, SPEED_SCALE,
                                    SIZE_SCALE, SIZE_SCALE, 1.0])
-        agent_tokens = self.agent_encoder((agents / scale).reshape(batch, agent_rows, -1))
+        history = hold_history_back(agents) if config.hold_history else agents
+        agent_tokens = self.agent_encoder((history / scale).reshape(batch, agent_rows, -1))
         is_other = (torch.arange(agent_rows, device=agents.device) > 0).long().expand(batch, agent_rows)
         agent_tokens = agent_tokens + self.agent_class(agent_class.clamp(0, OBJECT_CLASSES - 1)) \
             + self.agent_type(is_other)
@@ -550,5 +580,6 @@ def dummy_inputs(scene: SceneEncoderParams, batch: int = 1) -> tuple[torch.Tenso
 
 
 __all__ = ["DecoderLimits", "INPUT_NAMES", "LIGHT_RULE_SETTINGS", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork",
-           "StopTargetConfig", "check_limits", "dummy_inputs", "envelope_speed", "light_rule_targets",
+           "StopTargetConfig", "check_limits", "dummy_inputs", "envelope_speed", "hold_history_back",
+           "light_rule_targets",
            "load_network_config", "outputs_by_name", "parameter_count", "stop_candidates"]

@@ -6,10 +6,10 @@ plus the remappings of ``planning_common.interfaces.ros_remap_args("behavior_pla
 
 ROS parameters: the shared planner parameters (``map`` required, ``params_file``,
 ``vehicle_file``, ``period``, ``lockstep``) and the core's own from ``config/params.yaml``
-(``model``, ``backend``, ``device``, ``threads``, the input timeouts; ``-p model:=DIR`` overrides),
-validated at start. A missing, truncated or incompatible model file (another scene-encoder
-configuration, another format version) stops the start with one line naming the file and the
-mismatch.
+(``model``, ``scene_encoder``, ``backend``, ``device``, ``threads``, the input timeouts; ``-p
+model:=DIR`` overrides), validated at start. A missing, truncated or incompatible model file
+(another scene-encoder configuration than ``scene_encoder``'s, another format version) or a bad
+encoder file stops the start with one line naming the file and the mismatch.
 
 The node is the stack's one planner adapter (``planning_common.ros.planner_node``): each cycle
 it hands the latest ego state, objects, lights and route to the core, publishes the reference on
@@ -49,7 +49,10 @@ class BehaviorPlannerNode(PlannerNode):
 
     def build_planner(self, settings: PlannerNodeSettings) -> BehaviorPlanner:
         params, vehicle, hdmap = self.load_files(settings, load_planner_params)
-        encoder = load_encoder_params()
+        try:
+            encoder = load_encoder_params(params.scene_encoder) if params.scene_encoder else load_encoder_params()
+        except ValueError as error:  # ParameterError: a missing or malformed file, a value out of range
+            raise StartupError(f"scene_encoder: {error}") from None
         try:
             backend = open_backend(params.model_path, params.backend, encoder, params.device, params.threads)
         except (ModelFileError, ImportError) as error:

@@ -11,8 +11,13 @@ Two edits of a frame, each with its paired unedited frame:
   stop.
 
 Frames qualify where the expert's recorded future keeps moving (its slowest speed above
-``MOVING``: nothing else made it stop) and the line or the car is reachable with at most
-``MAX_BRAKING`` of braking from the current speed (with ``STOP_GAP`` to spare). "Does not stop"
+``MOVING``), no route stop line within ``MAX_DISTANCE`` ahead says stop (a red, red-yellow or
+yellow light, an all-way stop: ``_stop_line_ahead``), and the line or the car is reachable with at
+most ``MAX_BRAKING`` of braking from the current speed (with ``STOP_GAP`` to spare). The recorded
+future alone does not tell that nothing made the ego stop: the expert drives on past a red light
+that turns green before it gets there, and slows for an all-way stop it reaches after the
+horizon (still above ``MOVING`` at 8 s); a planner that stops for either in the paired frame
+obeys the frame it was given. "Does not stop"
 means the prediction's slowest speed stays above ``MOVING``. A model that always brakes passes
 the edits but fails every paired frame; one that ignores the edits fails the edits.
 """
@@ -73,32 +78,57 @@ def _qualifying(sample: dict):
 
 
 def _candidates(samples: dict):
-    """Each qualifying frame: (index, the frame, its speed, the route's points and directions)."""
+    """Each frame of the tests: (index, the frame, its speed, the route's points and directions),
+    where it qualifies (``_qualifying``) and no route line ahead says stop (``_stop_line_ahead``)."""
     for k in range(len(samples["future"])):
         sample = {key: value[k] for key, value in samples.items()}
         found = _qualifying(sample)
-        if found is not None:
+        if found is not None and not _stop_line_ahead(sample, *found[1:]):
             yield (k, sample, *found)
+
+
+def _says_stop(attributes: np.ndarray) -> np.ndarray:
+    """(M,) the stop lines whose rule stops the ego: a light red, red-yellow or yellow, an all-way stop."""
+    light = (attributes[:, _A["rule_traffic_light"]] > 0.5) & (
+        (attributes[:, _A["light_red"]] > 0.5) | (attributes[:, _A["light_red_yellow"]] > 0.5)
+        | (attributes[:, _A["light_yellow"]] > 0.5))
+    return (attributes[:, _A["kind_stop_line"]] > 0.5) & (light | (attributes[:, _A["rule_all_way_stop"]] > 0.5))
+
+
+def _stop_line_ahead(sample: dict, points: np.ndarray, directions: np.ndarray) -> bool:
+    """Whether a route stop line the route approaches, at most ``MAX_DISTANCE`` ahead, says stop
+    (``_says_stop``): a frame in which stopping is what its rules ask, whatever the expert's
+    future shows."""
+    return bool(_route_lines_ahead(sample, points, directions, _says_stop(sample["map_attributes"]), 0.0))
 
 
 def _green_light_rows(sample: dict, points: np.ndarray,
                       directions: np.ndarray) -> list[tuple[int, np.ndarray, float, np.ndarray]]:
-    """Green traffic-light stop lines on route lanelets ahead of the ego, within view, that the
-    route approaches: (row, the line's middle point, its distance, the route's unit direction
-    there), in the encoder's order (nearest first). ``points``, ``directions``: the route's
-    (``_route_points``). A line where the route's nearest point runs back towards the ego governs
-    a route lanelet driven later the other way (a route around a block) and is seen from its far
-    side: no stop before it is possible."""
+    """Green traffic-light stop lines on route lanelets ahead of the ego, at ``MIN_DISTANCE`` to
+    ``MAX_DISTANCE``, that the route approaches (``_route_lines_ahead``)."""
+    attributes = sample["map_attributes"]
+    green = (attributes[:, _A["kind_stop_line"]] > 0.5) & (attributes[:, _A["rule_traffic_light"]] > 0.5) \
+        & (attributes[:, _A["light_green"]] > 0.5)
+    return _route_lines_ahead(sample, points, directions, green, MIN_DISTANCE)
+
+
+def _route_lines_ahead(sample: dict, points: np.ndarray, directions: np.ndarray, lines: np.ndarray,
+                       nearest: float) -> list[tuple[int, np.ndarray, float, np.ndarray]]:
+    """Of the map rows ``lines`` (M,), those on route lanelets ahead of the ego, ``nearest`` to
+    ``MAX_DISTANCE`` m away, that the route approaches: (row, the line's middle point, its
+    distance, the route's unit direction there), in the encoder's order (nearest first).
+    ``points``, ``directions``: the route's (``_route_points``). A line where the route's nearest
+    point runs back towards the ego governs a route lanelet driven later the other way (a route
+    around a block) and is seen from its far side: no stop before it is possible."""
     attributes, mask = sample["map_attributes"], sample["map_mask"]
     route_lanelets = set(sample["map_lanelet_id"][mask & (attributes[:, _A["on_route"]] > 0.5)])
     found = []
-    for row in np.flatnonzero(mask & (attributes[:, _A["kind_stop_line"]] > 0.5)
-                              & (attributes[:, _A["rule_traffic_light"]] > 0.5) & (attributes[:, _A["light_green"]] > 0.5)):
+    for row in np.flatnonzero(mask & lines):
         if int(sample["map_lanelet_id"][row]) not in route_lanelets:
             continue
         middle = sample["map_points"][row, :, 0:2].mean(axis=0)
         distance = float(np.hypot(*middle))
-        if not (middle[0] > 0 and MIN_DISTANCE <= distance <= MAX_DISTANCE):
+        if not (middle[0] > 0 and nearest <= distance <= MAX_DISTANCE):
             continue
         direction = directions[int(np.argmin(np.linalg.norm(points - middle, axis=1)))]
         if float(direction @ middle) <= 0.0:
@@ -394,7 +424,7 @@ def augment_counterfactual(batch: dict, rng: np.random.Generator, share: float, 
 PARKED_CLEARANCE = 0.8  # m between a parked car's body and the ego's body on its path or route
 PARKED_SPACING = 5.5  # m between the centres of two cars (a parked car's length and a gap)
 PARKED_AHEAD, PARKED_BEHIND, PARKED_SIDE = 60.0, 25.0, 25.0  # m: the region drawn from, ego frame
-PARKED_MAX = 12  # cars per frame at most (the free agent rows permitting)
+PARKED_MOST = 12  # cars per frame at most by default (the free agent rows permitting)
 PARKED_ACROSS = 0.3  # share of cars standing across the road's direction (a car park)
 PARKED_KERBSIDE = 0.6  # share of cars drawn beside the path or route (the rest anywhere in the region)
 
@@ -416,11 +446,12 @@ def _body(centre: np.ndarray, heading: float, length: float, width: float) -> np
     return centre + half @ np.array([[c, s], [-s, c]])
 
 
-def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float) -> dict | None:
-    """``sample`` with standing cars in its free agent rows, each at least ``PARKED_CLEARANCE``
-    clear of the ego's body along its path and route, ``PARKED_SPACING`` from every other agent,
-    its centre outside every lane of the map, within ``radius`` m (the encoder's view); its target
-    unchanged. None where no car found a place."""
+def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float,
+                      most: int = PARKED_MOST) -> dict | None:
+    """``sample`` with 1 to ``most`` standing cars in its free agent rows, each at least
+    ``PARKED_CLEARANCE`` clear of the ego's body along its path and route, ``PARKED_SPACING`` from
+    every other agent, its centre outside every lane of the map, within ``radius`` m (the
+    encoder's view); its target unchanged. None where no car found a place."""
     free = np.flatnonzero(~sample["agent_mask"])
     if not len(free):
         return None
@@ -430,7 +461,7 @@ def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float) -> 
     lane_half_widths = np.repeat(0.5 * sample["map_attributes"][rows, _A["width"]], sample["map_points"].shape[1])
     ego_half_width = 0.5 * float(sample["agents"][0, -1, 7])
     agents_now = sample["agents"][sample["agent_mask"], -1, 0:2]
-    wanted = int(rng.integers(1, min(PARKED_MAX, len(free)) + 1))
+    wanted = int(rng.integers(1, min(most, len(free)) + 1))
     placed: list[tuple[np.ndarray, float, float, float]] = []
     taken = list(agents_now)
     for _ in range(6 * wanted):
@@ -463,13 +494,14 @@ def _with_parked_cars(sample: dict, rng: np.random.Generator, radius: float) -> 
     return _with_stopped_cars(sample, placed) if placed else None
 
 
-def augment_parked_cars(batch: dict, rng: np.random.Generator, share: float, radius: float) -> dict:
-    """A seeded share of ``batch``'s frames with standing cars put beside the road
+def augment_parked_cars(batch: dict, rng: np.random.Generator, share: float, radius: float,
+                        most: int = PARKED_MOST) -> dict:
+    """A seeded share of ``batch``'s frames with 1 to ``most`` standing cars put beside the road
     (``_with_parked_cars``), their targets as recorded. Frames with no free agent row, or no place
     clear of the path, stay as they are."""
     batch = {key: value.copy() for key, value in batch.items()}
     for k in np.flatnonzero(rng.random(len(batch["future"])) < share):
-        edited = _with_parked_cars({key: value[k] for key, value in batch.items()}, rng, radius)
+        edited = _with_parked_cars({key: value[k] for key, value in batch.items()}, rng, radius, most)
         if edited is not None:
             for key, value in edited.items():
                 batch[key][k] = value

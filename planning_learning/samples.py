@@ -372,11 +372,15 @@ def load_shards(dataset: str | Path, split: str | None = None, echo: Callable[[s
 
 
 def augment(batch: dict, rng: np.random.Generator, *, position_noise: float = 0.2, heading_noise: float = 0.03,
-            speed_noise: float = 0.3, dropout: float = 0.1, interaction_distance: float = 15.0) -> dict:
+            speed_noise: float = 0.3, dropout: float = 0.1, interaction_distance: float = 15.0,
+            track_starts: float = 0.0) -> dict:
     """A seeded, on-the-fly augmentation of a batch (arrays with a leading sample axis): noise on
     the agents' (ego included) history positions, headings and velocities, and dropout of agents
     that do not interact with the ego (now farther than ``interaction_distance`` m from it and from
-    its future path). Masks and padding stay consistent: a dropped agent is zero and masked."""
+    its future path). Masks and padding stay consistent: a dropped agent is zero and masked.
+    ``track_starts``: the share of the other agents whose track begins within the history, as a
+    real perception's tracks do where a car comes into view: their first 1 to H - 1 steps (drawn)
+    become invalid and zero, as the encoder pads them (no draws at 0, so earlier runs stay)."""
     agents = batch["agents"].copy()
     mask = batch["agent_mask"].copy()
     valid = agents[..., 8:9] > 0.5
@@ -395,6 +399,12 @@ def augment(batch: dict, rng: np.random.Generator, *, position_noise: float = 0.
     drop = (rng.random(mask.shape) < dropout) & (distance > interaction_distance) & ~batch["agent_is_ego"]
     mask &= ~drop
     agents[drop] = 0.0
+    if track_starts > 0.0:
+        steps = agents.shape[2]
+        late = (rng.random(mask.shape) < track_starts) & mask & ~batch["agent_is_ego"]
+        begins = rng.integers(1, steps, size=mask.shape)  # the first valid step
+        unseen = late[..., None] & (np.arange(steps) < begins[..., None])  # (B, A, H)
+        agents[unseen] = 0.0
     return {**batch, "agents": agents, "agent_mask": mask}
 
 

@@ -94,6 +94,14 @@ class Augmentation:
                                    description="share of each batch's frames given standing cars beside the road, "
                                                "clear of the ego's path and route, the target as recorded "
                                                "(counterfactual.augment_parked_cars); 0: none")
+    parked_cars_most: int = parameter(12, unit="-", low=1, high=64,
+                                      description="the most standing cars one frame is given (drawn from 1 to it, "
+                                                  "the free agent rows permitting); a real street parked full "
+                                                  "shows 20-30 (nuScenes' Boston and Singapore)")
+    track_starts: float = parameter(0.0, unit="-", low=0.0, high=1.0,
+                                    description="share of the other agents whose track begins within the history "
+                                                "(their first 1 to H - 1 steps invalid, as where a real car comes "
+                                                "into view; samples.augment); 0: every simulated track as recorded")
     goal_dropout: float = parameter(0.0, unit="-", low=0.0, high=1.0,
                                     description="share of the frames with a goal beyond any 8 s reach that lose it, "
                                                 "as real logs have none (counterfactual.drop_far_goals); 0: none")
@@ -243,7 +251,7 @@ class Trainer:
     def _initialise_from(self, path: str) -> None:
         """Start from the weights of the model file ``path`` (read safely); its network and scene-encoder
         configurations must be this run's, else the weights would mean something else (only the
-        standstill margin, the light rule's settings, and the encoder's route_rules and
+        standstill margin, the light rule's settings, hold_history, and the encoder's route_rules and
         route_stop_radius may differ)."""
         from behavior_planner_node.model_file import load_model
         from behavior_planner_node.network import LIGHT_RULE_SETTINGS
@@ -252,7 +260,8 @@ class Trainer:
         # Some settings may change, the weights meaning the same: the standstill margin (the
         # velocity's tanh range starts lower: a model trained without one learns to reach its
         # standstill), the light rule (no weights of its own: the decoder learns to follow its
-        # choices), and the encoder's route_rules (an attribute the stop lines lacked: it learns to
+        # choices), hold_history (no weights: the agent encoder learns the held steps), and the
+        # encoder's route_rules (an attribute the stop lines lacked: it learns to
         # read it) and route_stop_radius (the route's farther lines in view, encoded as the near ones).
         ours, theirs = (dataclasses.asdict(network.scene) for network in (self.network, loaded.network))
         for scene in (ours, theirs):
@@ -265,6 +274,7 @@ class Trainer:
         ours, theirs = dataclasses.asdict(self.network.config), dataclasses.asdict(loaded.network.config)
         for config in (ours, theirs):
             config.pop("standstill_margin")
+            config.pop("hold_history")
             for rule in LIGHT_RULE_SETTINGS:
                 config["stop_target"].pop(rule)
         if ours != theirs:
@@ -305,11 +315,11 @@ class Trainer:
                                                route_rules=self.train_set.encoder.route_rules)
             if a.parked_cars > 0.0:
                 batch = augment_parked_cars(batch, np.random.default_rng(_seed(self.config.seed, 7, step)),
-                                            a.parked_cars, self.train_set.encoder.radius)
+                                            a.parked_cars, self.train_set.encoder.radius, a.parked_cars_most)
             if a.goal_dropout > 0.0:
                 batch = drop_far_goals(batch, np.random.default_rng(_seed(self.config.seed, 8, step)), a.goal_dropout)
             batch = augment(batch, rng, position_noise=a.position_noise, heading_noise=a.heading_noise,
-                            speed_noise=a.speed_noise, dropout=a.dropout)
+                            speed_noise=a.speed_noise, dropout=a.dropout, track_starts=a.track_starts)
         share = slice(self.distributed.rank, None, self.distributed.world)
         return tensors(with_grounding({key: value[share] for key, value in batch.items()}))
 

@@ -19,16 +19,19 @@ from planning_common.ros.conversions import (ego_state_to_msg, explanation_from_
                                              traffic_lights_to_msg, trajectory_from_msg)
 from planning_common.ros.qos import create_topic_publisher, create_topic_subscription
 from planning_common.scene import EgoState, ObjectClass, ObjectList, Pose2D, TrackedObject, TrafficLightStates
+from planning_common.scene_encoder import DEFAULT_CONFIG, load_encoder_params
 from planning_common.trajectory import TrajectorySource
 from tests.fixtures.planner_models.make_models import model_folder
 
 EAST = 0.0
+ROUTE_STOPS = DEFAULT_CONFIG.with_name("scene_encoder_route_stops.yaml")  # a light-rule model's encoder
 
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     root = tmp_path_factory.mktemp("planner_node_models")
-    return {"good": model_folder(root / "good"), "nan": model_folder(root / "nan", nan_weights=True)}
+    return {"good": model_folder(root / "good"), "nan": model_folder(root / "nan", nan_weights=True),
+            "route_stops": model_folder(root / "route_stops", encoder=load_encoder_params(ROUTE_STOPS))}
 
 
 def _status(array):
@@ -38,10 +41,11 @@ def _status(array):
 class _Feed:
     """A peer node publishing a drive east at 8 m/s with a car ahead, and recording the outputs."""
 
-    def __init__(self, ros, model, backend="onnxruntime"):
+    def __init__(self, ros, model, backend="onnxruntime", scene_encoder=""):
         node = ros.node("behavior_planner", cli_args=ros_remap_args("behavior_planner"),
                         parameter_overrides=[Parameter("map", value="test_track"),
                                              Parameter("model", value=str(model)),
+                                             Parameter("scene_encoder", value=scene_encoder),
                                              Parameter("backend", value=backend)])
         self.adapter = BehaviorPlannerNode(node)
         self.ros, self.peer = ros, ros.node("peer")
@@ -109,3 +113,10 @@ def test_a_non_finite_network_output_publishes_no_reference(ros, models):
     feed = _Feed(ros, models["nan"], backend="torch")
     assert feed.until(feed.says("non-finite network output"))
     assert not feed.references and not feed.explanations
+
+
+def test_a_model_of_another_encoder_plans_with_that_encoder_file(ros, models):
+    feed = _Feed(ros, models["route_stops"], scene_encoder=str(ROUTE_STOPS))
+    assert feed.adapter.planner.encoder.params == load_encoder_params(ROUTE_STOPS)
+    assert feed.until(lambda: len(feed.references) >= 2)
+    assert feed.references[-1].source == TrajectorySource.LEARNED_REFERENCE

@@ -49,17 +49,27 @@ def test_an_unknown_map_is_refused_in_the_same_format():
 def test_the_planner_names_a_missing_or_incompatible_model_file(tmp_path):
     import dataclasses
 
-    from planning_common.scene_encoder import load_encoder_params
+    from planning_common.scene_encoder import DEFAULT_CONFIG, load_encoder_params
     from tests.fixtures.planner_models.make_models import model_folder
+
+    ROUTE_STOPS = DEFAULT_CONFIG.with_name("scene_encoder_route_stops.yaml")
 
     missing = tmp_path / "no_such_model"
     other = model_folder(tmp_path / "other", encoder=dataclasses.replace(load_encoder_params(), history_steps=3))
-    for model, says in ((missing, f"model file {missing} does not exist"),
-                        (other, "trained with another scene-encoder configuration: history_steps 3 (model) vs 5")):
-        result = _start("behavior_planner_node.node", ["map:=test_track", f"model:={model}"])
+    route_stops = model_folder(tmp_path / "route_stops", encoder=load_encoder_params(ROUTE_STOPS))
+    no_encoder = tmp_path / "no_such_encoder.yaml"
+    for extra, says in ((["model:=" + str(missing)], f"model: model file {missing} does not exist"),
+                        (["model:=" + str(other)],
+                         "trained with another scene-encoder configuration: history_steps 3 (model) vs 5"),
+                        # a light-rule model without its encoder file, and an encoder file that is not there
+                        (["model:=" + str(route_stops)],
+                         "trained with another scene-encoder configuration: route_rules True (model) vs False"),
+                        (["model:=" + str(route_stops), f"scene_encoder:={no_encoder}"],
+                         f"scene_encoder: parameter file {no_encoder} does not exist")):
+        result = _start("behavior_planner_node.node", ["map:=test_track", *extra])
         assert result.returncode == STARTUP_FAILED and "Traceback" not in result.stderr, result.stderr
         last = [line for line in result.stderr.splitlines() if line.strip()][-1]
-        assert last.startswith("behavior_planner: cannot start: model: ") and says in last, result.stderr
+        assert last.startswith("behavior_planner: cannot start: ") and says in last, result.stderr
 
 
 def test_the_switch_refuses_to_drive_without_supervision_status_outside_the_simulator():

@@ -11,8 +11,8 @@ from planning_common.scene import LightState
 from planning_common.scene_encoder import MAP_ATTRIBUTES
 from planning_common.vehicle import load_vehicle
 from planning_learning.counterfactual import CAR_GAP, COMFORT_BRAKING, GOAL_DROP_DISTANCE, LIGHT_GAP, MAX_DISTANCE, \
-    PARKED_CLEARANCE, PARKED_SPACING, augment_counterfactual, augment_parked_cars, drop_far_goals, red_light_edits, \
-    stopping_future
+    PARKED_CLEARANCE, PARKED_MOST, PARKED_SPACING, augment_counterfactual, augment_parked_cars, drop_far_goals, \
+    red_light_edits, stopping_future
 from planning_learning.samples import FUTURE_STEP, FilterReport, LogSampler
 from tests.fixtures.driving_logs.make_logs import lap_log, red_light_run_log
 
@@ -171,6 +171,13 @@ def test_parked_cars_stand_beside_the_road_clear_of_the_path_and_the_target_stay
             assert np.sum(others < PARKED_SPACING) == 1  # itself only
     again = augment_parked_cars(samples, np.random.default_rng(7), 1.0, radius=60.0)
     assert all(np.array_equal(edited[key], again[key]) for key in samples)  # seeded
+    assert added.max() <= PARKED_MOST
+    # a street parked full: up to ``most`` cars, more than the default's 12 where the rows and the kerbs allow
+    crowded = augment_parked_cars(samples, np.random.default_rng(7), 1.0, radius=60.0, most=25)
+    crowded_added = crowded["agent_mask"].sum(axis=1) - samples["agent_mask"].sum(axis=1)
+    assert crowded_added.max() > PARKED_MOST and crowded_added.max() <= 25
+    assert np.array_equal(augment_parked_cars(samples, np.random.default_rng(7), 1.0, radius=60.0, most=1)[
+        "agent_mask"].sum(axis=1) - samples["agent_mask"].sum(axis=1), np.ones(len(samples["time"])))
     untouched = augment_parked_cars(samples, np.random.default_rng(7), 0.0, radius=60.0)
     assert all(np.array_equal(untouched[key], samples[key]) for key in samples)
     full = {**samples, "agent_mask": np.ones_like(samples["agent_mask"])}

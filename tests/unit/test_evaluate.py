@@ -155,6 +155,43 @@ def test_counterfactual_edits_turn_a_green_route_light_red_and_put_a_car_on_the_
     assert red_light_edits(reversed_route) == []
 
 
+def test_frames_whose_route_line_ahead_says_stop_are_no_test_frames(tmp_path):
+    """The expert drove on (its light turned green before it got there, or it slows for an
+    all-way stop it reaches after the horizon): a frame whose own rules say stop is no paired
+    frame for 'does not stop', in either test."""
+    from planning_learning.samples import FilterReport, LogSampler
+
+    red_light_run_log(tmp_path / "green", "green", state=int(LightState.GREEN))
+    rows = list(LogSampler(tmp_path / "green", stride=1.0, pseudo_ego=False).samples(FilterReport()))
+    samples = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
+    line = (samples["map_attributes"][..., MAP_ATTRIBUTES.index("kind_stop_line")] > 0.5) \
+        & (samples["map_attributes"][..., MAP_ATTRIBUTES.index("rule_traffic_light")] > 0.5)
+    # the J10 line 44, 34, 24 m ahead at t = 2, 3, 4 s: both tests' frames while it is green
+    assert [float(samples["time"][e.sample]) for e in stopped_vehicle_edits(samples)] == [2.0, 3.0, 4.0]
+    assert [float(samples["time"][e.sample]) for e in red_light_edits(samples)] == [2.0, 3.0, 4.0]
+
+    def with_line(shift: float = 0.0, **columns):
+        edited = {**samples, "map_attributes": samples["map_attributes"].copy(),
+                  "map_points": samples["map_points"].copy()}
+        for name, value in columns.items():
+            column = MAP_ATTRIBUTES.index(name)
+            edited["map_attributes"][..., column] = np.where(line, value, edited["map_attributes"][..., column])
+        edited["map_points"][..., 0] += np.where(line, shift, 0.0)[..., None]
+        return edited
+
+    for says_stop in (dict(light_green=0.0, light_red=1.0), dict(light_green=0.0, light_yellow=1.0),
+                      dict(light_green=0.0, light_red_yellow=1.0),
+                      dict(light_green=0.0, rule_traffic_light=0.0, rule_all_way_stop=1.0)):
+        assert stopped_vehicle_edits(with_line(**says_stop)) == [], says_stop
+        assert red_light_edits(with_line(**says_stop)) == [], says_stop
+        # 25 m farther the line is beyond MAX_DISTANCE (55 m) at t = 2, 3 s (69, 59 m): those frames stay
+        far = with_line(25.0, **says_stop)
+        assert [float(samples["time"][e.sample]) for e in stopped_vehicle_edits(far)] == [2.0, 3.0], says_stop
+    # a yield line does not stop the ego: its frames stay
+    yielding = with_line(rule_traffic_light=0.0, light_green=0.0, rule_yield=1.0)
+    assert [float(samples["time"][e.sample]) for e in stopped_vehicle_edits(yielding)] == [2.0, 3.0, 4.0]
+
+
 def test_pseudo_ego_windows_are_reported_apart_with_the_recording_car_among_the_others(logs):
     report = evaluate(None, [logs / "lap"], split=None, stride=1.0, agents="all", echo=lambda _: None)
     assert set(report["domains"]) == {"sim/test_track", "sim/test_track (pseudo-ego)"}

@@ -32,13 +32,16 @@ def real_scenes(tmp_path_factory):
 
 
 VARIANTS = {"plain": {}, "standstill": {"standstill_margin": 1.0},
-            "stop_target": {"standstill_margin": 1.0, "stop_target": StopTargetConfig(enabled=True)}}
+            "stop_target": {"standstill_margin": 1.0, "stop_target": StopTargetConfig(enabled=True)},
+            "hold_history": {"standstill_margin": 1.0, "hold_history": True}}
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_onnx_runtime_matches_pytorch_on_real_and_padded_scenes(real_scenes, tmp_path, variant):
     assert len(real_scenes["agents"]) >= 8
     assert (~real_scenes["agent_mask"]).any()  # padded agent rows in real scenes too
+    # and tracks that begin within the history (what hold_history fills)
+    assert (real_scenes["agent_mask"][..., None] & (real_scenes["agents"][..., 8] < 0.5)).any()
     torch.manual_seed(3)
     network = PlannerNetwork(NetworkConfig(d_model=64, heads=4, encoder_layers=2, feedforward=128, **VARIANTS[variant]),
                              load_encoder_params()).eval()

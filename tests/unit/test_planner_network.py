@@ -11,7 +11,7 @@ import torch
 
 from behavior_planner_node.model_file import ModelFileError, load_model, save_model
 from behavior_planner_node.network import (DecoderLimits, NetworkConfig, PlannerNetwork, check_limits, dummy_inputs,
-                                           load_network_config, outputs_by_name)
+                                           hold_history_back, load_network_config, outputs_by_name)
 from planning_common.scene_encoder import MAP_ATTRIBUTES, load_encoder_params
 from planning_common.vehicle import load_vehicle
 
@@ -94,6 +94,29 @@ def test_padded_slots_neither_change_the_output_nor_receive_attention(network):
     assert torch.all(clean["decoder_attention"].permute(0, 2, 1)[padded] == 0.0)
     assert torch.allclose(clean["decoder_attention"].sum(-1), torch.ones(3, SMALL.steps), atol=1e-5)
     assert clean["agent_prediction"].shape == (3, agents, SMALL.agent_prediction_steps, 2)
+
+
+def test_held_history_gives_steps_before_a_track_began_its_first_state_and_ignores_their_padding():
+    inputs = _busy_inputs(seed=4)
+    agents = inputs[0].clone()
+    agents[:, 2, :2] = 0.0  # agent 2's track began at the third of five steps: the encoder's zeros before
+    agents[:, 3, :4] = 0.0  # agent 3's at the last
+    held = hold_history_back(agents)
+    assert torch.equal(held[:, 2, :2, 0:8], agents[:, 2, 2:3, 0:8].expand(-1, 2, -1))
+    assert torch.equal(held[:, 3, :4, 0:8], agents[:, 3, 4:5, 0:8].expand(-1, 4, -1))
+    assert torch.equal(held[..., 8], agents[..., 8])  # the valid flags as they were
+    assert torch.equal(held[:, [0, 1, 4]], agents[:, [0, 1, 4]])  # whole tracks untouched
+    assert torch.equal(held[:, 5:], agents[:, 5:])  # padded rows stay zero
+    torch.manual_seed(0)
+    for hold in (False, True):
+        net = PlannerNetwork(dataclasses.replace(SMALL, hold_history=hold), load_encoder_params()).eval()
+        noisy = agents.clone()
+        noisy[:, 2, :2, 0:8] = 7.0  # whatever an invalid step holds
+        with torch.no_grad():
+            a = net(agents, *inputs[1:])[0]
+            b = net(noisy, *inputs[1:])[0]
+        # held: the steps before a track began no longer reach the network; as encoded, they do
+        assert torch.equal(a, b) if hold else not torch.allclose(a, b)
 
 
 def test_a_scene_with_nothing_but_the_ego_is_finite(network):

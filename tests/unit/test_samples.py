@@ -112,3 +112,25 @@ def test_augmentation_is_seeded_and_drops_only_agents_that_do_not_interact(datas
     assert np.all(a["agent_mask"][:, :2])
     assert not np.array_equal(a["agents"], batch["agents"])
     assert np.all(a["agents"][~a["agent_mask"]] == 0.0) and np.all(np.isfinite(a["agents"]))
+
+
+def test_late_track_starts_blank_the_first_history_steps_of_other_agents_only(dataset):
+    _, out = dataset
+    batch = load_shards(out, echo=lambda _: None)
+    batch.pop("damaged")
+    plain = augment(batch, np.random.default_rng(3), dropout=0.0)
+    assert np.array_equal(plain["agents"], augment(batch, np.random.default_rng(3), dropout=0.0,
+                                                   track_starts=0.0)["agents"])  # off: the same draws as before
+    late = augment(batch, np.random.default_rng(3), dropout=0.0, track_starts=1.0)
+    valid = late["agents"][..., 8] > 0.5
+    present = late["agent_mask"] & ~batch["agent_is_ego"]
+    # every other agent now begins within the history, still seen now; its unseen steps are the
+    # encoder's padding (all zero); the seen ones are those of the plain draw
+    assert np.all(valid[present][:, -1]) and not np.any(np.all(valid[present], axis=1))
+    assert np.all(late["agents"][present][~valid[present]] == 0.0)
+    assert np.array_equal(late["agents"][present][valid[present]], plain["agents"][present][valid[present]])
+    starts = np.argmax(valid[present], axis=1)  # a track, once begun, goes on to now
+    assert np.all(valid[present] == (np.arange(valid.shape[2]) >= starts[:, None]))
+    assert len(set(starts.tolist())) > 1
+    ego = batch["agent_is_ego"]
+    assert np.array_equal(late["agents"][ego], plain["agents"][ego])  # the ego's own history stays whole

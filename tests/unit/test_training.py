@@ -118,6 +118,14 @@ def test_fine_tuning_starts_from_the_parents_weights_and_refuses_another_network
     assert margin.network.config.standstill_margin == 1.0
     assert all(torch.equal(a, b) for a, b in zip(margin.network.state_dict().values(),
                                                  parent_network.state_dict().values()))
+    # so may held history (no weights), with tracks that begin within the history drawn in training
+    held = Trainer(load_train_config(_config(dataset, "held", init_from=str(parent), network={"hold_history": True},
+                                             augmentation={"track_starts": 0.5})), echo=lambda _: None)
+    assert held.network.config.hold_history and all(torch.equal(a, b) for a, b in zip(
+        held.network.state_dict().values(), parent_network.state_dict().values()))
+    inputs, _ = held.batch(0)
+    present = inputs[1][..., None] & (torch.arange(inputs[0].shape[1]) > 0)[:, None]
+    assert (present & (inputs[0][..., 8] < 0.5)).any()  # some of the other agents' tracks begin late
     with pytest.raises(ValueError, match=r"parent.safetensors: its network differs from .* in d_model, feedforward"):
         Trainer(load_train_config(_config(dataset, "wider", init_from=str(parent),
                                           network={"d_model": 64, "feedforward": 128})), echo=lambda _: None)
