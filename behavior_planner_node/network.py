@@ -53,7 +53,10 @@ Light rule (``StopTargetConfig.light_rule``, off unless enabled)
     the expert's own rule), is the stop target -- the nearest such line, unless the head chose a
     nearer target. The head still decides standing agents, yield and all-way-stop lines, and a
     light too close to stop for. Measured before it: the head gave a red route line 3-5 m ahead
-    0.41-0.49 against 'none', and the ego crept past it.
+    0.41-0.49 against 'none', and the ego crept past it. With ``stop_behind_queue`` a car
+    standing in the route's lane before that line (the queue at the light) is the target instead:
+    measured before it, run h's head chose the red line with a car standing 5 m before it, and
+    drove into the queue.
 
 Held history (``NetworkConfig.hold_history``, off unless enabled)
     The encoder pads an agent's history steps from before its track began with zeros (``valid``
@@ -102,8 +105,9 @@ _LIGHT_RED = MAP_ATTRIBUTES.index("light_red")
 _LIGHT_RED_YELLOW = MAP_ATTRIBUTES.index("light_red_yellow")
 _LIGHT_YELLOW = MAP_ATTRIBUTES.index("light_yellow")
 APPROACH_RADIUS = 5.0  # m: a route centerline point this near a stop line tells the route's direction there
+QUEUE_LATERAL = 2.0  # m: a standing agent's rear this near the route's centerline points stands in the ego's lane
 STANDING_EGO = 0.1  # m/s: an ego this slow stands, and the light rule holds it at any distance
-LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking")  # StopTargetConfig's, with no weights
+LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking", "stop_behind_queue")  # no weights of their own
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.
 POSITION_SCALE = 20.0  # m
 SPEED_SCALE = 10.0  # m/s
@@ -145,6 +149,10 @@ class StopTargetConfig:
     yellow_braking: float = parameter(2.0, unit="m/s^2", low=0.5, high=10.0,
                                       description="light rule: a yellow line is chosen while stopping before it "
                                                   "takes at most this")
+    stop_behind_queue: bool = parameter(False, unit="-",
+                                        description="light rule: the standing agents in the route's lane before a "
+                                                    "line it chose (the queue at the light) are chosen too, the "
+                                                    "nearest first; off: the line alone, whatever stands before it")
 
 
 @dataclass(frozen=True)
@@ -280,17 +288,37 @@ def _route_centerline_points(map_points: torch.Tensor, map_attributes: torch.Ten
     return map_points[..., 0:2].masked_fill(~route[..., None, None], ROUTE_FAR).flatten(1, 2)
 
 
+def _nearest_route_point(points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
+                         map_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """For each of ``points`` (B, K, 2): the distance to the route's nearest centerline point in
+    view (B, K; about ``ROUTE_FAR`` where none is), that point (B, K, 2) and its direction (B, K, 2)."""
+    route = _route_centerline_points(map_points, map_attributes, map_mask)
+    gaps = torch.cdist(points, route)  # (B, K, M * P)
+    nearest = gaps.argmin(dim=-1, keepdim=True).expand(-1, -1, 2)
+    return (gaps.min(dim=-1).values, torch.gather(route, 1, nearest),
+            torch.gather(map_points[..., 2:4].flatten(1, 2), 1, nearest))
+
+
 def _approached(line_points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
                 map_mask: torch.Tensor, front: float) -> torch.Tensor:
     """(B, M): whether the route runs away from the ego's front bumper at each line point
     (B, M, 2): its centerline point nearest the line, within ``APPROACH_RADIUS``, heads away from
     the bumper. A line of a route lanelet driven later the other way (a route around a block) is
     seen from its far side and is not approached. True where no route centerline is that near."""
-    gaps = torch.cdist(line_points, _route_centerline_points(map_points, map_attributes, map_mask))  # (B, M, M * P)
-    nearest = gaps.argmin(dim=-1, keepdim=True)
-    direction = torch.gather(map_points[..., 2:4].flatten(1, 2), 1, nearest.expand(-1, -1, 2))  # (B, M, 2)
+    gap, _, direction = _nearest_route_point(line_points, map_points, map_attributes, map_mask)
     ahead = ((line_points - line_points.new_tensor([front, 0.0])) * direction).sum(dim=-1) > 0.0
-    return ahead | (gaps.min(dim=-1).values > APPROACH_RADIUS)
+    return ahead | (gap > APPROACH_RADIUS)
+
+
+def _in_route_lane(points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
+                   map_mask: torch.Tensor) -> torch.Tensor:
+    """(B, K): whether each of ``points`` (B, K, 2) lies within ``QUEUE_LATERAL`` of the route's
+    centerline, sideways from its nearest point along that point's direction (the points' spacing
+    does not count), and within ``APPROACH_RADIUS`` of it."""
+    gap, nearest, direction = _nearest_route_point(points, map_points, map_attributes, map_mask)
+    offset = points - nearest
+    lateral = (offset[..., 0] * direction[..., 1] - offset[..., 1] * direction[..., 0]).abs()
+    return (lateral < QUEUE_LATERAL * torch.linalg.vector_norm(direction, dim=-1)) & (gap <= APPROACH_RADIUS)
 
 
 def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
@@ -301,7 +329,9 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     route and approached by it (``_approached``), whose light forbids entering (red, red-yellow)
     while stopping before it takes at most ``red_braking``, or is yellow while that takes at most
     ``yellow_braking``, or the ego stands. A light it is too close to stop for it drives through,
-    as the expert does."""
+    as the expert does. With ``stop_behind_queue``, where such a line is, the standing agents
+    before the nearest one whose rear is in the route's lane (``_in_route_lane``: the queue at the
+    light) are targets too: the ego stops behind the queue, not at the line through it."""
     rows = agents.shape[1]
     speed = torch.linalg.vector_norm(agents[:, 0, -1, 4:6], dim=-1, keepdim=True)
     # to the line itself: a stop inside line_margin is still a stop before the line
@@ -314,7 +344,13 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
                                                             config.front) & (
         (says_stop & (standing | (needed <= config.red_braking)))
         | (yellow & (standing | (needed <= config.yellow_braking))))
-    return torch.cat((torch.zeros_like(candidate[:, :rows]), lines), dim=1)
+    if not config.stop_behind_queue:
+        return torch.cat((torch.zeros_like(candidate[:, :rows]), lines), dim=1)
+    line_distance = torch.where(lines, distances[:, rows:], torch.full_like(distances[:, rows:], float("inf")))
+    nearest_line = line_distance.min(dim=-1, keepdim=True).values
+    queued = candidate[:, :rows] & _in_route_lane(points[:, :rows], map_points, map_attributes, map_mask) \
+        & (distances[:, :rows] < nearest_line) & lines.any(dim=-1, keepdim=True)
+    return torch.cat((queued, lines), dim=1)
 
 
 def hold_history_back(agents: torch.Tensor) -> torch.Tensor:
@@ -433,8 +469,8 @@ class PlannerNetwork(nn.Module):
         stop = torch.logsumexp(scores, dim=-1, keepdim=True) > none
         likeliest = (scores >= scores.max(dim=-1, keepdim=True).values) & stop
         if self.config.stop_target.light_rule:
-            # the nearest line the rule asks for, unless the head chose something nearer (a car
-            # standing before that line)
+            # the nearest target the rule asks for (a line, or the queue before it), unless the head
+            # chose something nearer
             ruled = light_rule_targets(agents, map_points, map_attributes, map_mask, points, distances, candidate,
                                        self.config.stop_target)
             far = torch.full_like(caps, float("inf"))

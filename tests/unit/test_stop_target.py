@@ -208,13 +208,18 @@ def _light(inputs, state: str = "red", on_route: bool = True):
     return inputs
 
 
+def _rule_targets(inputs, config: StopTargetConfig = RULED) -> torch.Tensor:
+    """(K,) what the light rule makes the ego's targets, over the candidates' rows."""
+    agents, agent_mask, points, attributes, map_mask = _pick(inputs)
+    nearest, distances, _, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, config)
+    return light_rule_targets(agents, points, attributes, map_mask, nearest, distances, candidate, config)[0]
+
+
 def _ruled(inputs) -> bool:
     """Whether the light rule makes the scene's stop line the ego's target."""
-    agents, agent_mask, points, attributes, map_mask = _pick(inputs)
-    nearest, distances, _, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, RULED)
-    targets = light_rule_targets(agents, points, attributes, map_mask, nearest, distances, candidate, RULED)
-    assert not targets[0, :agents.shape[1]].any()  # never an agent
-    return bool(targets[0, agents.shape[1] + LINE_ROW])
+    targets = _rule_targets(inputs)
+    assert not targets[:inputs[0].shape[1]].any()  # no agent in these scenes
+    return bool(targets[inputs[0].shape[1] + LINE_ROW])
 
 
 def test_the_light_rule_takes_a_route_light_that_says_stop_while_the_ego_can_still_stop_for_it():
@@ -247,10 +252,10 @@ class _ScoresByDistance(torch.nn.Module):
         return 50.0 - self.sign * features[..., -4:-3]  # the geometry's first column: distance / scale
 
 
-def _ruled_network(choose: str) -> PlannerNetwork:
-    """``_network(choose)`` with the light rule, on an encoder with route rules."""
+def _ruled_network(choose: str, rule: StopTargetConfig = RULED) -> PlannerNetwork:
+    """``_network(choose)`` with the light rule (``rule``), on an encoder with route rules."""
     torch.manual_seed(0)
-    network = PlannerNetwork(dataclasses.replace(SMALL, stop_target=RULED), ROUTE_RULES).eval()
+    network = PlannerNetwork(dataclasses.replace(SMALL, stop_target=rule), ROUTE_RULES).eval()
     network.load_state_dict(_network(choose).state_dict())
     return network
 
@@ -277,6 +282,30 @@ def test_the_light_rule_keeps_a_nearer_target_the_head_chose_and_overrules_a_far
     assert stop_before - 0.5 <= float(front.max()) <= stop_before + 0.05
 
 
+QUEUED = dataclasses.replace(RULED, stop_behind_queue=True)
+
+
+def test_the_light_rule_stops_behind_a_car_standing_on_the_route_before_its_line():
+    line = _scene(line_x=30.0)[0].shape[1] + LINE_ROW  # the stop line's row among the candidates
+    queue = _light(_scene(line_x=30.0, car_x=20.0), "red")
+    assert _rule_targets(queue, QUEUED)[CAR_ROW] and _rule_targets(queue, QUEUED)[line]  # the queue, and the light
+    assert not _rule_targets(queue)[CAR_ROW] and _rule_targets(queue)[line]  # without stop_behind_queue: the line
+    beside = _light(_scene(line_x=30.0, car_x=20.0), "red")
+    beside[0][0, CAR_ROW, :, 1] = 3.5  # in the next lane
+    assert not _rule_targets(beside, QUEUED)[CAR_ROW] and _rule_targets(beside, QUEUED)[line]
+    for scene in (_light(_scene(line_x=30.0, car_x=40.0), "red"),  # beyond the line
+                  _light(_scene(line_x=30.0, car_x=20.0), "green"),  # no light that says stop
+                  _light(_scene(line_x=30.0, car_x=20.0), "red", on_route=False)):  # the next lane's light
+        assert not _rule_targets(scene, QUEUED)[CAR_ROW]
+    network = _ruled_network("none", QUEUED)  # the head says 'none' by 50: the rule stops it behind the car
+    with torch.no_grad():
+        queued = outputs_by_name(network(*queue))
+        at_line = outputs_by_name(_ruled_network("none")(*queue))
+    front = queued["positions"][0, :, 0] + STOP.front
+    assert 20.0 - 2.25 - STOP.vehicle_gap - 0.5 <= float(front.max()) <= 20.0 - 2.25 - STOP.vehicle_gap + 0.05
+    assert float(at_line["positions"][0, :, 0].max()) + STOP.front > 27.0  # the line's rule alone: into the car
+
+
 def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     from planning_learning.export import PARITY_TOLERANCE, export_onnx
 
@@ -293,3 +322,5 @@ def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
     report = export_onnx(path, tmp_path / "model.onnx", arrays)
     assert report["max_abs_difference"] <= PARITY_TOLERANCE
+    save_model(path, _ruled_network("none", QUEUED), name="queue", version="1")  # the queue before the line too
+    assert export_onnx(path, tmp_path / "queue.onnx", arrays)["max_abs_difference"] <= PARITY_TOLERANCE

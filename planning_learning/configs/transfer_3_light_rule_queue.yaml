@@ -1,0 +1,33 @@
+# transfer_3_light_rule_hold.yaml (run h: run e's recipe, seed and data with held history and late track
+# starts) with the queue at the light (network_light_rule_queue.yaml): a car standing in the route's lane
+# before a line the light rule chose is the stop target. Of run h's 4 s collisions on the 30 new urban
+# episodes that model 3 does not have, 13 of 23 were frames where the rule had chosen a red line with a
+# car standing before it in the ego's lane, and the head's choice was that line.
+# Data: out/datasets/sim_rs, as in transfer_3_light_rule.yaml.
+/**:
+  ros__parameters:
+    name: transfer-3-light-rule-queue
+    out: out/runs/transfer_3_light_rule_queue
+    seed: 1
+    threads: 2
+    network: behavior_planner_node/config/network_light_rule_queue.yaml
+    data:
+      datasets: [out/datasets/sim_rs]
+      domains: [sim/urban, sim/test_track]
+    validation_samples: 2048
+    optimisation:
+      batch_size: 64
+      epochs: 3
+      learning_rate: 0.001
+      weight_decay: 0.0001
+      warmup_steps: 200
+      grad_clip: 5.0
+    loss:
+      stop_target: 2.0
+    augmentation:
+      counterfactual: 0.3
+      parked_cars: 0.3
+      track_starts: 0.2
+      goal_dropout: 0.5
+    checkpoint_every: 200
+    log_every: 20
