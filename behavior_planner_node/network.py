@@ -56,7 +56,9 @@ Light rule (``StopTargetConfig.light_rule``, off unless enabled)
     0.41-0.49 against 'none', and the ego crept past it. With ``stop_behind_queue`` a car
     standing in the route's lane before that line (the queue at the light) is the target instead:
     measured before it, run h's head chose the red line with a car standing 5 m before it, and
-    drove into the queue.
+    drove into the queue. With ``hold_behind_standing`` a standing ego keeps behind the standing
+    cars in the route's lane ahead until they move: measured before it, run q started from
+    standstill into the car standing ahead of it on the test track.
 
 Held history (``NetworkConfig.hold_history``, off unless enabled)
     The encoder pads an agent's history steps from before its track began with zeros (``valid``
@@ -107,7 +109,8 @@ _LIGHT_YELLOW = MAP_ATTRIBUTES.index("light_yellow")
 APPROACH_RADIUS = 5.0  # m: a route centerline point this near a stop line tells the route's direction there
 QUEUE_LATERAL = 2.0  # m: a standing agent's rear this near the route's centerline points stands in the ego's lane
 STANDING_EGO = 0.1  # m/s: an ego this slow stands, and the light rule holds it at any distance
-LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking", "stop_behind_queue")  # no weights of their own
+LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking", "stop_behind_queue",
+                       "hold_behind_standing")  # StopTargetConfig's rules, with no weights of their own
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.
 POSITION_SCALE = 20.0  # m
 SPEED_SCALE = 10.0  # m/s
@@ -153,6 +156,10 @@ class StopTargetConfig:
                                         description="light rule: the standing agents in the route's lane before a "
                                                     "line it chose (the queue at the light) are chosen too, the "
                                                     "nearest first; off: the line alone, whatever stands before it")
+    hold_behind_standing: bool = parameter(False, unit="-",
+                                           description="light rule: a standing ego (below 0.1 m/s) keeps behind the "
+                                                       "standing agents in the route's lane ahead, the nearest first, "
+                                                       "until they move; off: the head alone decides when it starts")
 
 
 @dataclass(frozen=True)
@@ -331,7 +338,9 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     ``yellow_braking``, or the ego stands. A light it is too close to stop for it drives through,
     as the expert does. With ``stop_behind_queue``, where such a line is, the standing agents
     before the nearest one whose rear is in the route's lane (``_in_route_lane``: the queue at the
-    light) are targets too: the ego stops behind the queue, not at the line through it."""
+    light) are targets too: the ego stops behind the queue, not at the line through it. With
+    ``hold_behind_standing``, a standing ego has every standing agent ahead in the route's lane as
+    a target: it starts when they do, not before."""
     rows = agents.shape[1]
     speed = torch.linalg.vector_norm(agents[:, 0, -1, 4:6], dim=-1, keepdim=True)
     # to the line itself: a stop inside line_margin is still a stop before the line
@@ -344,13 +353,17 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
                                                             config.front) & (
         (says_stop & (standing | (needed <= config.red_braking)))
         | (yellow & (standing | (needed <= config.yellow_braking))))
-    if not config.stop_behind_queue:
-        return torch.cat((torch.zeros_like(candidate[:, :rows]), lines), dim=1)
-    line_distance = torch.where(lines, distances[:, rows:], torch.full_like(distances[:, rows:], float("inf")))
-    nearest_line = line_distance.min(dim=-1, keepdim=True).values
-    queued = candidate[:, :rows] & _in_route_lane(points[:, :rows], map_points, map_attributes, map_mask) \
-        & (distances[:, :rows] < nearest_line) & lines.any(dim=-1, keepdim=True)
-    return torch.cat((queued, lines), dim=1)
+    agents_ruled = torch.zeros_like(candidate[:, :rows])
+    if config.stop_behind_queue or config.hold_behind_standing:
+        in_lane = candidate[:, :rows] & _in_route_lane(points[:, :rows], map_points, map_attributes, map_mask)
+        if config.stop_behind_queue:
+            line_distance = torch.where(lines, distances[:, rows:], torch.full_like(distances[:, rows:], float("inf")))
+            nearest_line = line_distance.min(dim=-1, keepdim=True).values
+            agents_ruled = agents_ruled | (in_lane & (distances[:, :rows] < nearest_line)
+                                           & lines.any(dim=-1, keepdim=True))
+        if config.hold_behind_standing:
+            agents_ruled = agents_ruled | (in_lane & standing)
+    return torch.cat((agents_ruled, lines), dim=1)
 
 
 def hold_history_back(agents: torch.Tensor) -> torch.Tensor:

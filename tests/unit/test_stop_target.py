@@ -306,6 +306,28 @@ def test_the_light_rule_stops_behind_a_car_standing_on_the_route_before_its_line
     assert float(at_line["positions"][0, :, 0].max()) + STOP.front > 27.0  # the line's rule alone: into the car
 
 
+HOLD = dataclasses.replace(RULED, hold_behind_standing=True)
+
+
+def test_a_standing_ego_keeps_behind_a_car_standing_in_its_lane_until_it_moves():
+    waiting = _scene(line_x=None, car_x=9.0, ego_speed=0.0)  # the car's rear 3 m before the bumper
+    assert _rule_targets(waiting, HOLD)[CAR_ROW]
+    assert not _rule_targets(waiting)[CAR_ROW]  # off: the head alone decides
+    rolling = _scene(line_x=None, car_x=9.0, ego_speed=2.0)  # a moving ego: the head decides
+    started = _scene(line_x=None, car_x=9.0, car_speed=1.5, ego_speed=0.0)  # the car moves: no candidate
+    beside = _scene(line_x=None, car_x=9.0, ego_speed=0.0)
+    beside[0][0, CAR_ROW, :, 1] = 3.5  # in the next lane
+    for scene in (rolling, started, beside):
+        assert not _rule_targets(scene, HOLD)[CAR_ROW]
+    network = _ruled_network("none", HOLD)  # the head says 'none' by 50: the rule holds it
+    with torch.no_grad():
+        held = outputs_by_name(network(*waiting))
+        free = outputs_by_name(_ruled_network("none")(*waiting))
+    front = held["positions"][0, :, 0] + STOP.front
+    assert float(front.max()) <= 9.0 - 2.25 - STOP.vehicle_gap + 0.05  # up to the gap, never into it
+    assert float(free["positions"][0, -1, 0]) > 20.0  # without the rule it drives off through the car
+
+
 def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     from planning_learning.export import PARITY_TOLERANCE, export_onnx
 
@@ -322,5 +344,9 @@ def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
     report = export_onnx(path, tmp_path / "model.onnx", arrays)
     assert report["max_abs_difference"] <= PARITY_TOLERANCE
-    save_model(path, _ruled_network("none", QUEUED), name="queue", version="1")  # the queue before the line too
+    # the queue before the line, and a standing ego held behind a standing car, too
+    scenes.append(_scene(line_x=None, car_x=9.0, ego_speed=0.0))
+    arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
+    save_model(path, _ruled_network("none", dataclasses.replace(QUEUED, hold_behind_standing=True)), name="queue",
+               version="1")
     assert export_onnx(path, tmp_path / "queue.onnx", arrays)["max_abs_difference"] <= PARITY_TOLERANCE
