@@ -4,7 +4,9 @@
 # Measured: 2,412 steps (resumed once from its checkpoint); the red-light test 95.9 % (49 frames) / 97.4 %
 # (193 new), stopped vehicle 99.1 % (672) / 94.1 % (410 new), 3 red-light crossings in the urban validation
 # samples (a light that turns red within the horizon), urban ADE 8 s 2.54 m with 0.0 % 4 s collisions, AV2
-# 2.74 m, nuScenes 9.40 m; not promoted (README, "The light rule").
+# 2.74 m, nuScenes 9.40 m; not promoted (README, "The light rule"). With the counterfactual frame choice of
+# 942dce5 (no route line ahead that says stop): red light 95.9 % (49) / 99.5 % (184 new), stopped vehicle
+# 99.1 % (664) / 97.5 % (367 new).
 # Data: hplan data build --from out/expert90 --out out/datasets/sim_rs
 # --encoder planning_common/config/scene_encoder_route_stops.yaml (out/expert90 as in transfer_3_stop_target.yaml).
 /**:

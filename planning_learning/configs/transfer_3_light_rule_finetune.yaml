@@ -5,6 +5,8 @@
 # Measured: 804 steps, 5.5 min; 1 red-light crossing in the urban validation samples (run d: 12), the
 # red-light test 98.0 % (49 frames) / 93.3 % (193 new), stopped vehicle 99.0 % / 95.9 %, urban ADE 8 s
 # 2.36 m with 0.0 % 4 s collisions, AV2 3.12 m, nuScenes 10.57 m; not promoted (README, "The light rule").
+# With the counterfactual frame choice of 942dce5: red light 98.0 % (49) / 95.1 % (184 new), stopped vehicle
+# 99.4 % (664) / 97.5 % (367 new).
 # Data: out/datasets/sim_rs, as in transfer_3_light_rule.yaml.
 /**:
   ros__parameters:

@@ -4,6 +4,9 @@
 # (network_light_rule_hold.yaml). On the nuScenes validation scene run e read the encoder's zeros there as
 # cars at its own rear axle and slowed from 8.5 to 3-4 m/s (ADE 8 s 9.40 m); its weights with the steps
 # held: 3.71 m.
+# Measured: 2,412 steps, 14.1 min; nuScenes ADE 8 s 5.56 m, AV2 2.68 m; 2 red-light crossings in the urban
+# validation samples, urban ADE 8 s 2.35 m with 0.0 % 4 s collisions; red light 95.9 % (49) / 96.7 % (184 new),
+# stopped vehicle 99.1 % (664) / 97.0 % (367 new); not promoted (README, "Real tracks, queues and the tests' frames").
 # Data: out/datasets/sim_rs, as in transfer_3_light_rule.yaml.
 /**:
   ros__parameters:

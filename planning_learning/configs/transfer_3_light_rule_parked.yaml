@@ -3,6 +3,8 @@
 # 1 to 12). On the nuScenes validation scene (28 of its 32 agents parked) run e's decoder slows from 8.5
 # to 3-4 m/s with the stop head choosing nothing (p_none 1.00), and 9.40 m ADE 8 s fall to 3.66 m with
 # the other agents masked out. Same data, rule and loss as its parent, a lower rate.
+# Measured: 804 steps, 4.8 min; nuScenes ADE 8 s 9.78 m, AV2 3.23 m: the number of parked cars was not the
+# cause (README, "Real tracks, queues and the tests' frames").
 # Data: out/datasets/sim_rs, as in transfer_3_light_rule.yaml.
 /**:
   ros__parameters:

@@ -4,6 +4,8 @@
 # back over those steps (network_light_rule_hold.yaml). On the nuScenes validation scene run e read the
 # encoder's zeros there as cars at its own rear axle and slowed from 8.5 to 3-4 m/s (ADE 8 s 9.40 m); the
 # same weights with the steps held: 3.71 m. Same data, rule and loss as its parent, a lower rate.
+# Measured: 804 steps, 4.7 min; nuScenes ADE 8 s 3.80 m, AV2 3.24 m (the parent with the steps held and no
+# training: 3.71 / 2.48 m); not promoted (README, "Real tracks, queues and the tests' frames").
 # Data: out/datasets/sim_rs, as in transfer_3_light_rule.yaml.
 /**:
   ros__parameters:
