@@ -1,8 +1,8 @@
 # transfer_3_light_rule_hold.yaml (run h: run e's recipe, seed and data with held history and late track
 # starts) with the queue at the light (network_light_rule_queue.yaml): a car standing in the route's lane
 # before a line the light rule chose is the stop target. Of run h's 4 s collisions on the 30 new urban
-# episodes that model 3 does not have, 13 of 23 were frames where the rule had chosen a red line with a
-# car standing before it in the ego's lane, and the head's choice was that line.
+# episodes that model 3 does not have, 13 of 23 were frames in which the rule chose a red line; in the five
+# probed, a car stood 4-11 m before it in the ego's lane and the head's choice was that line.
 # Measured: 2,412 steps, 20.2 min; no red-light crossing in the urban validation samples, urban ADE 8 s
 # 2.19 m with 0.0 % 4 s collisions (test track 1.2 %); red light 98.0 % (49) / 98.4 % (184 new), stopped vehicle
 # 98.6 % (664) / 95.9 % (367 new); new episodes 0.31 % 4 s collisions; AV2 2.36 m, nuScenes 7.09 m; not promoted

@@ -2,6 +2,11 @@
 # (network_light_rule_standing.yaml): it starts when they do. Run q's 4 s collisions on the simulated
 # test track's validation logs (13 samples of test_track/mixed, 2.6 %) were all starts from standstill
 # into the car standing ahead, the expert still waiting.
+# Measured: 2,412 steps, 17.7 min; urban ADE 8 s 1.89 m, 0.0 % 4 s collisions (test track 0.94 m, 0.0 %), no
+# red-light crossing in the urban validation samples; red light 100 % (49) / 95.7 % (184 new), stopped vehicle
+# 98.8 % (664) / 96.2 % (367 new); new episodes 0.57 % 4 s collisions, 20 crossings (the fallback's 20); AV2
+# 3.36 m, nuScenes 4.22 m (bar 2.09 m); the candidate to ship, not promoted yet (README, "Real tracks, queues
+# and the tests' frames").
 # Data: out/datasets/sim_rs, as in transfer_3_light_rule.yaml.
 /**:
   ros__parameters:
