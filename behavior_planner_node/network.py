@@ -435,6 +435,10 @@ class PlannerNetwork(nn.Module):
         if config.stop_target.enabled and config.stop_target.light_rule and not scene.route_rules:
             raise ValueError("stop_target.light_rule needs a scene encoder with route_rules: without it no stop "
                              "line is marked on the route, and the rule would never hold")
+        rules = [name for name in ("stop_behind_queue", "hold_behind_standing") if getattr(config.stop_target, name)]
+        if rules and not (config.stop_target.enabled and config.stop_target.light_rule):
+            raise ValueError(f"stop_target.{' and '.join(rules)} belong to the light rule: they need stop_target."
+                             f"enabled and stop_target.light_rule, else they would never act")
         self.config, self.scene = config, scene
         d = config.d_model
         self.agent_encoder = _mlp(scene.history_steps * len(AGENT_FEATURES), d, d)

@@ -333,6 +333,10 @@ def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
 
     with pytest.raises(ValueError, match="route_rules"):
         PlannerNetwork(dataclasses.replace(SMALL, stop_target=RULED), load_encoder_params())
+    # the queue and the waiting ego are the light rule's: without it they are refused, not ignored
+    with pytest.raises(ValueError, match="stop_target.stop_behind_queue and hold_behind_standing belong to the light"):
+        PlannerNetwork(dataclasses.replace(SMALL, stop_target=dataclasses.replace(
+            STOP, stop_behind_queue=True, hold_behind_standing=True)), ROUTE_RULES)
     config = load_network_config(DEFAULT_CONFIG.with_name("network_light_rule.yaml"))
     assert config.stop_target == dataclasses.replace(
         load_network_config(DEFAULT_CONFIG.with_name("network_stop_target.yaml")).stop_target, light_rule=True)
