@@ -82,6 +82,7 @@ tokens are the agent rows, then the map rows, then the goal.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -197,6 +198,23 @@ class NetworkConfig:
             raise ValueError(f"limits.velocity [{low}, {high}] is empty")
 
 
+#: NetworkConfig's settings with no weights of their own (besides the stop target's
+#: ``LIGHT_RULE_SETTINGS``): the same weights run with any value of them
+WEIGHTLESS_SETTINGS = ("standstill_margin", "hold_history")
+
+
+def weighted_settings(config: NetworkConfig) -> dict:
+    """``config`` as a dict without the settings that have no weights of their own
+    (``WEIGHTLESS_SETTINGS``, ``LIGHT_RULE_SETTINGS``): two configs with the same one give weights
+    that mean the same (fine-tuning may change the rest)."""
+    settings = dataclasses.asdict(config)
+    for name in WEIGHTLESS_SETTINGS:
+        settings.pop(name)
+    for name in LIGHT_RULE_SETTINGS:
+        settings["stop_target"].pop(name)
+    return settings
+
+
 def load_network_config(path: str | Path = DEFAULT_CONFIG) -> NetworkConfig:
     return load_parameters(NetworkConfig, path)
 
@@ -306,23 +324,22 @@ def _nearest_route_point(points: torch.Tensor, map_points: torch.Tensor, map_att
             torch.gather(map_points[..., 2:4].flatten(1, 2), 1, nearest))
 
 
-def _approached(line_points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
-                map_mask: torch.Tensor, front: float) -> torch.Tensor:
+def _approached(line_points: torch.Tensor, gap: torch.Tensor, direction: torch.Tensor, front: float) -> torch.Tensor:
     """(B, M): whether the route runs away from the ego's front bumper at each line point
-    (B, M, 2): its centerline point nearest the line, within ``APPROACH_RADIUS``, heads away from
-    the bumper. A line of a route lanelet driven later the other way (a route around a block) is
-    seen from its far side and is not approached. True where no route centerline is that near."""
-    gap, _, direction = _nearest_route_point(line_points, map_points, map_attributes, map_mask)
+    (B, M, 2): its centerline point nearest the line (``gap`` away, heading ``direction``: the
+    ``_nearest_route_point`` of the line points), within ``APPROACH_RADIUS``, heads away from the
+    bumper. A line of a route lanelet driven later the other way (a route around a block) is seen
+    from its far side and is not approached. True where no route centerline is that near."""
     ahead = ((line_points - line_points.new_tensor([front, 0.0])) * direction).sum(dim=-1) > 0.0
     return ahead | (gap > APPROACH_RADIUS)
 
 
-def _in_route_lane(points: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
-                   map_mask: torch.Tensor) -> torch.Tensor:
+def _in_route_lane(points: torch.Tensor, gap: torch.Tensor, nearest: torch.Tensor,
+                   direction: torch.Tensor) -> torch.Tensor:
     """(B, K): whether each of ``points`` (B, K, 2) lies within ``QUEUE_LATERAL`` of the route's
-    centerline, sideways from its nearest point along that point's direction (the points' spacing
-    does not count), and within ``APPROACH_RADIUS`` of it."""
-    gap, nearest, direction = _nearest_route_point(points, map_points, map_attributes, map_mask)
+    centerline, sideways from its nearest point (``nearest``, ``gap`` away, heading ``direction``:
+    their ``_nearest_route_point``) along that point's direction (the points' spacing does not
+    count), and within ``APPROACH_RADIUS`` of it."""
     offset = points - nearest
     lateral = (offset[..., 0] * direction[..., 1] - offset[..., 1] * direction[..., 0]).abs()
     return (lateral < QUEUE_LATERAL * torch.linalg.vector_norm(direction, dim=-1)) & (gap <= APPROACH_RADIUS)
@@ -330,7 +347,8 @@ def _in_route_lane(points: torch.Tensor, map_points: torch.Tensor, map_attribute
 
 def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
                        map_mask: torch.Tensor, points: torch.Tensor, distances: torch.Tensor,
-                       candidate: torch.Tensor, config: StopTargetConfig) -> torch.Tensor:
+                       candidate: torch.Tensor, config: StopTargetConfig,
+                       route: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """(B, K) over ``stop_candidates``' rows (``points``, ``distances``, ``candidate`` its
     outputs): the stop lines the road rules make the ego stop before -- of a traffic light, on the
     route and approached by it (``_approached``), whose light forbids entering (red, red-yellow)
@@ -340,8 +358,11 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     before the nearest one whose rear is in the route's lane (``_in_route_lane``: the queue at the
     light) are targets too: the ego stops behind the queue, not at the line through it. With
     ``hold_behind_standing``, a standing ego has every standing agent ahead in the route's lane as
-    a target: it starts when they do, not before."""
+    a target: it starts when they do, not before. ``route``: the ``_nearest_route_point`` of
+    ``points``, where the caller has it (the stop head does)."""
     rows = agents.shape[1]
+    gap, nearest, direction = route if route is not None else _nearest_route_point(points, map_points,
+                                                                                   map_attributes, map_mask)
     speed = torch.linalg.vector_norm(agents[:, 0, -1, 4:6], dim=-1, keepdim=True)
     # to the line itself: a stop inside line_margin is still a stop before the line
     needed = speed.square() / (2.0 * distances[:, rows:].clamp(min=1e-3))  # (B, M) m/s^2
@@ -349,21 +370,20 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     route_light = (map_attributes[..., _ON_ROUTE] > 0.5) & (map_attributes[..., _RULE_LIGHT] > 0.5)
     says_stop = (map_attributes[..., _LIGHT_RED] > 0.5) | (map_attributes[..., _LIGHT_RED_YELLOW] > 0.5)
     yellow = map_attributes[..., _LIGHT_YELLOW] > 0.5
-    lines = route_light & candidate[:, rows:] & _approached(points[:, rows:], map_points, map_attributes, map_mask,
-                                                            config.front) & (
-        (says_stop & (standing | (needed <= config.red_braking)))
-        | (yellow & (standing | (needed <= config.yellow_braking))))
-    agents_ruled = torch.zeros_like(candidate[:, :rows])
-    if config.stop_behind_queue or config.hold_behind_standing:
-        in_lane = candidate[:, :rows] & _in_route_lane(points[:, :rows], map_points, map_attributes, map_mask)
-        if config.stop_behind_queue:
-            line_distance = torch.where(lines, distances[:, rows:], torch.full_like(distances[:, rows:], float("inf")))
-            nearest_line = line_distance.min(dim=-1, keepdim=True).values
-            agents_ruled = agents_ruled | (in_lane & (distances[:, :rows] < nearest_line)
-                                           & lines.any(dim=-1, keepdim=True))
-        if config.hold_behind_standing:
-            agents_ruled = agents_ruled | (in_lane & standing)
-    return torch.cat((agents_ruled, lines), dim=1)
+    lines = route_light & candidate[:, rows:] \
+        & _approached(points[:, rows:], gap[:, rows:], direction[:, rows:], config.front) & (
+            (says_stop & (standing | (needed <= config.red_braking)))
+            | (yellow & (standing | (needed <= config.yellow_braking))))
+    in_lane = candidate[:, :rows] & _in_route_lane(points[:, :rows], gap[:, :rows], nearest[:, :rows],
+                                                   direction[:, :rows])
+    wanted = torch.zeros_like(in_lane)
+    if config.stop_behind_queue:  # before the nearest line the rule chose (inf, and no line, where it chose none)
+        nearest_line = torch.where(lines, distances[:, rows:], torch.full_like(distances[:, rows:], float("inf")))
+        wanted = wanted | ((distances[:, :rows] < nearest_line.min(dim=-1, keepdim=True).values)
+                           & lines.any(dim=-1, keepdim=True))
+    if config.hold_behind_standing:
+        wanted = wanted | standing
+    return torch.cat((in_lane & wanted, lines), dim=1)
 
 
 def hold_history_back(agents: torch.Tensor) -> torch.Tensor:
@@ -473,8 +493,8 @@ class PlannerNetwork(nn.Module):
         tokens = memory[:, :candidate.shape[1]]
         ego = memory[:, :1].expand_as(tokens)
         # the route's lane against the one beside it or the kerb is metres, not tens of metres: its own feature
-        route_points = _route_centerline_points(map_points, map_attributes, map_mask)
-        off_route = torch.cdist(points, route_points).min(dim=-1).values.clamp(max=ROUTE_FAR)
+        route = _nearest_route_point(points, map_points, map_attributes, map_mask)  # the light rule's too
+        off_route = route[0].clamp(max=ROUTE_FAR)
         geometry = torch.cat((distances.unsqueeze(-1) / POSITION_SCALE, points / POSITION_SCALE,
                               off_route.unsqueeze(-1) / ROUTE_SCALE), dim=-1)
         scores = self.stop_head(torch.cat((ego, tokens, geometry), dim=-1)).squeeze(-1)
@@ -489,7 +509,7 @@ class PlannerNetwork(nn.Module):
             # the nearest target the rule asks for (a line, or the queue before it), unless the head
             # chose something nearer
             ruled = light_rule_targets(agents, map_points, map_attributes, map_mask, points, distances, candidate,
-                                       self.config.stop_target)
+                                       self.config.stop_target, route)
             far = torch.full_like(caps, float("inf"))
             ruled_cap = torch.where(ruled, caps, far)
             nearest = torch.arange(caps.shape[1], device=caps.device) == ruled_cap.argmin(dim=-1, keepdim=True)
@@ -633,6 +653,6 @@ def dummy_inputs(scene: SceneEncoderParams, batch: int = 1) -> tuple[torch.Tenso
 
 
 __all__ = ["DecoderLimits", "INPUT_NAMES", "LIGHT_RULE_SETTINGS", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork",
-           "StopTargetConfig", "check_limits", "dummy_inputs", "envelope_speed", "hold_history_back",
-           "light_rule_targets",
-           "load_network_config", "outputs_by_name", "parameter_count", "stop_candidates"]
+           "StopTargetConfig", "WEIGHTLESS_SETTINGS", "check_limits", "dummy_inputs", "envelope_speed",
+           "hold_history_back", "light_rule_targets", "load_network_config", "outputs_by_name", "parameter_count",
+           "stop_candidates", "weighted_settings"]

@@ -35,7 +35,7 @@ from planning_common.ros.conversions import explanation_to_msg
 from planning_common.ros.planner_node import (EGO_STATE_INPUT, OBJECTS_INPUT, ROUTE_INPUT, TRAFFIC_LIGHTS_INPUT,
                                               PlannerNode)
 from planning_common.ros.runner import PlannerNodeSettings, StartupError, run_node
-from planning_common.scene_encoder import load_encoder_params
+from planning_common.scene_encoder import DEFAULT_CONFIG as ENCODER_CONFIG, load_encoder_params
 
 NODE_KEY = "behavior_planner"
 
@@ -50,7 +50,7 @@ class BehaviorPlannerNode(PlannerNode):
     def build_planner(self, settings: PlannerNodeSettings) -> BehaviorPlanner:
         params, vehicle, hdmap = self.load_files(settings, load_planner_params)
         try:
-            encoder = load_encoder_params(params.scene_encoder) if params.scene_encoder else load_encoder_params()
+            encoder = load_encoder_params(params.scene_encoder or ENCODER_CONFIG)
         except ValueError as error:  # ParameterError: a missing or malformed file, a value out of range
             raise StartupError(f"scene_encoder: {error}") from None
         try:

@@ -254,7 +254,7 @@ class Trainer:
         standstill margin, the light rule's settings, hold_history, and the encoder's route_rules and
         route_stop_radius may differ)."""
         from behavior_planner_node.model_file import load_model
-        from behavior_planner_node.network import LIGHT_RULE_SETTINGS
+        from behavior_planner_node.network import weighted_settings
 
         loaded = load_model(path)  # ModelFileError names the file and what is wrong with it
         # Some settings may change, the weights meaning the same: the standstill margin (the
@@ -271,12 +271,7 @@ class Trainer:
             changed = sorted(k for k in ours if ours[k] != theirs[k])
             raise ValueError(f"init_from {path}: trained with another scene encoder than the data's, differing in "
                              f"{', '.join(changed)}")
-        ours, theirs = dataclasses.asdict(self.network.config), dataclasses.asdict(loaded.network.config)
-        for config in (ours, theirs):
-            config.pop("standstill_margin")
-            config.pop("hold_history")
-            for rule in LIGHT_RULE_SETTINGS:
-                config["stop_target"].pop(rule)
+        ours, theirs = weighted_settings(self.network.config), weighted_settings(loaded.network.config)
         if ours != theirs:
             changed = sorted(k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k))
             raise ValueError(f"init_from {path}: its network differs from {self.config.network} in "
