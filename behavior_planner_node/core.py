@@ -43,9 +43,10 @@ from planning_common.scene_history import SceneHistory
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams
 
-#: The model the node loads when ``model`` is empty: trained by this project (its model card says how;
-#: the candidate planner-v1 was not promoted over it, see the README).
-SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "transfer-3-all-sim"
+#: The model the node loads when ``model`` is empty: trained by this project (its model card says how).
+#: Run s of the light-rule study, with the 4 m hold (README, "Shipping run s"); model 3
+#: (``models/transfer-3-all-sim``) was shipped before it.
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "transfer-3-light-rule-standing"
 #: m: below this per-step travel the heading of a predicted object path is carried, not re-estimated
 _STILL = 0.05
 
@@ -57,10 +58,10 @@ class BehaviorPlannerParams:
     model: str = parameter("", unit="-", description="model folder (model.safetensors, model.onnx) or file; "
                                                      "empty: the shipped model")
     scene_encoder: str = parameter("", unit="-",
-                                   description="the scene encoder's configuration file, the one the model was "
-                                               "trained with (checked at start; a light-rule model's is "
-                                               "planning_common/config/scene_encoder_route_stops.yaml); empty: "
-                                               "planning_common/config/scene_encoder.yaml")
+                                   description="a scene-encoder configuration file the model must have been "
+                                               "trained with (checked at start, e.g. planning_common/config/"
+                                               "scene_encoder_route_stops.yaml for a light-rule model); empty: the "
+                                               "configuration the model file records, unchecked")
     backend: str = parameter("onnxruntime", unit="-", description="torch or onnxruntime")
     device: str = parameter("cpu", unit="-", description="torch device (cpu, cuda, cuda:1); onnxruntime: cpu")
     threads: int = parameter(1, unit="-", low=1, high=64, description="inference threads")

@@ -65,8 +65,21 @@ def save_model(path: str | Path, network, *, name: str, version: str, extra: Map
     state = {key: value.detach().contiguous() for key, value in network.state_dict().items()}
     tmp = path.with_suffix(".tmp")
     save_file(state, str(tmp), metadata=metadata)
+    _sort_header(tmp)
     tmp.replace(path)
     return file_sha256(path)
+
+
+def _sort_header(path: Path) -> None:
+    """Rewrite a safetensors file's JSON header with its keys sorted: ``save_file`` writes them in
+    no fixed order, so the same weights and metadata gave files of different hashes. The tensor
+    data and its offsets (relative to the data's start) are unchanged; the header is padded with
+    spaces to a multiple of 8 bytes, as safetensors writes it."""
+    raw = path.read_bytes()
+    length = int.from_bytes(raw[:8], "little")
+    header = json.dumps(json.loads(raw[8:8 + length]), sort_keys=True, separators=(",", ":")).encode()
+    header += b" " * (-len(header) % 8)
+    path.write_bytes(len(header).to_bytes(8, "little") + header + raw[8 + length:])
 
 
 def check_metadata(path: Path, metadata: Mapping[str, str],

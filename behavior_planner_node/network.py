@@ -58,7 +58,10 @@ Light rule (``StopTargetConfig.light_rule``, off unless enabled)
     measured before it, run h's head chose the red line with a car standing 5 m before it, and
     drove into the queue. With ``hold_behind_standing`` a standing ego keeps behind the standing
     cars in the route's lane ahead until they move: measured before it, run q started from
-    standstill into the car standing ahead of it on the test track.
+    standstill into the car standing ahead of it on the test track. With ``hold_gap`` a moving
+    ego keeps behind those nearer than that too: measured before it, run s in the stack, 2.5 m
+    behind the stopped vehicle at 1.2 m/s (nearer than the expert's 3 m stop gap, which it never
+    comes within while moving), gave 'none' and asked for 3.9 m/s through the car.
 
 Held history (``NetworkConfig.hold_history``, off unless enabled)
     The encoder pads an agent's history steps from before its track began with zeros (``valid``
@@ -111,7 +114,7 @@ APPROACH_RADIUS = 5.0  # m: a route centerline point this near a stop line tells
 QUEUE_LATERAL = 2.0  # m: a standing agent's rear this near the route's centerline points stands in the ego's lane
 STANDING_EGO = 0.1  # m/s: an ego this slow stands, and the light rule holds it at any distance
 LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking", "stop_behind_queue",
-                       "hold_behind_standing")  # StopTargetConfig's rules, with no weights of their own
+                       "hold_behind_standing", "hold_gap")  # StopTargetConfig's rules, with no weights of their own
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.
 POSITION_SCALE = 20.0  # m
 SPEED_SCALE = 10.0  # m/s
@@ -161,6 +164,11 @@ class StopTargetConfig:
                                            description="light rule: a standing ego (below 0.1 m/s) keeps behind the "
                                                        "standing agents in the route's lane ahead, the nearest first, "
                                                        "until they move; off: the head alone decides when it starts")
+    hold_gap: float = parameter(0.0, unit="m", low=0.0, high=20.0,
+                                description="light rule, with hold_behind_standing: a moving ego keeps behind the "
+                                            "standing agents in the route's lane whose rear is nearer than this to "
+                                            "its front bumper as well (the expert stops 3 m behind them and never "
+                                            "comes nearer while moving); 0: a standing ego only")
 
 
 @dataclass(frozen=True)
@@ -358,7 +366,8 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     before the nearest one whose rear is in the route's lane (``_in_route_lane``: the queue at the
     light) are targets too: the ego stops behind the queue, not at the line through it. With
     ``hold_behind_standing``, a standing ego has every standing agent ahead in the route's lane as
-    a target: it starts when they do, not before. ``route``: the ``_nearest_route_point`` of
+    a target: it starts when they do, not before; with ``hold_gap`` a moving ego has those nearer
+    than that as well. ``route``: the ``_nearest_route_point`` of
     ``points``, where the caller has it (the stop head does)."""
     rows = agents.shape[1]
     gap, nearest, direction = route if route is not None else _nearest_route_point(points, map_points,
@@ -382,7 +391,7 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
         wanted = wanted | ((distances[:, :rows] < nearest_line.min(dim=-1, keepdim=True).values)
                            & lines.any(dim=-1, keepdim=True))
     if config.hold_behind_standing:
-        wanted = wanted | standing
+        wanted = wanted | standing | (distances[:, :rows] < config.hold_gap)
     return torch.cat((in_lane & wanted, lines), dim=1)
 
 
@@ -456,6 +465,8 @@ class PlannerNetwork(nn.Module):
             raise ValueError("stop_target.light_rule needs a scene encoder with route_rules: without it no stop "
                              "line is marked on the route, and the rule would never hold")
         rules = [name for name in ("stop_behind_queue", "hold_behind_standing") if getattr(config.stop_target, name)]
+        if config.stop_target.hold_gap > 0.0 and not config.stop_target.hold_behind_standing:
+            raise ValueError("stop_target.hold_gap extends hold_behind_standing: it needs it, else it would never act")
         if rules and not (config.stop_target.enabled and config.stop_target.light_rule):
             raise ValueError(f"stop_target.{' and '.join(rules)} belong to the light rule: they need stop_target."
                              f"enabled and stop_target.light_rule, else they would never act")

@@ -7,9 +7,11 @@ plus the remappings of ``planning_common.interfaces.ros_remap_args("behavior_pla
 ROS parameters: the shared planner parameters (``map`` required, ``params_file``,
 ``vehicle_file``, ``period``, ``lockstep``) and the core's own from ``config/params.yaml``
 (``model``, ``scene_encoder``, ``backend``, ``device``, ``threads``, the input timeouts; ``-p
-model:=DIR`` overrides), validated at start. A missing, truncated or incompatible model file
-(another scene-encoder configuration than ``scene_encoder``'s, another format version) or a bad
-encoder file stops the start with one line naming the file and the mismatch.
+model:=DIR`` overrides), validated at start. The scene is encoded as the model file records its training encoded it;
+``scene_encoder`` (a configuration file) is optional and, where given, must be that configuration.
+A missing, truncated or incompatible model file (another scene-encoder configuration than
+``scene_encoder``'s, another format version) or a bad encoder file stops the start with one line
+naming the file and the mismatch.
 
 The node is the stack's one planner adapter (``planning_common.ros.planner_node``): each cycle
 it hands the latest ego state, objects, lights and route to the core, publishes the reference on
@@ -35,7 +37,7 @@ from planning_common.ros.conversions import explanation_to_msg
 from planning_common.ros.planner_node import (EGO_STATE_INPUT, OBJECTS_INPUT, ROUTE_INPUT, TRAFFIC_LIGHTS_INPUT,
                                               PlannerNode)
 from planning_common.ros.runner import PlannerNodeSettings, StartupError, run_node
-from planning_common.scene_encoder import DEFAULT_CONFIG as ENCODER_CONFIG, load_encoder_params
+from planning_common.scene_encoder import load_encoder_params
 
 NODE_KEY = "behavior_planner"
 
@@ -49,15 +51,16 @@ class BehaviorPlannerNode(PlannerNode):
 
     def build_planner(self, settings: PlannerNodeSettings) -> BehaviorPlanner:
         params, vehicle, hdmap = self.load_files(settings, load_planner_params)
-        try:
-            encoder = load_encoder_params(params.scene_encoder or ENCODER_CONFIG)
+        try:  # a named encoder file is the deployment's expectation, checked against the model's own
+            expected = load_encoder_params(params.scene_encoder) if params.scene_encoder else None
         except ValueError as error:  # ParameterError: a missing or malformed file, a value out of range
             raise StartupError(f"scene_encoder: {error}") from None
         try:
-            backend = open_backend(params.model_path, params.backend, encoder, params.device, params.threads)
+            backend = open_backend(params.model_path, params.backend, expected, params.device, params.threads)
         except (ModelFileError, ImportError) as error:
             raise StartupError(f"model: {error}") from None
         info = backend.info
+        encoder = info.encoder  # the configuration the model file records: the one it was trained with
         self.node.get_logger().info(f"model {info.name} {info.version} ({info.path}, sha256 {info.sha256[:12]}) "
                                     f"on {backend.name}, {params.threads} thread(s)")
         planner = BehaviorPlanner(hdmap, params, vehicle, backend, encoder)

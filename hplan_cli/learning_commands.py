@@ -131,9 +131,14 @@ def model_group() -> None:
 @click.option("--limit", "limits", multiple=True, help="a known limit for the card (repeatable)")
 @click.option("--scratch", default="out/model_subset", show_default=True, type=click.Path(file_okay=False),
               help="where the reproducible subset is regenerated")
-def model_publish(run: str, to: str, evaluations: tuple[str, ...], limits: tuple[str, ...], scratch: str) -> None:
+@click.option("--network", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="ship the weights with this network file's settings that have no weights (the light rule's, "
+                   "the held history, the standstill margin); every other setting must be the run's")
+def model_publish(run: str, to: str, evaluations: tuple[str, ...], limits: tuple[str, ...], scratch: str,
+                  network: str | None) -> None:
     """Copy a finished run's weights into TO with their ONNX export, the evaluation reports, the
-    reproducible subset's evaluation and the model card."""
+    reproducible subset's evaluation and the model card. Each report must be of the shipped file
+    (with --network: the file `hplan model settings` writes)."""
     import json
     import shutil
     from pathlib import Path
@@ -152,10 +157,28 @@ def model_publish(run: str, to: str, evaluations: tuple[str, ...], limits: tuple
     if Path(scratch).exists():
         shutil.rmtree(scratch)
     try:
-        folder = publish(run, to, reports, scratch, limits, echo=click.echo)
+        folder = publish(run, to, reports, scratch, limits, echo=click.echo, network=network)
     except (OSError, ValueError, RuntimeError) as error:
         raise click.ClickException(str(error)) from None
     click.echo(f"published {folder}: " + ", ".join(sorted(p.name for p in folder.iterdir())))
+
+
+@model_group.command("settings")
+@click.argument("weights", type=click.Path(exists=True, dir_okay=False))
+@click.option("--network", required=True, type=click.Path(exists=True, dir_okay=False),
+              help="the network file whose settings without weights the model takes")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="the model file to write")
+def model_settings(weights: str, network: str, out: str) -> None:
+    """Write WEIGHTS (a model.safetensors) with NETWORK's settings that have no weights of their own
+    (the light rule's, the held history, the standstill margin) to OUT, for evaluating before
+    `hplan model publish --network` ships the same file."""
+    from planning_learning.release import with_network_settings
+
+    try:
+        sha = with_network_settings(weights, network, out)
+    except (OSError, ValueError) as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"wrote {out}, sha256 {sha}")
 
 
 @model_group.command("resubset")

@@ -9,7 +9,7 @@ explanation become messages. The inputs move on by 0.1 s per cycle (the agents a
 so the history is a live one, and their motion starts over every ``MOTION_WINDOW``: left to drive on,
 the agents leave the encoder's radius (after 10 s, 8 of the 31 whose motion the network predicts
 remained: measured), and most cycles would time a sparse scene. The model is the shipped one
-(``models/transfer-3-all-sim``), another folder, or -- where none is given or shipped -- a freshly
+(``behavior_planner_node.core.SHIPPED_MODEL``), another folder, or -- where none is given or shipped -- a freshly
 initialised network of the shipped configuration (the time depends on the shape, not on the weights).
 Reports; asserts nothing.
 """
@@ -90,19 +90,18 @@ def bench_planner(model: str | None, cycles: int, threads: int, echo: Callable[[
     from planning_common.planning import PlanningInput
     from planning_common.ros.conversions import (ego_state_from_msg, explanation_to_msg, object_list_from_msg,
                                                  route_from_msg, traffic_lights_from_msg, trajectory_to_msg)
-    from planning_common.scene_encoder import load_encoder_params
     from planning_common.vehicle import load_vehicle
 
     warm_up = 20
     hdmap, messages = _inputs(cycles + warm_up)
-    encoder, vehicle = load_encoder_params(), load_vehicle()
+    vehicle = load_vehicle()
     figures = {}
     with tempfile.TemporaryDirectory(prefix="hplan-bench-planner-") as scratch:
         folder, which = _model_folder(model, Path(scratch))
         for backend in ("torch", "onnxruntime"):
             params = BehaviorPlannerParams(model=str(folder), backend=backend, threads=threads)
-            inference = open_backend(folder, backend, encoder, "cpu", threads)
-            planner = BehaviorPlanner(hdmap, params, vehicle, inference, encoder)
+            inference = open_backend(folder, backend, None, "cpu", threads)  # encoded as the model records
+            planner = BehaviorPlanner(hdmap, params, vehicle, inference, inference.info.encoder)
             gc.freeze()  # as the node does after loading
             rows = []
             for k, (t, ego, objects, lights, route) in enumerate(messages):

@@ -80,18 +80,50 @@ def metric_differences(expected: dict, got: dict) -> list[str]:
     return problems
 
 
-def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequence[str]) -> str:
+def encoder_option(weights: str | Path) -> str:
+    """The ``hplan data build`` option that encodes as the model ``weights`` records (`` --encoder FILE``
+    of the shipped configuration file it equals; empty for the default one)."""
+    from behavior_planner_node.model_file import load_model
+    from planning_common.scene_encoder import DEFAULT_CONFIG, load_encoder_params
+    from planning_common.provenance import REPOSITORY
+
+    recorded = load_model(weights).network.scene
+    if recorded == load_encoder_params(DEFAULT_CONFIG):
+        return ""
+    for candidate in sorted(DEFAULT_CONFIG.parent.glob("scene_encoder*.yaml")):
+        if load_encoder_params(candidate) == recorded:
+            return f" --encoder {candidate.relative_to(REPOSITORY)}"
+    raise ValueError(f"{weights}: its scene-encoder configuration is none of {DEFAULT_CONFIG.parent}'s files")
+
+
+def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequence[str], shipped: Path) -> str:
+    from behavior_planner_node.model_file import file_sha256, load_model
     from planning_learning.evaluate import markdown_table
 
+    option = encoder_option(run / "model.safetensors")
+    # the dataset folders this project's configs name: scene_encoder_route_stops.yaml -> sim_rs, real_rs
+    words = Path(option.split()[-1]).stem.removeprefix("scene_encoder_").split("_") if option else []
+    suffix = "_" + "".join(w[0] if w.isalpha() else w.rstrip("m") for w in words) if words else ""
     lines = [(run / "model_card.md").read_text().rstrip(), ""]
+    settings = load_model(shipped).metadata.get("network_settings")
+    if settings is not None:  # the run's weights with other settings that have no weights
+        settings = json.loads(settings)
+        changes = "; ".join(f"`{name}` {old} -> {new}" for name, (old, new) in settings["changed"].items())
+        lines += ["## Shipped settings", "",
+                  f"The shipped `model.safetensors` (SHA-256 `{file_sha256(shipped)}`) holds the run's weights "
+                  f"(SHA-256 `{file_sha256(run / 'model.safetensors')}`, above) with the network settings that "
+                  f"have no weights of their own from `{settings['file']}`: {changes or 'none changed'}. "
+                  "Every evaluation below is of the shipped file.", ""]
     lines += ["## Rebuilding the data", "",
               f"- simulated: `hplan data expert --count {EXPERT_RUN['count']} --seed {EXPERT_RUN['seed']} "
               f"--expert-config {EXPERT_RUN['expert_config']} "
               f"--out out/expert90` (episode k is the generated scenario of seed {EXPERT_RUN['seed']} + k, "
               f"{EXPERT_RUN['perturb_share']:.0%} of them with one displacement of the ego), then "
-              "`hplan data build --from out/expert90 --out out/datasets/sim`;",
+              f"`hplan data build --from out/expert90 --out out/datasets/sim{suffix}{option}`;",
               "- real: `hplan data import ../shared/data/real --out out/real`, then "
-              "`hplan data build --from out/real --out out/datasets/real --pseudo-ego`;",
+              f"`hplan data build --from out/real --out out/datasets/real{suffix} --pseudo-ego{option}`;",
+              *([f"- the scene encoder: `{option.split()[-1]}`, the configuration the model file records "
+                 "(the planner node encodes with it; `hplan evaluate` encodes the frames with it)."] if option else []),
               "- the split of every log is a hash of its id (by log, never by sample); `manifest.json` lists "
               "the exact training logs and each dataset index's SHA-256.", ""]
     for title, report in evaluations.items():
@@ -132,9 +164,52 @@ def refresh_subset(folder: str | Path, scratch: str | Path, echo: Callable[[str]
     return metric_differences(before, subset)
 
 
+def _flat(settings: Mapping, prefix: str = "") -> dict:
+    """Nested settings as one mapping of dotted names (``stop_target.hold_gap``)."""
+    flat = {}
+    for name, value in settings.items():
+        flat |= _flat(value, f"{prefix}{name}.") if isinstance(value, Mapping) else {f"{prefix}{name}": value}
+    return flat
+
+
+def with_network_settings(weights: str | Path, network_file: str | Path, out: str | Path) -> str:
+    """Write ``weights``' network with the settings that have no weights of their own
+    (``network.weighted_settings``: the light rule's, the held history, the standstill margin) taken
+    from ``network_file`` into ``out``; every other setting must be the file's already, else the
+    weights would mean something else (``ValueError`` naming them). The file records where it came
+    from (``weights_sha256``, ``network_settings``). Returns its SHA-256."""
+    import dataclasses
+
+    from behavior_planner_node.model_file import load_model, save_model
+    from behavior_planner_node.network import PlannerNetwork, load_network_config, weighted_settings
+
+    loaded = load_model(weights)
+    config = load_network_config(network_file)
+    ours, theirs = _flat(weighted_settings(loaded.network.config)), _flat(weighted_settings(config))
+    differ = sorted(name for name in ours if ours[name] != theirs.get(name))
+    if differ:
+        raise ValueError(f"{network_file}: differs from {weights} in settings with weights ({', '.join(differ)})")
+    before, after = _flat(dataclasses.asdict(loaded.network.config)), _flat(dataclasses.asdict(config))
+    changed = {name: [before[name], after[name]] for name in before if before[name] != after[name]}
+    network = PlannerNetwork(config, loaded.network.scene)
+    network.load_state_dict(loaded.network.state_dict(), strict=True)
+    # sorted: the metadata read back comes in no fixed order, and the file's hash must not depend on it
+    extra = {key: loaded.metadata[key] for key in sorted(loaded.metadata)
+             if key not in ("format", "format_version", "name", "version", "network", "encoder")}
+    extra |= {"weights_sha256": loaded.sha256,
+              "network_settings": json.dumps({"file": str(network_file), "changed": changed})}
+    return save_model(out, network.eval(), name=loaded.name, version=f"{loaded.version}+{Path(network_file).stem}",
+                      extra=extra)
+
+
 def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], scratch: str | Path,
-            limits: Sequence[str] = (), echo: Callable[[str], None] = print) -> Path:
-    """Ship ``run`` into ``to``; the subset is rebuilt under ``scratch`` and evaluated there."""
+            limits: Sequence[str] = (), echo: Callable[[str], None] = print,
+            network: str | Path | None = None) -> Path:
+    """Ship ``run`` into ``to``; the subset is rebuilt under ``scratch`` and evaluated there. With
+    ``network`` (a network configuration file), the run's weights ship with that file's settings
+    without weights (``with_network_settings``), and the card says which changed. Every report of
+    ``evaluations`` must be of the shipped file (its ``provenance.model_sha256``)."""
+    from behavior_planner_node.model_file import file_sha256
     from planning_learning.export import export_onnx
 
     run, to = Path(run), Path(to)
@@ -142,16 +217,24 @@ def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], sc
     if not weights.is_file():
         raise FileNotFoundError(f"{weights} does not exist: the run has not finished")
     to.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(weights, to / "model.safetensors")
+    if network is None:
+        shutil.copyfile(weights, to / "model.safetensors")
+    else:
+        with_network_settings(weights, network, to / "model.safetensors")
     (to / "model.safetensors").chmod(0o644)  # readable by a container's non-root user
+    shipped = file_sha256(to / "model.safetensors")
+    other = [title for title, report in evaluations.items()
+             if report.get("provenance", {}).get("model_sha256") != shipped]
+    if other:
+        raise ValueError(f"evaluations of another model file than the shipped one ({shipped[:12]}): {', '.join(other)}")
     export_onnx(to / "model.safetensors", to / "model.onnx")
     shutil.copyfile(run / "manifest.json", to / "manifest.json")
     subset = evaluate_subset(to, scratch, echo=echo)
     (to / "evaluation.json").write_text(json.dumps(evaluations, indent=1) + "\n")
     (to / "evaluation_subset.json").write_text(json.dumps(subset, indent=1) + "\n")
-    (to / "model_card.md").write_text(_card(run, evaluations, subset, limits))
+    (to / "model_card.md").write_text(_card(run, evaluations, subset, limits, to / "model.safetensors"))
     return to
 
 
-__all__ = ["EXPERT_RUN", "SUBSET_SEEDS", "SUBSET_TOLERANCE", "build_subset", "evaluate_subset",
-           "metric_differences", "publish", "refresh_subset"]
+__all__ = ["EXPERT_RUN", "SUBSET_SEEDS", "SUBSET_TOLERANCE", "build_subset", "encoder_option", "evaluate_subset",
+           "metric_differences", "publish", "refresh_subset", "with_network_settings"]

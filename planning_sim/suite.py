@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from importlib.util import find_spec
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -355,11 +355,17 @@ def run_on_ray(items: Sequence[Item], address: str, workers: int, on_done: Calla
 # --------------------------------------------------------------------------- the suite
 
 
+def _planner_params(overrides: Mapping[str, object]):
+    """The behaviour planner's core parameters as a node with these ROS overrides loads them."""
+    from behavior_planner_node.core import load_planner_params
+
+    return load_planner_params(overrides.get("params_file") or None)
+
+
 def model_provenance(selected: Stack) -> dict | None:
     """The behaviour planner's model as ``selected`` runs it -- ``{"file", "backend", "name", "version",
     "sha256"}`` -- or ``{"file", "error"}`` where it cannot be opened (the node refuses to start, and the
     stack drives on its fallback); None for a stack without a planner."""
-    from behavior_planner_node.core import load_planner_params
     from behavior_planner_node.inference import open_backend
     from behavior_planner_node.model_file import ModelFileError
 
@@ -367,7 +373,7 @@ def model_provenance(selected: Stack) -> dict | None:
     if planner is None:
         return None
     overrides = dict(planner.parameters)
-    params = load_planner_params(overrides.get("params_file") or None)
+    params = _planner_params(overrides)
     model, backend = overrides.get("model") or params.model_path, overrides.get("backend") or params.backend
     try:
         info = open_backend(model, backend).info  # the node's own resolution of a folder to the file it reads
@@ -380,9 +386,9 @@ def model_provenance(selected: Stack) -> dict | None:
 def parameter_files(stacks: Sequence[Stack]) -> dict[str, str]:
     """The sha256 of every parameter file the stacks' nodes read: each node's ``params_file`` (default: its
     package's ``config/params.yaml``), its ``vehicle_file`` (default: the shipped vehicle file) and, for
-    the behaviour planner, the scene-encoder configuration its model was trained with."""
+    the behaviour planner, the scene-encoder file its ``scene_encoder`` names (where it names none, the
+    planner encodes as its model file records, and the model's hash covers that)."""
     from behavior_planner_node.model_file import file_sha256
-    from planning_common.scene_encoder import DEFAULT_CONFIG as SCENE_ENCODER_FILE
     from planning_common.vehicle import default_vehicle_file
 
     files: list[Path] = []
@@ -396,7 +402,9 @@ def parameter_files(stacks: Sequence[Stack]) -> dict[str, str]:
             files.append(shipped)
         files.append(Path(overrides.get("vehicle_file") or default_vehicle_file()))
         if node.name == PLANNER_NODE:
-            files.append(SCENE_ENCODER_FILE)
+            named = overrides.get("scene_encoder") or _planner_params(overrides).scene_encoder
+            if named:
+                files.append(Path(named))
     return {shown_path(file): file_sha256(file) for file in dict.fromkeys(files)}
 
 

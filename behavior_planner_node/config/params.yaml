@@ -2,13 +2,13 @@
 # behavior_planner_node.core.load_planner_params, which names any bad value).
 # Each line: value  # unit, [low, high]: meaning.
 # The node's own ROS parameters (map, params_file, vehicle_file, period, lockstep, use_sim_time)
-# are not here. The scene encoder's configuration is scene_encoder (by default
-# planning_common/config/scene_encoder.yaml); the model must have been trained with it (checked at start).
+# are not here. The scene is encoded with the configuration the model file records (the one it was
+# trained with); scene_encoder names a file that configuration must equal (checked at start).
 /**:
   ros__parameters:
     behavior_planner:
-      model: ""                 # -, a model folder (model.safetensors, model.onnx) or file; "": models/transfer-3-all-sim
-      scene_encoder: ""         # -, the encoder configuration the model was trained with (checked); "": planning_common/config/scene_encoder.yaml
+      model: ""                 # -, a model folder (model.safetensors, model.onnx) or file; "": models/transfer-3-light-rule-standing
+      scene_encoder: ""         # -, an encoder configuration file the model must have been trained with (checked); "": the model's own
       backend: onnxruntime      # -, torch | onnxruntime
       device: cpu               # -, torch: cpu, cuda, cuda:N; onnxruntime: cpu
       threads: 1                # -, [1, 64]: inference threads

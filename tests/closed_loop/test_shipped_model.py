@@ -14,15 +14,18 @@ from behavior_planner_node.inference import open_backend
 from behavior_planner_node.model_file import file_sha256
 from planning_common.scene_encoder import load_encoder_params
 from planning_learning.evaluate import markdown_table
-from planning_learning.release import SUBSET_SEEDS, metric_differences, refresh_subset
+from planning_learning.release import SUBSET_SEEDS, encoder_option, metric_differences, refresh_subset
 
 
 def test_the_shipped_folder_holds_weights_export_card_and_evaluations():
-    encoder = load_encoder_params()
     card = (SHIPPED_MODEL / "model_card.md").read_text()
-    for backend in ("torch", "onnxruntime"):
-        info = open_backend(SHIPPED_MODEL, backend, encoder).info
+    infos = {backend: open_backend(SHIPPED_MODEL, backend).info for backend in ("torch", "onnxruntime")}
+    for info in infos.values():
         assert info.name and info.version and info.steps == 16 and info.step == 0.5
+    # both files record one encoder, and the card names the file of it that rebuilds the data
+    assert infos["torch"].encoder == infos["onnxruntime"].encoder
+    option = encoder_option(SHIPPED_MODEL / "model.safetensors")
+    assert (option in card) if option else infos["torch"].encoder == load_encoder_params()
     assert file_sha256(SHIPPED_MODEL / "model.safetensors") in card  # the card names the very weights
     assert (SHIPPED_MODEL / "model.safetensors").stat().st_size < 8 * 2**20  # a few MB at most
     subset = json.loads((SHIPPED_MODEL / "evaluation_subset.json").read_text())

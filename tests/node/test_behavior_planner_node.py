@@ -115,8 +115,9 @@ def test_a_non_finite_network_output_publishes_no_reference(ros, models):
     assert not feed.references and not feed.explanations
 
 
-def test_a_model_of_another_encoder_plans_with_that_encoder_file(ros, models):
-    feed = _Feed(ros, models["route_stops"], scene_encoder=str(ROUTE_STOPS))
-    assert feed.adapter.planner.encoder.params == load_encoder_params(ROUTE_STOPS)
+@pytest.mark.parametrize("named", [True, False], ids=["its encoder file named", "no encoder file named"])
+def test_a_model_of_another_encoder_plans_with_the_encoder_it_records(ros, models, named):
+    feed = _Feed(ros, models["route_stops"], scene_encoder=str(ROUTE_STOPS) if named else "")
+    assert feed.adapter.planner.encoder.params == load_encoder_params(ROUTE_STOPS) != load_encoder_params()
     assert feed.until(lambda: len(feed.references) >= 2)
     assert feed.references[-1].source == TrajectorySource.LEARNED_REFERENCE

@@ -58,11 +58,13 @@ def test_the_planner_names_a_missing_or_incompatible_model_file(tmp_path):
     other = model_folder(tmp_path / "other", encoder=dataclasses.replace(load_encoder_params(), history_steps=3))
     route_stops = model_folder(tmp_path / "route_stops", encoder=load_encoder_params(ROUTE_STOPS))
     no_encoder = tmp_path / "no_such_encoder.yaml"
+    shipped_encoder = f"scene_encoder:={DEFAULT_CONFIG}"  # a deployment that expects the shipped encoder
     for extra, says in ((["model:=" + str(missing)], f"model: model file {missing} does not exist"),
-                        (["model:=" + str(other)],
+                        (["model:=" + str(other), shipped_encoder],
                          "trained with another scene-encoder configuration: history_steps 3 (model) vs 5"),
-                        # a light-rule model without its encoder file, and an encoder file that is not there
-                        (["model:=" + str(route_stops)],
+                        # a light-rule model where the shipped encoder is expected, and an encoder file
+                        # that is not there
+                        (["model:=" + str(route_stops), shipped_encoder],
                          "trained with another scene-encoder configuration: route_rules True (model) vs False"),
                         (["model:=" + str(route_stops), f"scene_encoder:={no_encoder}"],
                          f"scene_encoder: parameter file {no_encoder} does not exist")):

@@ -135,6 +135,15 @@ def test_the_shipped_decoder_ranges_follow_the_vehicle_file_and_a_wider_one_is_n
         NetworkConfig(d_model=30, heads=4)
 
 
+def test_the_same_weights_and_metadata_give_the_same_file(network, tmp_path):
+    # the card names the weights by the file's hash: it may not depend on the order safetensors writes
+    extra = {f"key_{k}": str(k) for k in range(12)}
+    digests = {save_model(tmp_path / f"{k}.safetensors", network, name="unit", version="1", extra=extra)
+               for k in range(5)}
+    assert len(digests) == 1
+    assert load_model(tmp_path / "0.safetensors").metadata["key_11"] == "11"
+
+
 def test_a_model_file_round_trips_and_refuses_what_it_cannot_use(network, tmp_path):
     path = tmp_path / "model.safetensors"
     digest = save_model(path, network, name="unit", version="1")

@@ -328,6 +328,28 @@ def test_a_standing_ego_keeps_behind_a_car_standing_in_its_lane_until_it_moves()
     assert float(free["positions"][0, -1, 0]) > 20.0  # without the rule it drives off through the car
 
 
+HOLD_GAP = dataclasses.replace(HOLD, hold_gap=4.0)
+
+
+def test_a_moving_ego_nearer_than_the_hold_gap_keeps_behind_a_car_standing_in_its_lane():
+    near = _scene(line_x=None, car_x=9.0, ego_speed=2.0)  # rolling, the car's rear 2.95 m before the bumper
+    assert _rule_targets(near, HOLD_GAP)[CAR_ROW] and not _rule_targets(near, HOLD)[CAR_ROW]
+    farther = _scene(line_x=None, car_x=12.0, ego_speed=2.0)  # 5.95 m: beyond the gap, the head decides
+    started = _scene(line_x=None, car_x=9.0, car_speed=1.5, ego_speed=2.0)  # the car moves: no candidate
+    beside = _scene(line_x=None, car_x=9.0, ego_speed=2.0)
+    beside[0][0, CAR_ROW, :, 1] = 3.5  # in the next lane
+    for scene in (farther, started, beside):
+        assert not _rule_targets(scene, HOLD_GAP)[CAR_ROW]
+    with torch.no_grad():
+        held = outputs_by_name(_ruled_network("none", HOLD_GAP)(*near))
+        free = outputs_by_name(_ruled_network("none", HOLD)(*near))
+    front = held["positions"][0, :, 0] + STOP.front
+    assert float(front.max()) <= 9.0 - 2.25 - STOP.vehicle_gap + 0.05 and float(held["velocity"][0, -1]) == 0.0
+    assert float(free["positions"][0, -1, 0]) > 20.0  # the standing-ego hold alone: through the car
+    with pytest.raises(ValueError, match="hold_gap extends hold_behind_standing"):
+        PlannerNetwork(dataclasses.replace(SMALL, stop_target=dataclasses.replace(RULED, hold_gap=4.0)), ROUTE_RULES)
+
+
 def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     from planning_learning.export import PARITY_TOLERANCE, export_onnx
 
@@ -348,9 +370,9 @@ def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
     report = export_onnx(path, tmp_path / "model.onnx", arrays)
     assert report["max_abs_difference"] <= PARITY_TOLERANCE
-    # the queue before the line, and a standing ego held behind a standing car, too
-    scenes.append(_scene(line_x=None, car_x=9.0, ego_speed=0.0))
+    # the queue before the line, a standing ego held behind a standing car, and a moving one within the gap
+    scenes += [_scene(line_x=None, car_x=9.0, ego_speed=0.0), _scene(line_x=None, car_x=9.0, ego_speed=2.0)]
     arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
-    save_model(path, _ruled_network("none", dataclasses.replace(QUEUED, hold_behind_standing=True)), name="queue",
-               version="1")
+    save_model(path, _ruled_network("none", dataclasses.replace(QUEUED, hold_behind_standing=True, hold_gap=4.0)),
+               name="queue", version="1")
     assert export_onnx(path, tmp_path / "queue.onnx", arrays)["max_abs_difference"] <= PARITY_TOLERANCE

@@ -16,7 +16,7 @@ from hplan_cli.main import main
 from planning_common.provenance import REPOSITORY
 from planning_sim.scenario import shipped_scenario_path
 from planning_sim.report import write_report
-from planning_sim.stacks import STACKS, NodeLaunch, Stack, stack
+from planning_sim.stacks import PLANNER_NODE, STACKS, NodeLaunch, Stack, stack, with_node_parameters
 from planning_sim.suite import (WALL_CLOCK_FIELDS, compare_reports, load_suite_scenarios, markdown_table,
                                 progress_ratio, provenance, run_suite, scenario_score, without_wall_clock)
 
@@ -56,15 +56,20 @@ def test_the_provenance_names_commit_model_parameter_files_and_seeds(tmp_path):
     assert origin["git"]["commit"] == commit and isinstance(origin["git"]["dirty"], bool)
     model = origin["models"]["hybrid"]
     assert set(origin["models"]) == {"hybrid"}  # the fallback stack runs no model
-    assert model["file"] == "models/transfer-3-all-sim/model.onnx" and model["backend"] == "onnxruntime"
+    assert model["file"] == str((SHIPPED_MODEL / "model.onnx").relative_to(REPOSITORY))
+    assert model["backend"] == "onnxruntime"
     assert model["sha256"] == file_sha256(SHIPPED_MODEL / "model.onnx") and model["version"] and model["name"]
     files = origin["parameter_files"]
     for path in ("behavior_planner_node/config/params.yaml", "trajectory_supervision_node/config/params.yaml",
                  "safety_fallback_node/config/params.yaml", "trajectory_switch_node/config/params.yaml",
-                 "ackermann_controller_node/config/params.yaml", "planning_common/config/vehicle.yaml",
-                 "planning_common/config/scene_encoder.yaml"):
+                 "ackermann_controller_node/config/params.yaml", "planning_common/config/vehicle.yaml"):
         assert files[path] == file_sha256(REPOSITORY / path)
-    assert len(files) == 7
+    assert len(files) == 6  # the planner names no encoder file: it encodes as its model records (hashed)
+    encoder_file = "planning_common/config/scene_encoder_route_stops.yaml"
+    named_stack = with_node_parameters(stack("hybrid"), PLANNER_NODE,
+                                       (("scene_encoder", str(REPOSITORY / encoder_file)),), "the test names one")
+    named = provenance([named_stack], scenarios, engine="inprocess", workers=1, ray=None)["parameter_files"]
+    assert named[encoder_file] == file_sha256(REPOSITORY / encoder_file) and len(named) == 7
     assert origin["scenarios"]["stopped_vehicle"]["seed"] == 0 and origin["scenarios"]["seeded"]["seed"] == 7
     assert origin["scenarios"]["seeded"]["sha256"] == file_sha256(tmp_path / "s" / "scenario.yaml")
     assert (origin["engine"], origin["workers"], origin["distribution"]) == ("inprocess", 3, "process pool")
