@@ -44,9 +44,10 @@ from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import VehicleParams
 
 #: The model the node loads when ``model`` is empty: trained by this project (its model card says how).
-#: Run s of the light-rule study, with the 4 m hold (README, "Shipping run s"); model 3
-#: (``models/transfer-3-all-sim``) was shipped before it.
-SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "transfer-3-light-rule-standing"
+#: Model 3 of the transfer study. The light-rule candidate ``models/transfer-3-light-rule-standing``
+#: (run s) is better open loop but failed two closed-loop scenarios, one with a red light run (README,
+#: "Run s packaged, not shipped").
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "transfer-3-all-sim"
 #: m: below this per-step travel the heading of a predicted object path is carried, not re-estimated
 _STILL = 0.05
 

@@ -80,7 +80,7 @@ services:
     environment:
       <<: *ros-environment
       HPLAN_PARAMS_FILE: /etc/hplan/params.yaml
-      HPLAN_MODEL: /etc/hplan/models/${HPLAN_MODEL_NAME:-transfer-3-light-rule-standing}
+      HPLAN_MODEL: /etc/hplan/models/${HPLAN_MODEL_NAME:-transfer-3-all-sim}
     volumes:
       - ${HPLAN_CONFIG_DIR:-../behavior_planner_node/config}/params.yaml:/etc/hplan/params.yaml:ro
       - ${HPLAN_MODELS_DIR:-../models}:/etc/hplan/models:ro

@@ -7,7 +7,7 @@
 /**:
   ros__parameters:
     behavior_planner:
-      model: ""                 # -, a model folder (model.safetensors, model.onnx) or file; "": models/transfer-3-light-rule-standing
+      model: ""                 # -, a model folder (model.safetensors, model.onnx) or file; "": models/transfer-3-all-sim
       scene_encoder: ""         # -, an encoder configuration file the model must have been trained with (checked); "": the model's own
       backend: onnxruntime      # -, torch | onnxruntime
       device: cpu               # -, torch: cpu, cuda, cuda:N; onnxruntime: cpu
