@@ -204,11 +204,12 @@ def with_network_settings(weights: str | Path, network_file: str | Path, out: st
 
 def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], scratch: str | Path,
             limits: Sequence[str] = (), echo: Callable[[str], None] = print,
-            network: str | Path | None = None) -> Path:
+            network: str | Path | None = None, comparisons: Mapping[str, dict] | None = None) -> Path:
     """Ship ``run`` into ``to``; the subset is rebuilt under ``scratch`` and evaluated there. With
     ``network`` (a network configuration file), the run's weights ship with that file's settings
     without weights (``with_network_settings``), and the card says which changed. Every report of
-    ``evaluations`` must be of the shipped file (its ``provenance.model_sha256``)."""
+    ``evaluations`` must be of the shipped file (its ``provenance.model_sha256``); ``comparisons`` are
+    reports of other models shown beside them (a fine-tune's parent), each table naming its model."""
     from behavior_planner_node.model_file import file_sha256
     from planning_learning.export import export_onnx
 
@@ -227,6 +228,9 @@ def publish(run: str | Path, to: str | Path, evaluations: Mapping[str, dict], sc
              if report.get("provenance", {}).get("model_sha256") != shipped]
     if other:
         raise ValueError(f"evaluations of another model file than the shipped one ({shipped[:12]}): {', '.join(other)}")
+    if set(comparisons or {}) & set(evaluations):
+        raise ValueError(f"a comparison has an evaluation's title: {', '.join(set(comparisons) & set(evaluations))}")
+    evaluations = {**evaluations, **(comparisons or {})}
     export_onnx(to / "model.safetensors", to / "model.onnx")
     shutil.copyfile(run / "manifest.json", to / "manifest.json")
     subset = evaluate_subset(to, scratch, echo=echo)

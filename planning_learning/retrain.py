@@ -248,9 +248,10 @@ def _promote(out: Path, to: Path, report: dict, current: dict, candidate: dict, 
     from planning_learning.release import publish
 
     title = "validation (hplan retrain: the fine-tuning's datasets and the real data)"
-    publish(out / "run", to, {title: candidate, f"{title}, parent {report['parent']['name']}": current},
-            out / "subset", limits=(f"fine-tuned from {report['parent']['name']} on {len(report['relabelled'])} "
-                                    "relabelled fallback events and re-drive points (lineage.json)",), echo=echo)
+    publish(out / "run", to, {title: candidate}, out / "subset",
+            limits=(f"fine-tuned from {report['parent']['name']} on {len(report['relabelled'])} "
+                    "relabelled fallback events and re-drive points (lineage.json)",), echo=echo,
+            comparisons={f"{title}, parent {report['parent']['name']}": current})
     lineage = {"name": report["name"], "version": report["name"].rpartition("-r")[2], "parent": report["parent"],
                "events": report["events"], "relabelled": [r["uid"] for r in report["relabelled"]],
                "verdict": report["reasons"], "metrics": {"candidate": candidate["domains"],

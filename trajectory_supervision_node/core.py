@@ -92,6 +92,14 @@ def _past(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() >= deadline
 
 
+def onto_bounds(values: np.ndarray, bounds: tuple[float, float], tolerance: float) -> np.ndarray:
+    """``values`` with those outside ``bounds`` by at most ``tolerance`` put on the bound: the solver's
+    tolerance at an active bound, not a plan beyond it. Farther ones stay, for the checks to fail."""
+    low, high = bounds
+    values = np.where((values < low) & (values >= low - tolerance), low, values)
+    return np.where((values > high) & (values <= high + tolerance), high, values)
+
+
 def _zero_groups() -> dict[str, float]:
     return {group: 0.0 for group in CONSTRAINT_GROUPS}
 
@@ -577,17 +585,19 @@ class TrajectorySupervisor:
     def _trajectory(self, solution: Solution, now: float, initialization: Initialization) -> Trajectory:
         states, controls = solution.states, solution.controls
         wheelbase = self.vehicle.dimensions.wheelbase
-        # A speed below 0 by no more than the check tolerance is the solver's tolerance at an active bound
-        # (a plan resting where the reference does), not reversing: published as 0, since the validator's
-        # bound is exact. A larger one stays, and the independent check fails it.
-        velocity = states[:, IV]
-        velocity = np.where((velocity < 0.0) & (velocity >= -self.params.solver.check_tolerance), 0.0, velocity)
+        limits, tolerance = self.vehicle.limits.ocp, self.params.solver.check_tolerance
+        # The OCP's bounds are the validator's where they meet (the speed's 0, the braking's -4.5 m/s^2, the
+        # jerk's -4 m/s^3): a plan at such a bound would fail the validator's exact check by the solver's
+        # round-off (a stop for a yellow light was refused for a jerk of -4.000000006 m/s^3).
+        velocity = onto_bounds(states[:, IV], limits.velocity, tolerance)
+        steering_angle = onto_bounds(states[:, IDELTA], limits.steering_angle, tolerance)
         return Trajectory(stamp=now, source=TrajectorySource.SUPERVISED, sequence_number=0,
                           initialized_from_vehicle_state=initialization is Initialization.VEHICLE_STATE,
                           t=self.times.copy(), x=states[:, IX], y=states[:, IY], heading=wrap_angle(states[:, IPSI]),
-                          velocity=velocity, acceleration=states[:, IA],
-                          curvature=np.tan(states[:, IDELTA]) / wheelbase, steering_angle=states[:, IDELTA],
-                          s=states[:, IS], jerk=controls[:, 0], steering_rate=controls[:, 1])
+                          velocity=velocity, acceleration=onto_bounds(states[:, IA], limits.acceleration, tolerance),
+                          curvature=np.tan(steering_angle) / wheelbase, steering_angle=steering_angle,
+                          s=states[:, IS], jerk=onto_bounds(controls[:, 0], limits.jerk, tolerance),
+                          steering_rate=onto_bounds(controls[:, 1], limits.steering_rate, tolerance))
 
     def _corridor_edges(self, corridor: Corridor, states: np.ndarray):
         s = self.route_tracker.last_s

@@ -75,3 +75,7 @@ def test_publish_refuses_reports_of_another_model_file(tmp_path):
     with pytest.raises(ValueError, match="evaluations of another model file than the shipped one .*: run's"):
         publish(weights.parent, tmp_path / "models" / "x", {"run's": report}, tmp_path / "scratch",
                 network=NETWORK_CONFIG.with_name("network_light_rule_hold_gap.yaml"))
+    # another model's report is shown only as a comparison, under a title of its own
+    with pytest.raises(ValueError, match="a comparison has an evaluation's title: run's"):
+        publish(weights.parent, tmp_path / "models" / "y", {"run's": report}, tmp_path / "scratch",
+                comparisons={"run's": {"provenance": {"model_sha256": "0" * 64}}})

@@ -24,7 +24,7 @@ from planning_common.trajectory import POINT_FIELDS, Trajectory, TrajectorySourc
 from planning_common.vehicle import load_vehicle
 from trajectory_supervision_node.checker import check_trajectory
 from planning_common.planning import PlanningInput
-from trajectory_supervision_node.core import Initialization, TrajectorySupervisor
+from trajectory_supervision_node.core import Initialization, TrajectorySupervisor, onto_bounds
 from trajectory_supervision_node.ocp import IV, IX
 from trajectory_supervision_node.params import SolverKind, load_supervision_params
 
@@ -703,3 +703,29 @@ def test_the_output_never_rests_beyond_the_reference_standstill_point(supervisor
     assert second.report.initialization is Initialization.PREVIOUS_PLAN
     assert second.report.success, second.report.reason
     assert _rest_x(second.trajectory) <= _rest_x(again) + 0.02
+
+
+# --------------------------------------------------------------------------- bounds shared with the validator
+
+
+def test_values_past_a_bound_by_round_off_are_put_on_it_and_farther_ones_stay():
+    low, high = VEHICLE.limits.ocp.jerk
+    tolerance = PARAMS.solver.check_tolerance
+    # -4.000000006 m/s^3: the jerk of a recorded stop for a yellow light, refused by the validator's exact bound
+    values = np.array([low - 6e-9, low - 10 * tolerance, high + 1e-9, high + 10 * tolerance, 0.5 * high])
+    assert onto_bounds(values, (low, high), tolerance).tolist() == [low, low - 10 * tolerance, high,
+                                                                    high + 10 * tolerance, 0.5 * high]
+
+
+def test_a_hard_stop_is_published_within_the_bounds_exactly(supervisors, straight_route):
+    sup = fresh(supervisors())
+    # a car standing 26 m ahead of the ego at 10 m/s: the braking builds up at the jerk bound
+    result = step(sup, straight_reference(100.0, 10.0), ego_at(100.0, v=10.0), straight_route, [car(7, 126.0, 0.0)])
+    assert result.report.success, result.report.reason
+    tr, limits = result.trajectory, VEHICLE.limits.ocp
+    for column, (low, high) in (("velocity", limits.velocity), ("acceleration", limits.acceleration),
+                                ("jerk", limits.jerk), ("steering_angle", limits.steering_angle),
+                                ("steering_rate", limits.steering_rate)):
+        values = getattr(tr, column)
+        assert values.min() >= low and values.max() <= high, (column, values.min(), values.max())
+    assert tr.jerk.min() == pytest.approx(limits.jerk[0], abs=1e-3)  # the bound it shares with the validator is active
