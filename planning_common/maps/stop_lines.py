@@ -16,6 +16,9 @@ vehicle took it in a way it could not undo:
   ``overrun_allowance`` past the line (a light that turned yellow too late to stop).
 
 Creeping over the line while stopping for a red light is neither: the vehicle stays put.
+A commitment ends where the vehicle stops after all (at most ``committed_speed``, its front
+bumper at most ``overrun_allowance`` past the line) while the light is not green: the braking
+was harder than the judgement assumed, and a vehicle standing at a red line stays behind it.
 A line is forgotten once it is no longer observed (behind the vehicle, or another route),
 and so is its commitment.
 
@@ -79,6 +82,8 @@ class StopLineRule:
         for line in observations:
             seen.add(line.key)
             if line.key in self._committed:
+                if self._stopped_at(line):
+                    self._committed.discard(line.key)
                 continue
             if self._commits(line):
                 self._committed.add(line.key)
@@ -90,6 +95,12 @@ class StopLineRule:
 
     def committed(self, key: Hashable) -> bool:
         return key in self._committed
+
+    def _stopped_at(self, line: LineObservation) -> bool:
+        """The vehicle stands at a line whose light is not green (the end of a commitment)."""
+        p = self.params
+        return (line.state not in GO_STATES and max(line.speed, 0.0) <= p.committed_speed
+                and line.front_distance >= -p.overrun_allowance)
 
     def _commits(self, line: LineObservation) -> bool:
         p = self.params

@@ -176,3 +176,19 @@ def test_crossing_on_green_commits_and_a_line_out_of_view_is_forgotten():
     assert rule.may_pass(LineObservation("line", -0.3, 1.0, LightState.RED))
     rule.observe([])
     assert not rule.committed("line")
+
+
+@pytest.mark.parametrize("front_distance, speed, state, committed", [
+    (0.2, 0.0, LightState.RED, False),    # recorded: stopped 0.2 m before the line it had committed to at yellow
+    (-0.5, 0.05, LightState.RED, False),  # came to rest a little over it: still a stop
+    (0.2, 0.0, LightState.GREEN, True),   # green: nothing to stop for
+    (0.2, 2.0, LightState.RED, True),     # still rolling: the judgement stands
+    (-3.0, 0.0, LightState.RED, True),    # standing in the junction beyond the line: it clears it
+])
+def test_a_commitment_ends_when_the_vehicle_stops_at_the_line_after_all(front_distance, speed, state, committed):
+    rule = StopLineRule(RULE)
+    rule.observe([LineObservation("line", 10.0, 12.0, LightState.YELLOW, acceleration=1.3)])  # too close to stop
+    assert rule.committed("line")
+    rule.observe([LineObservation("line", front_distance, speed, state)])
+    assert rule.committed("line") is committed
+    assert rule.may_pass(LineObservation("line", front_distance, speed, state)) is (committed or state is LightState.GREEN)
