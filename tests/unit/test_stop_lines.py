@@ -11,7 +11,6 @@ import pytest
 
 from planning_common.maps import HDMap, LineObservation, RouteStopLines, StopLineRule, StopLineRuleParams
 from planning_common.braking import stopping_distance
-from planning_common.resampling import from_kinematic_rollout
 from planning_common.scene import EgoState, LightState, ObjectList, Pose2D, TrafficLight, TrafficLightStates
 from planning_common.trajectory import Trajectory, TrajectorySource
 from planning_common.vehicle import load_vehicle
