@@ -95,9 +95,8 @@ def _past(deadline: float | None) -> bool:
 def onto_bounds(values: np.ndarray, bounds: tuple[float, float], tolerance: float) -> np.ndarray:
     """``values`` with those outside ``bounds`` by at most ``tolerance`` put on the bound: the solver's
     tolerance at an active bound, not a plan beyond it. Farther ones stay, for the checks to fail."""
-    low, high = bounds
-    values = np.where((values < low) & (values >= low - tolerance), low, values)
-    return np.where((values > high) & (values <= high + tolerance), high, values)
+    clipped = np.clip(values, *bounds)
+    return np.where(np.abs(values - clipped) <= tolerance, clipped, values)
 
 
 def _zero_groups() -> dict[str, float]:
