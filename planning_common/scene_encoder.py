@@ -55,6 +55,7 @@ import numpy as np
 from planning_common.maps._polyline import at_fractions
 from planning_common.maps.hdmap import HDMap
 from planning_common.maps.regulatory import AllWayStopRule, RightOfWayRule, TrafficLightRule
+from planning_common.maps.routing import orient_path
 from planning_common.params import load_parameters, parameter
 from planning_common.scene import LightState, ObjectClass, Pose2D
 
@@ -185,6 +186,8 @@ class SceneEncoder:
         self.hdmap = hdmap
         self.params = params or load_encoder_params()
         self._elements = self._build_elements()
+        self._route_key: tuple[int, ...] = ()
+        self._against: list[int] = []
 
     # ----------------------------------------------------------------- the map, once
 
@@ -334,6 +337,10 @@ class SceneEncoder:
         chosen = near[order]
         n = len(chosen)
         local = near_local[order]
+        against = self._driven_against(tuple(scene.route_lanelet_ids))
+        if against:  # their centerlines in the driving direction, as every one-way lane's is
+            flip = (e.attributes[chosen, _A["kind_centerline"]] == 1.0) & np.isin(e.lanelet_id[chosen], against)
+            local[flip] = local[flip, ::-1]
         step = np.diff(local, axis=1)
         step = np.concatenate((step, step[:, -1:]), axis=1)
         norm = np.maximum(np.linalg.norm(step, axis=2, keepdims=True), 1e-9)
@@ -357,6 +364,22 @@ class SceneEncoder:
                 state = LightState(scene.lights.get(int(e.rule_id[element]), LightState.UNKNOWN))
                 attrs[_A[f"light_{state.name.lower()}"]] = 1.0
         return points, attributes, mask, ids
+
+    def _driven_against(self, route_lanelet_ids: tuple[int, ...]) -> list[int]:
+        """The route's two-way lanelets that it drives against their stored direction (cached
+        for the last route). Their stored centerline would read as the route running towards the
+        ego; the simulated maps the planner learned on are one-way. ``ValueError`` where the
+        route has a two-way lanelet and is not connected in any driving direction (which way it
+        is driven cannot be told)."""
+        if route_lanelet_ids != self._route_key:
+            against: list[int] = []
+            if any(not self.hdmap.is_one_way(i) for i in route_lanelet_ids):
+                try:
+                    against = [o.id for o in orient_path(self.hdmap, route_lanelet_ids) if o.inverted]
+                except ValueError as error:
+                    raise ValueError(f"the route's driving direction through its two-way lanelets: {error}") from None
+            self._route_key, self._against = route_lanelet_ids, against
+        return self._against
 
     def _route_index_here(self, order: Mapping[int, int], distance: np.ndarray) -> int:
         """The route index of the route lanelet nearest the ego (its centerline pieces' distance

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 
+import lanelet2
 import numpy as np
 import pytest
+from lanelet2.core import AttributeMap, Lanelet, LineString3d, Point3d, createMapFromLanelets
 
 from planning_common.maps.hdmap import HDMap
 from planning_common.maps.regulatory import TrafficLightRule
@@ -224,3 +226,44 @@ def test_route_stop_radius_keeps_the_routes_line_ahead_beyond_the_radius_in_the_
             plain = SceneEncoder(hdmap, rules).encode(scene_input)  # the other rows: the plain encoding's first
             assert np.array_equal(scene.map_points[1:], plain.map_points[:-1])
             assert np.array_equal(scene.map_attributes[1:], plain.map_attributes[:-1])
+
+
+def _two_way_street() -> tuple[HDMap, int, int, int]:
+    """A one-way lanelet east from x = 0 to 50, then a two-way one stored westwards from x = 100 to 50
+    (so the route east drives it against its stored direction), and a two-way one far away."""
+    def point(x: float, y: float) -> Point3d:
+        return Point3d(lanelet2.core.getId(), x, y, 0.0)
+
+    def line(points) -> LineString3d:
+        return LineString3d(lanelet2.core.getId(), points, AttributeMap({"type": "line_thin", "subtype": "dashed"}))
+
+    def lanelet(left, right, one_way: str) -> Lanelet:
+        return Lanelet(lanelet2.core.getId(), line(left), line(right),
+                       AttributeMap({"type": "lanelet", "subtype": "road", "one_way": one_way}))
+
+    north, south = point(50.0, 1.75), point(50.0, -1.75)
+    one_way = lanelet([point(0.0, 1.75), north], [point(0.0, -1.75), south], "yes")
+    # stored westwards: its left bound is the south side
+    two_way = lanelet([point(100.0, -1.75), south], [point(100.0, 1.75), north], "no")
+    far = lanelet([point(500.0, -1.75), point(450.0, -1.75)], [point(500.0, 1.75), point(450.0, 1.75)], "no")
+    hdmap = HDMap(createMapFromLanelets([one_way, two_way, far]), "two_way_street")
+    return hdmap, one_way.id, two_way.id, far.id
+
+
+def test_a_two_way_route_lanelet_driven_against_its_stored_direction_points_the_way_the_route_drives():
+    hdmap, one_way, two_way, far = _two_way_street()
+    encoder = SceneEncoder(hdmap, PARAMS)
+    ego = history(0, 40.0, 0.0, 0.0, 8.0)  # eastbound, 10 m before the two-way lanelet
+
+    def directions(route) -> dict[int, np.ndarray]:
+        scene = encoder.encode(SceneInput(ego, (), {}, route)).arrays()
+        rows = scene["map_mask"] & (scene["map_attributes"][:, A["kind_centerline"]] == 1.0)
+        return {int(i): scene["map_points"][rows & (scene["map_lanelet_id"] == i)][..., 2] for i in (one_way, two_way)}
+
+    driven = directions((one_way, two_way))
+    assert np.all(driven[one_way] > 0.99) and np.all(driven[two_way] > 0.99)  # both eastwards, along the route
+    stored = directions(())  # no route: the stored direction, westwards
+    assert np.all(stored[one_way] > 0.99) and np.all(stored[two_way] < -0.99)
+    assert np.all(directions((one_way,))[two_way] < -0.99)  # not the route's: as stored
+    with pytest.raises(ValueError, match="driving direction through its two-way lanelets"):
+        encoder.encode(SceneInput(ego, (), {}, (one_way, far)))  # not connected: no telling which way
