@@ -61,7 +61,12 @@ Light rule (``StopTargetConfig.light_rule``, off unless enabled)
     standstill into the car standing ahead of it on the test track. With ``hold_gap`` a moving
     ego keeps behind those nearer than that too: measured before it, run s in the stack, 2.5 m
     behind the stopped vehicle at 1.2 m/s (nearer than the expert's 3 m stop gap, which it never
-    comes within while moving), gave 'none' and asked for 3.9 m/s through the car.
+    comes within while moving), gave 'none' and asked for 3.9 m/s through the car. With
+    ``yellow_jerk`` a yellow line is judged as the stop-line rule judges it (``yellow_braking``
+    built up at that jerk from the ego's acceleration): measured before it, run s in the stack
+    chose a yellow line for 3 cycles while still accelerating, then let it go as the constant
+    2 m/s^2 no longer sufficed, and the stop-line rule, which by then judged the line committed,
+    let it cross just after red. Once braking, the built-up judgement only gets easier.
 
 Held history (``NetworkConfig.hold_history``, off unless enabled)
     The encoder pads an agent's history steps from before its track began with zeros (``valid``
@@ -113,7 +118,7 @@ _LIGHT_YELLOW = MAP_ATTRIBUTES.index("light_yellow")
 APPROACH_RADIUS = 5.0  # m: a route centerline point this near a stop line tells the route's direction there
 QUEUE_LATERAL = 2.0  # m: a standing agent's rear this near the route's centerline points stands in the ego's lane
 STANDING_EGO = 0.1  # m/s: an ego this slow stands, and the light rule holds it at any distance
-LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking", "stop_behind_queue",
+LIGHT_RULE_SETTINGS = ("light_rule", "red_braking", "yellow_braking", "yellow_jerk", "stop_behind_queue",
                        "hold_behind_standing", "hold_gap")  # StopTargetConfig's rules, with no weights of their own
 # Input scales: positions in tens of metres and speeds in m/s become O(1) features.
 POSITION_SCALE = 20.0  # m
@@ -156,6 +161,12 @@ class StopTargetConfig:
     yellow_braking: float = parameter(2.0, unit="m/s^2", low=0.5, high=10.0,
                                       description="light rule: a yellow line is chosen while stopping before it "
                                                   "takes at most this")
+    yellow_jerk: float = parameter(0.0, unit="m/s^3", low=0.0, high=50.0,
+                                   description="light rule: yellow_braking builds up at this jerk from the ego's "
+                                               "acceleration (its last two history samples), as the stop-line "
+                                               "rule judges (planning_common.braking.stopping_distance), so a "
+                                               "yellow line is chosen until that braking cannot stop before it; "
+                                               "0: yellow_braking at once, from the speed alone")
     stop_behind_queue: bool = parameter(False, unit="-",
                                         description="light rule: the standing agents in the route's lane before a "
                                                     "line it chose (the queue at the light) are chosen too, the "
@@ -353,15 +364,51 @@ def _in_route_lane(points: torch.Tensor, gap: torch.Tensor, nearest: torch.Tenso
     return (lateral < QUEUE_LATERAL * torch.linalg.vector_norm(direction, dim=-1)) & (gap <= APPROACH_RADIUS)
 
 
+def braking_distance(speed: torch.Tensor, acceleration: torch.Tensor, deceleration: float,
+                     jerk: float) -> torch.Tensor:
+    """``planning_common.braking.stopping_distance`` over tensors: the distance (m) to rest from
+    ``speed`` (m/s, >= 0) and ``acceleration`` (m/s^2) with the braking built up at ``jerk``
+    (m/s^3, > 0) to ``deceleration`` (m/s^2, > 0) and then held. An ego already braking harder
+    is taken at ``deceleration`` (the longer distance of the two: the safe side for the rule)."""
+    start = acceleration.clamp(min=-deceleration)
+    ramp = (start + deceleration) / jerk  # s until the braking is built up
+    # v0 + a0 t - j t^2/2 = 0; a standing ego is at rest now, as the stop-line rule takes it
+    at_rest = torch.where(speed > 0.0, (start + torch.sqrt(start.square() + 2.0 * jerk * speed)) / jerk,
+                          torch.zeros_like(speed))
+    in_ramp = at_rest <= ramp
+    t = torch.minimum(at_rest, ramp)
+    travelled = speed * t + 0.5 * start * t.square() - jerk * t.pow(3) / 6.0
+    left = (speed + start * t - 0.5 * jerk * t.square()).clamp(min=0.0)
+    return travelled + torch.where(in_ramp, torch.zeros_like(left), left.square() / (2.0 * deceleration))
+
+
+def _yellow_stops(agents: torch.Tensor, speed: torch.Tensor, line_distances: torch.Tensor,
+                  config: StopTargetConfig, history_step: float | None) -> torch.Tensor:
+    """(B, M): whether the ego can still stop before each line as the light rule judges a yellow
+    light (``yellow_braking``, built up at ``yellow_jerk`` where that is set)."""
+    if config.yellow_jerk == 0.0:
+        return speed.square() / (2.0 * line_distances.clamp(min=1e-3)) <= config.yellow_braking
+    if history_step is None:
+        raise ValueError("stop_target.yellow_jerk needs the history step the ego's acceleration is read over")
+    previous = agents[:, 0, -2]
+    previous_speed = torch.linalg.vector_norm(previous[:, 4:6], dim=-1, keepdim=True)
+    acceleration = torch.where(previous[:, 8:9] > 0.5, (speed - previous_speed) / history_step,
+                               torch.zeros_like(speed))
+    stopping = braking_distance(speed, acceleration, config.yellow_braking, config.yellow_jerk)  # (B, 1)
+    return stopping <= line_distances
+
+
 def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attributes: torch.Tensor,
                        map_mask: torch.Tensor, points: torch.Tensor, distances: torch.Tensor,
                        candidate: torch.Tensor, config: StopTargetConfig,
-                       route: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                       route: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+                       history_step: float | None = None) -> torch.Tensor:
     """(B, K) over ``stop_candidates``' rows (``points``, ``distances``, ``candidate`` its
     outputs): the stop lines the road rules make the ego stop before -- of a traffic light, on the
     route and approached by it (``_approached``), whose light forbids entering (red, red-yellow)
     while stopping before it takes at most ``red_braking``, or is yellow while that takes at most
-    ``yellow_braking``, or the ego stands. A light it is too close to stop for it drives through,
+    ``yellow_braking`` (with ``yellow_jerk``, built up from the ego's acceleration over its last
+    ``history_step``), or the ego stands. A light it is too close to stop for it drives through,
     as the expert does. With ``stop_behind_queue``, where such a line is, the standing agents
     before the nearest one whose rear is in the route's lane (``_in_route_lane``: the queue at the
     light) are targets too: the ego stops behind the queue, not at the line through it. With
@@ -382,7 +429,7 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     lines = route_light & candidate[:, rows:] \
         & _approached(points[:, rows:], gap[:, rows:], direction[:, rows:], config.front) & (
             (says_stop & (standing | (needed <= config.red_braking)))
-            | (yellow & (standing | (needed <= config.yellow_braking))))
+            | (yellow & (standing | _yellow_stops(agents, speed, distances[:, rows:], config, history_step))))
     in_lane = candidate[:, :rows] & _in_route_lane(points[:, :rows], gap[:, :rows], nearest[:, :rows],
                                                    direction[:, :rows])
     wanted = torch.zeros_like(in_lane)
@@ -464,7 +511,8 @@ class PlannerNetwork(nn.Module):
         if config.stop_target.enabled and config.stop_target.light_rule and not scene.route_rules:
             raise ValueError("stop_target.light_rule needs a scene encoder with route_rules: without it no stop "
                              "line is marked on the route, and the rule would never hold")
-        rules = [name for name in ("stop_behind_queue", "hold_behind_standing") if getattr(config.stop_target, name)]
+        rules = [name for name in ("stop_behind_queue", "hold_behind_standing", "yellow_jerk")
+                 if getattr(config.stop_target, name)]
         if config.stop_target.hold_gap > 0.0 and not config.stop_target.hold_behind_standing:
             raise ValueError("stop_target.hold_gap extends hold_behind_standing: it needs it, else it would never act")
         if rules and not (config.stop_target.enabled and config.stop_target.light_rule):
@@ -520,7 +568,7 @@ class PlannerNetwork(nn.Module):
             # the nearest target the rule asks for (a line, or the queue before it), unless the head
             # chose something nearer
             ruled = light_rule_targets(agents, map_points, map_attributes, map_mask, points, distances, candidate,
-                                       self.config.stop_target, route)
+                                       self.config.stop_target, route, self.scene.history_step)
             far = torch.full_like(caps, float("inf"))
             ruled_cap = torch.where(ruled, caps, far)
             nearest = torch.arange(caps.shape[1], device=caps.device) == ruled_cap.argmin(dim=-1, keepdim=True)
@@ -664,6 +712,6 @@ def dummy_inputs(scene: SceneEncoderParams, batch: int = 1) -> tuple[torch.Tenso
 
 
 __all__ = ["DecoderLimits", "INPUT_NAMES", "LIGHT_RULE_SETTINGS", "NetworkConfig", "OUTPUT_NAMES", "PlannerNetwork",
-           "StopTargetConfig", "WEIGHTLESS_SETTINGS", "check_limits", "dummy_inputs", "envelope_speed",
-           "hold_history_back", "light_rule_targets", "load_network_config", "outputs_by_name", "parameter_count",
-           "stop_candidates", "weighted_settings"]
+           "StopTargetConfig", "WEIGHTLESS_SETTINGS", "braking_distance", "check_limits", "dummy_inputs",
+           "envelope_speed", "hold_history_back", "light_rule_targets", "load_network_config", "outputs_by_name",
+           "parameter_count", "stop_candidates", "weighted_settings"]

@@ -105,13 +105,13 @@ def _card(run: Path, evaluations: Mapping[str, dict], subset: dict, limits: Sequ
     words = Path(option.split()[-1]).stem.removeprefix("scene_encoder_").split("_") if option else []
     suffix = "_" + "".join(w[0] if w.isalpha() else w.rstrip("m") for w in words) if words else ""
     lines = [(run / "model_card.md").read_text().rstrip(), ""]
-    settings = load_model(shipped).metadata.get("network_settings")
-    if settings is not None:  # the run's weights with other settings that have no weights
-        settings = json.loads(settings)
+    metadata = load_model(shipped).metadata
+    if "network_settings" in metadata:  # the run's weights with other settings that have no weights
+        settings = json.loads(metadata["network_settings"])
         changes = "; ".join(f"`{name}` {old} -> {new}" for name, (old, new) in settings["changed"].items())
         lines += ["## Shipped settings", "",
                   f"The shipped `model.safetensors` (SHA-256 `{file_sha256(shipped)}`) holds the run's weights "
-                  f"(SHA-256 `{file_sha256(run / 'model.safetensors')}`, above) with the network settings that "
+                  f"(SHA-256 `{metadata['weights_sha256']}`, above) with the network settings that "
                   f"have no weights of their own from `{settings['file']}`: {changes or 'none changed'}. "
                   "Every evaluation below is of the shipped file.", ""]
     lines += ["## Rebuilding the data", "",
@@ -177,7 +177,9 @@ def with_network_settings(weights: str | Path, network_file: str | Path, out: st
     (``network.weighted_settings``: the light rule's, the held history, the standstill margin) taken
     from ``network_file`` into ``out``; every other setting must be the file's already, else the
     weights would mean something else (``ValueError`` naming them). The file records where it came
-    from (``weights_sha256``, ``network_settings``). Returns its SHA-256."""
+    from (``weights_sha256``, ``network_settings``). Where ``weights`` is itself such a file (a
+    shipped model given new settings), the record stays the run's: its weights' hash, its version,
+    and every setting changed from the run's. Returns its SHA-256."""
     import dataclasses
 
     from behavior_planner_node.model_file import load_model, save_model
@@ -190,15 +192,19 @@ def with_network_settings(weights: str | Path, network_file: str | Path, out: st
     if differ:
         raise ValueError(f"{network_file}: differs from {weights} in settings with weights ({', '.join(differ)})")
     before, after = _flat(dataclasses.asdict(loaded.network.config)), _flat(dataclasses.asdict(config))
+    earlier = loaded.metadata.get("network_settings")
+    # the run's own values, where an earlier settings file changed them
+    before |= {name: old for name, (old, _) in (json.loads(earlier)["changed"] if earlier else {}).items()}
     changed = {name: [before[name], after[name]] for name in before if before[name] != after[name]}
     network = PlannerNetwork(config, loaded.network.scene)
     network.load_state_dict(loaded.network.state_dict(), strict=True)
     # sorted: the metadata read back comes in no fixed order, and the file's hash must not depend on it
     extra = {key: loaded.metadata[key] for key in sorted(loaded.metadata)
              if key not in ("format", "format_version", "name", "version", "network", "encoder")}
-    extra |= {"weights_sha256": loaded.sha256,
+    extra |= {"weights_sha256": loaded.metadata.get("weights_sha256", loaded.sha256),
               "network_settings": json.dumps({"file": str(network_file), "changed": changed})}
-    return save_model(out, network.eval(), name=loaded.name, version=f"{loaded.version}+{Path(network_file).stem}",
+    run_version = loaded.version.partition("+")[0] if earlier else loaded.version
+    return save_model(out, network.eval(), name=loaded.name, version=f"{run_version}+{Path(network_file).stem}",
                       extra=extra)
 
 

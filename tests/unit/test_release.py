@@ -62,6 +62,18 @@ def test_the_weights_ship_with_another_files_settings_without_weights_and_say_so
     # a file whose settings with weights differ would give the weights another meaning: refused, named
     with pytest.raises(ValueError, match=r"in settings with weights \(.*stop_target.enabled"):
         with_network_settings(weights, NETWORK_CONFIG, tmp_path / "other.safetensors")
+    # the shipped file given new settings again: the record stays the run's, every change from its settings
+    again = tmp_path / "again.safetensors"
+    with_network_settings(out, NETWORK_CONFIG.with_name("network_light_rule_yellow.yaml"), again)
+    chained = load_model(again)
+    assert chained.metadata["weights_sha256"] == file_sha256(weights)
+    assert chained.version == "step-1+network_light_rule_yellow"
+    assert json.loads(chained.metadata["network_settings"])["changed"] == {
+        "stop_target.hold_gap": [0.0, 4.0], "stop_target.yellow_braking": [2.0, 4.0],
+        "stop_target.yellow_jerk": [0.0, 2.0]}
+    back = tmp_path / "back.safetensors"  # back to the run's own settings: nothing changed from the run
+    with_network_settings(again, NETWORK_CONFIG.with_name("network_light_rule_standing.yaml"), back)
+    assert json.loads(load_model(back).metadata["network_settings"])["changed"] == {}
 
 
 def test_publish_refuses_reports_of_another_model_file(tmp_path):

@@ -13,8 +13,9 @@ import torch
 
 from behavior_planner_node.model_file import INPUT_NAMES, load_model, save_model
 from behavior_planner_node.network import (DEFAULT_CONFIG, NetworkConfig, PlannerNetwork, StopTargetConfig,
-                                           check_limits, dummy_inputs, envelope_speed, light_rule_targets,
-                                           load_network_config, outputs_by_name, stop_candidates)
+                                           braking_distance, check_limits, dummy_inputs, envelope_speed,
+                                           light_rule_targets, load_network_config, outputs_by_name, stop_candidates)
+from planning_common.braking import stopping_distance
 from planning_common.scene_encoder import MAP_ATTRIBUTES, load_encoder_params
 from planning_common.vehicle import load_vehicle
 from planning_learning.loss import IGNORE, LossWeights, imitation_loss, stop_target_labels
@@ -212,12 +213,13 @@ def _rule_targets(inputs, config: StopTargetConfig = RULED) -> torch.Tensor:
     """(K,) what the light rule makes the ego's targets, over the candidates' rows."""
     agents, agent_mask, points, attributes, map_mask = _pick(inputs)
     nearest, distances, _, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, config)
-    return light_rule_targets(agents, points, attributes, map_mask, nearest, distances, candidate, config)[0]
+    return light_rule_targets(agents, points, attributes, map_mask, nearest, distances, candidate, config,
+                              history_step=ROUTE_RULES.history_step)[0]
 
 
-def _ruled(inputs) -> bool:
+def _ruled(inputs, config: StopTargetConfig = RULED) -> bool:
     """Whether the light rule makes the scene's stop line the ego's target."""
-    targets = _rule_targets(inputs)
+    targets = _rule_targets(inputs, config)
     assert not targets[:inputs[0].shape[1]].any()  # no agent in these scenes
     return bool(targets[inputs[0].shape[1] + LINE_ROW])
 
@@ -239,6 +241,47 @@ def test_the_light_rule_takes_a_route_light_that_says_stop_while_the_ego_can_sti
     # standing, or rolling at 0.4 m/s 0.2 m before the line (inside line_margin): held
     assert _ruled(_light(_scene(line_x=STOP.front + 0.05, ego_speed=0.0), "red"))
     assert _ruled(_light(_scene(line_x=STOP.front + 0.2, ego_speed=0.4), "red"))
+
+
+BUILT_UP = dataclasses.replace(RULED, yellow_braking=4.0, yellow_jerk=2.0)  # the stop-line rule's judgement
+
+
+def test_the_tensor_braking_distance_is_the_stop_line_rules():
+    speeds = torch.tensor([0.0, 0.5, 3.0, 8.0, 11.7, 16.0])
+    for acceleration in (-4.0, -3.0, -1.0, 0.0, 0.7, 2.0):
+        got = braking_distance(speeds, torch.full_like(speeds, acceleration), 4.0, 2.0)
+        want = [stopping_distance(float(v), acceleration, 4.0, 2.0) for v in speeds]
+        assert got.tolist() == pytest.approx(want, abs=1e-4)
+    harder = braking_distance(torch.tensor([10.0]), torch.tensor([-6.0]), 4.0, 2.0)  # taken at 4: the longer stop
+    assert float(harder) == pytest.approx(12.5) and float(harder) >= stopping_distance(10.0, -6.0, 4.0, 2.0)
+
+
+def _moving(inputs, previous_speed: float):
+    """``inputs`` with the ego's previous history sample at ``previous_speed`` (its acceleration)."""
+    inputs[0][0, 0, -2, 4] = previous_speed
+    return inputs
+
+
+def test_with_yellow_jerk_a_yellow_line_is_judged_as_the_stop_line_rule_judges_it():
+    # at 10 m/s, 4 m/s^2 built up at 2 m/s^3 stops in 23.2 m from a steady speed, 27.8 m accelerating
+    # at 1 m/s^2 and 14.8 m braking at 2 m/s^2; the line 21.2 m (x = 25) or 26.2 m (x = 30) ahead
+    steady, accelerating, braking = 10.0, 9.5, 11.0  # the previous sample, 0.5 s before
+    assert _ruled(_moving(_light(_scene(line_x=30.0), "yellow"), steady), BUILT_UP)
+    assert not _ruled(_moving(_light(_scene(line_x=25.0), "yellow"), steady), BUILT_UP)
+    assert not _ruled(_moving(_light(_scene(line_x=30.0), "yellow"), accelerating), BUILT_UP)
+    assert _ruled(_moving(_light(_scene(line_x=25.0), "yellow"), braking), BUILT_UP)  # once braking: kept
+    assert not _ruled(_moving(_light(_scene(line_x=25.0), "yellow"), braking))  # 2 m/s^2 at once lets it go
+    assert not _ruled(_moving(_light(_scene(line_x=10.0), "red"), braking), BUILT_UP)  # red: red_braking as before
+    no_history = _moving(_light(_scene(line_x=30.0), "yellow"), 0.0)
+    no_history[0][0, 0, -2, 8] = 0.0  # the previous sample missing: no acceleration is read
+    assert _ruled(no_history, BUILT_UP)
+    with pytest.raises(ValueError, match="history step"):
+        agents, agent_mask, points, attributes, map_mask = _pick(no_history)
+        nearest, distances, _, candidate = stop_candidates(agents, agent_mask, points, attributes, map_mask, BUILT_UP)
+        light_rule_targets(agents, points, attributes, map_mask, nearest, distances, candidate, BUILT_UP)
+    with pytest.raises(ValueError, match="yellow_jerk"):
+        PlannerNetwork(dataclasses.replace(SMALL, stop_target=dataclasses.replace(STOP, yellow_jerk=2.0)),
+                       ROUTE_RULES)
 
 
 class _ScoresByDistance(torch.nn.Module):
@@ -376,3 +419,9 @@ def test_the_light_rule_needs_route_rules_and_exports_to_onnx(tmp_path):
     save_model(path, _ruled_network("none", dataclasses.replace(QUEUED, hold_behind_standing=True, hold_gap=4.0)),
                name="queue", version="1")
     assert export_onnx(path, tmp_path / "queue.onnx", arrays)["max_abs_difference"] <= PARITY_TOLERANCE
+    # yellow lights judged with the braking built up, steady, accelerating and braking
+    scenes += [_moving(_light(_scene(line_x=line_x), "yellow"), previous)
+               for line_x in (25.0, 30.0) for previous in (9.5, 10.0, 11.0)]
+    arrays = {name: torch.cat([s[k] for s in scenes]).numpy() for k, name in enumerate(INPUT_NAMES)}
+    save_model(path, _ruled_network("none", BUILT_UP), name="yellow", version="1")
+    assert export_onnx(path, tmp_path / "yellow.onnx", arrays)["max_abs_difference"] <= PARITY_TOLERANCE
