@@ -382,12 +382,13 @@ def braking_distance(speed: torch.Tensor, acceleration: torch.Tensor, decelerati
     return travelled + torch.where(in_ramp, torch.zeros_like(left), left.square() / (2.0 * deceleration))
 
 
-def _yellow_stops(agents: torch.Tensor, speed: torch.Tensor, line_distances: torch.Tensor,
+def _yellow_stops(agents: torch.Tensor, speed: torch.Tensor, line_distances: torch.Tensor, needed: torch.Tensor,
                   config: StopTargetConfig, history_step: float | None) -> torch.Tensor:
     """(B, M): whether the ego can still stop before each line as the light rule judges a yellow
-    light (``yellow_braking``, built up at ``yellow_jerk`` where that is set)."""
+    light: ``needed`` (the constant braking to each line) within ``yellow_braking``, or, where
+    ``yellow_jerk`` is set, ``yellow_braking`` built up at that jerk."""
     if config.yellow_jerk == 0.0:
-        return speed.square() / (2.0 * line_distances.clamp(min=1e-3)) <= config.yellow_braking
+        return needed <= config.yellow_braking
     if history_step is None:
         raise ValueError("stop_target.yellow_jerk needs the history step the ego's acceleration is read over")
     previous = agents[:, 0, -2]
@@ -426,10 +427,11 @@ def light_rule_targets(agents: torch.Tensor, map_points: torch.Tensor, map_attri
     route_light = (map_attributes[..., _ON_ROUTE] > 0.5) & (map_attributes[..., _RULE_LIGHT] > 0.5)
     says_stop = (map_attributes[..., _LIGHT_RED] > 0.5) | (map_attributes[..., _LIGHT_RED_YELLOW] > 0.5)
     yellow = map_attributes[..., _LIGHT_YELLOW] > 0.5
+    yellow_stops = _yellow_stops(agents, speed, distances[:, rows:], needed, config, history_step)
     lines = route_light & candidate[:, rows:] \
         & _approached(points[:, rows:], gap[:, rows:], direction[:, rows:], config.front) & (
             (says_stop & (standing | (needed <= config.red_braking)))
-            | (yellow & (standing | _yellow_stops(agents, speed, distances[:, rows:], config, history_step))))
+            | (yellow & (standing | yellow_stops)))
     in_lane = candidate[:, :rows] & _in_route_lane(points[:, :rows], gap[:, :rows], nearest[:, :rows],
                                                    direction[:, :rows])
     wanted = torch.zeros_like(in_lane)
